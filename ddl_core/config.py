@@ -1,0 +1,144 @@
+"""DDL-Net configuration: a frozen dataclass, validated once, loadable from YAML.
+
+Architecture fields (widths, depths) are baked into the weights. ``min_depth``, ``max_depth`` and
+``num_planes`` are only the defaults of the cost volume: the network takes its depth planes as an
+input, so they may be changed at run time without retraining (accuracy is best near the trained
+values).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from ddl_core.errors import ConfigError
+
+__all__ = ['PRESETS', 'DDLConfig', 'load_config', 'preset']
+
+PlaneSamplingMode = Literal['depth', 'disparity']
+RefinementMode = Literal['gu', 'fixed-su', 'none']
+SupervisionMode = Literal['depth', 'disparity']
+
+
+@dataclass(frozen=True)
+class DDLConfig:
+    """Everything that defines a DDL-Net; see the paper, Sec. 3, for the names."""
+
+    # Feature extraction (PSMNet-style ResNet).
+    first_conv_channels: int = 32
+    first_conv_layers: int = 3
+    layer_channels: tuple[int, int, int, int] = (32, 64, 128, 128)
+    layer_blocks: tuple[int, int, int, int] = (3, 16, 3, 3)
+    coarse_feature_channels: int = 32      # f_c, 1/4 resolution
+    fine_feature_channels: int = 32        # f_o, full resolution (C of the similarity volume)
+    # Coarse depth estimation.
+    aggregation_channels: int = 32
+    hourglasses: int = 3
+    # Adaptive-grained depth refinement.
+    uncertainty_channels: int = 32         # width of the SU and FU layers (3 2D convs each)
+    fixed_scale_uncertainty: float = 5.0   # SU when not learned: metres (depth) or px (disparity)
+    # Cost volume defaults (runtime inputs, not weights).
+    min_depth: float = 1.0
+    max_depth: float = 80.0
+    num_planes: int = 48
+    # Ablation variants.
+    plane_sampling: PlaneSamplingMode = 'depth'
+    refinement: RefinementMode = 'gu'
+    supervision: SupervisionMode = 'depth'
+    name: str = field(default='custom', compare=False)
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if item.name in ('layer_channels', 'layer_blocks'):
+                if isinstance(value, list):
+                    object.__setattr__(self, item.name, tuple(value))
+                    value = tuple(value)
+                if (not isinstance(value, tuple) or len(value) != 4
+                        or not all(isinstance(v, int) and v > 0 for v in value)):
+                    raise ConfigError(f'{item.name} must be 4 positive integers, got {value!r}')
+            elif item.type == 'int':
+                if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+                    raise ConfigError(f'{item.name} must be a positive integer, got {value!r}')
+        choices = {'plane_sampling': ('depth', 'disparity'), 'refinement': ('gu', 'fixed-su', 'none'),
+                   'supervision': ('depth', 'disparity')}
+        for key, allowed in choices.items():
+            if getattr(self, key) not in allowed:
+                raise ConfigError(f'{key} must be one of {allowed}, got {getattr(self, key)!r}')
+        if self.first_conv_layers < 1:
+            raise ConfigError('first_conv_layers must be >= 1')
+        if not (0 < self.min_depth < self.max_depth):
+            raise ConfigError(
+                f'need 0 < min_depth < max_depth, got min_depth={self.min_depth}, max_depth={self.max_depth}')
+        if self.num_planes < 2:
+            raise ConfigError(f'num_planes must be >= 2, got {self.num_planes}')
+        if not self.fixed_scale_uncertainty > 0:
+            raise ConfigError(f'fixed_scale_uncertainty must be > 0, got {self.fixed_scale_uncertainty}')
+
+    # --- (de)serialisation ----------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        data = dataclasses.asdict(self)
+        data['layer_channels'] = list(self.layer_channels)
+        data['layer_blocks'] = list(self.layer_blocks)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> DDLConfig:
+        """Build from a mapping; ``preset: NAME`` starts from a preset; unknown keys are an error."""
+        if not isinstance(data, dict):
+            raise ConfigError(f'a model config must be a mapping, got {type(data).__name__}')
+        values = dict(data)
+        base: dict[str, Any] = {}
+        if 'preset' in values:
+            base = preset(str(values.pop('preset'))).to_dict()
+        known = {item.name for item in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigError(f'unknown model config keys: {", ".join(unknown)}')
+        base.update(values)
+        for key in ('min_depth', 'max_depth', 'fixed_scale_uncertainty'):
+            if key in base and isinstance(base[key], int) and not isinstance(base[key], bool):
+                base[key] = float(base[key])
+        try:
+            return cls(**base)
+        except TypeError as error:
+            raise ConfigError(str(error)) from error
+
+    def replace(self, **changes: Any) -> DDLConfig:
+        return dataclasses.replace(self, **changes)
+
+
+PRESETS: dict[str, DDLConfig] = {
+    # The paper's widths (PSMNet backbone, 32-channel f_c / f_o, three hourglasses).
+    'paper': DDLConfig(name='paper'),
+    # Small enough for a 2-core CPU at DrivingStereo half size.
+    'fast': DDLConfig(
+        name='fast', first_conv_channels=12, first_conv_layers=2,
+        layer_channels=(16, 24, 32, 32), layer_blocks=(1, 2, 1, 1),
+        coarse_feature_channels=16, fine_feature_channels=8, aggregation_channels=8,
+        hourglasses=1, uncertainty_channels=16, num_planes=32),
+}
+
+
+def preset(name: str) -> DDLConfig:
+    """A named preset (``paper`` or ``fast``)."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ConfigError(f'unknown preset {name!r}; choose from {", ".join(PRESETS)}') from None
+
+
+def load_config(path: str | Path) -> DDLConfig:
+    """Load a model config YAML file (a mapping of DDLConfig fields, optionally ``preset:``)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(f'cannot read model config {path}: {error}') from error
+    try:
+        return DDLConfig.from_dict(data)
+    except ConfigError as error:
+        raise ConfigError(f'{path}: {error}') from error

@@ -1,0 +1,1 @@
+"""Data sources: the synthetic renderer (and, later, dataset loaders)."""

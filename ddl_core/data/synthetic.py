@@ -1,0 +1,393 @@
+"""Procedural, photo-consistent rectified stereo pairs with exact depth, by analytic ray casting.
+
+Every surface is a textured rectangle (boxes are six of them). Each view is rendered by casting its
+own rays, so occlusion is exact in both views, and textures are functions of a surface's own
+coordinates (metres), so both views see the same surface colour. Texture frequencies are band-limited
+per pixel (by the footprint of the pixel on the surface) so distant surfaces do not alias differently
+in the two views. Shading is view independent (Lambertian), hence photo-consistent.
+
+Scenes are driving-like: a road with lane markings, building blocks on both sides, vehicles, poles,
+an end-of-street backdrop, random fronto-parallel and slanted textured rectangles; sky has no depth
+(NaN). Depth is metres along the optical axis of each view's camera.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from ddl_core.geometry import StereoCamera
+
+__all__ = [
+    'DRIVINGSTEREO_HALF',
+    'SCENEFLOW',
+    'Scene',
+    'StereoSample',
+    'random_street_scene',
+    'render_pair',
+    'render_random_pair',
+    'render_sequence',
+]
+
+#: DrivingStereo half-size rectified camera (calibration P_rect_101, B = |T_103|; see DESIGN.md).
+DRIVINGSTEREO_HALF = StereoCamera(
+    fx=1003.556, fy=1003.556, cx_left=455.689, cx_right=455.689, cy=197.6634,
+    baseline=0.5446, width=881, height=400)
+#: SceneFlow (FlyingThings / Monkaa) camera: 960x540, f = 1050 px, B = 0.27 m (the paper's value).
+SCENEFLOW = StereoCamera(
+    fx=1050.0, fy=1050.0, cx_left=479.5, cx_right=479.5, cy=269.5, baseline=0.27,
+    width=960, height=540)
+
+# Material kinds.
+NOISE, ROAD, FACADE, VEHICLE, PATCHES = range(5)
+
+_NEAR = 0.05  # metres: nothing closer than this to a camera is rendered
+_LIGHT = np.array([-0.35, -0.8, -0.45]) / np.linalg.norm([-0.35, -0.8, -0.45])
+_CAMERA_HEIGHT = 1.6
+
+
+@dataclass
+class Scene:
+    """Struct-of-arrays of textured rectangles ``p0 + a u + b v``, a in [u0, u1], b in [v0, v1]."""
+
+    origins: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    u_axes: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    v_axes: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    extents: list[tuple[float, float, float, float]] = field(default_factory=list)
+    two_sided: list[bool] = field(default_factory=list)
+    kinds: list[int] = field(default_factory=list)
+    colours: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    scales: list[float] = field(default_factory=list)
+    seeds: list[int] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.origins)
+
+    def add_rect(
+        self, origin: npt.ArrayLike, u_axis: npt.ArrayLike, v_axis: npt.ArrayLike,
+        extent: tuple[float, float, float, float], *, kind: int, colour: npt.ArrayLike,
+        scale: float, seed: int, two_sided: bool = True,
+    ) -> None:
+        u = np.asarray(u_axis, dtype=np.float64)
+        v = np.asarray(v_axis, dtype=np.float64)
+        self.origins.append(np.asarray(origin, dtype=np.float64))
+        self.u_axes.append(u / np.linalg.norm(u))
+        self.v_axes.append(v / np.linalg.norm(v))
+        self.extents.append(extent)
+        self.two_sided.append(two_sided)
+        self.kinds.append(kind)
+        self.colours.append(np.asarray(colour, dtype=np.float64))
+        self.scales.append(float(scale))
+        self.seeds.append(int(seed))
+
+    def add_box(
+        self, lower: npt.ArrayLike, upper: npt.ArrayLike, *, kind: int, colour: npt.ArrayLike,
+        scale: float, seed: int,
+    ) -> None:
+        """An axis-aligned box as six one-sided faces with outward normals (u x v)."""
+        (x0, y0, z0), (x1, y1, z1) = np.asarray(lower, float), np.asarray(upper, float)
+        ex, ey, ez = (1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)
+        faces = [  # origin, u, v, extent; u x v points out of the box
+            ((x0, y0, z0), ez, ey, (0, z1 - z0, 0, y1 - y0)),          # -x
+            ((x1, y0, z0), ey, ez, (0, y1 - y0, 0, z1 - z0)),          # +x
+            ((x0, y0, z0), ex, ez, (0, x1 - x0, 0, z1 - z0)),          # -y (top, y is down)
+            ((x0, y1, z0), ez, ex, (0, z1 - z0, 0, x1 - x0)),          # +y (bottom)
+            ((x0, y0, z0), ey, ex, (0, y1 - y0, 0, x1 - x0)),          # -z
+            ((x0, y0, z1), ex, ey, (0, x1 - x0, 0, y1 - y0)),          # +z
+        ]
+        for index, (origin, u, v, extent) in enumerate(faces):
+            self.add_rect(origin, u, v, extent, kind=kind, colour=colour, scale=scale,
+                          seed=seed * 8 + index, two_sided=False)
+
+
+@dataclass(frozen=True)
+class StereoSample:
+    """One rendered rectified pair. Depth maps are float32 metres with NaN where there is none."""
+
+    left: npt.NDArray[np.uint8]          # (H, W, 3) RGB
+    right: npt.NDArray[np.uint8]         # (H, W, 3) RGB
+    depth: npt.NDArray[np.float32]       # (H, W) left-view depth
+    right_depth: npt.NDArray[np.float32]  # (H, W) right-view depth
+    camera: StereoCamera
+
+
+# --- procedural textures ---------------------------------------------------------------------
+
+def _hash(ix: npt.NDArray[np.int64], iy: npt.NDArray[np.int64], seed: int) -> npt.NDArray[np.float32]:
+    """Deterministic lattice hash -> [0, 1)."""
+    h = (ix.astype(np.uint32) * np.uint32(73856093)) ^ (iy.astype(np.uint32) * np.uint32(19349663))
+    h ^= np.uint32((seed * 83492791) & 0xFFFFFFFF)
+    h ^= h >> np.uint32(13)
+    h *= np.uint32(0x5BD1E995)
+    h ^= h >> np.uint32(15)
+    return (h >> np.uint32(8)).astype(np.float32) * np.float32(1.0 / (1 << 24))
+
+
+def _value_noise(x: npt.NDArray[np.float32], y: npt.NDArray[np.float32], seed: int) -> npt.NDArray[np.float32]:
+    xf, yf = np.floor(x), np.floor(y)
+    tx, ty = x - xf, y - yf
+    tx = tx * tx * (3 - 2 * tx)
+    ty = ty * ty * (3 - 2 * ty)
+    ix, iy = xf.astype(np.int64), yf.astype(np.int64)
+    top = _hash(ix, iy, seed) * (1 - tx) + _hash(ix + 1, iy, seed) * tx
+    bottom = _hash(ix, iy + 1, seed) * (1 - tx) + _hash(ix + 1, iy + 1, seed) * tx
+    return top * (1 - ty) + bottom * ty
+
+
+def _band_limited_noise(
+    a: npt.NDArray[np.float32], b: npt.NDArray[np.float32], footprint: npt.NDArray[np.float32],
+    *, scale: float, seed: int, octaves: int = 7,
+) -> npt.NDArray[np.float32]:
+    """Fractal value noise in [0, 1]; octaves finer than ~3 pixels fade out (no aliasing)."""
+    total = np.full(a.shape, 0.5, dtype=np.float32)
+    wavelength, amplitude = scale, 0.5
+    for octave in range(octaves):
+        wavelength_px = wavelength / footprint
+        weight = np.clip(wavelength_px / 2.0 - 1.0, 0.0, 1.0)
+        if not weight.any():
+            break
+        noise = _value_noise(a / wavelength, b / wavelength, seed + 7919 * octave)
+        total += amplitude * weight * (noise - 0.5) * 2.0
+        wavelength *= 0.5
+        amplitude *= 0.55
+    return np.clip(total, 0.0, 1.0)
+
+
+def _soft_band(distance: npt.NDArray[np.float32], half_width: float,
+               footprint: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+    """1 inside |distance| < half_width, 0 outside, with an edge one footprint wide (antialiased)."""
+    return np.clip((half_width - np.abs(distance)) / footprint + 0.5, 0.0, 1.0)
+
+
+def _material(kind: int, a: npt.NDArray[np.float32], b: npt.NDArray[np.float32],
+              footprint: npt.NDArray[np.float32], colour: npt.NDArray[np.float64], scale: float,
+              seed: int) -> npt.NDArray[np.float32]:
+    """(N, 3) RGB in [0, 1] for surface coordinates (a, b) in metres."""
+    noise = _band_limited_noise(a, b, footprint, scale=scale, seed=seed)
+    base = colour.astype(np.float32)[None, :]
+    if kind == ROAD:
+        # a = x across the road (0 = centre), b = z along it. Dashed centre line + solid edges.
+        grain = 0.55 + 0.9 * (noise[:, None] - 0.5) + 0.0 * base
+        rgb = base * grain
+        dash = _soft_band(np.mod(b, 6.0) - 1.5, 1.5, footprint)
+        centre = _soft_band(a, 0.08, footprint) * dash
+        edges = _soft_band(np.abs(a) - 3.4, 0.08, footprint)
+        paint = np.clip(centre + edges, 0, 1)[:, None]
+        kerb = (np.abs(a) > 5.5)[:, None]
+        rgb = np.where(kerb, rgb * 1.35 + 0.05, rgb)
+        return rgb * (1 - paint) + paint * (0.85 + 0.1 * noise[:, None])
+    if kind == FACADE:
+        # Windows on a 3.2 m x 3.0 m grid; a = along the facade, b = height.
+        cell_a, cell_b = np.mod(a, 3.2) - 1.6, np.mod(b, 3.0) - 1.7
+        window = (_soft_band(cell_a, 0.7, footprint) * _soft_band(cell_b, 0.65, footprint))[:, None]
+        wall = base * (0.6 + 0.8 * (noise[:, None] - 0.5))
+        glass = np.array([[0.15, 0.2, 0.28]], np.float32) + 0.35 * noise[:, None]
+        return wall * (1 - window) + glass * window
+    if kind == VEHICLE:
+        return base * (0.75 + 0.6 * (noise[:, None] - 0.5))
+    if kind == PATCHES:
+        coarse = _value_noise(a / scale, b / scale, seed + 1)
+        steps = np.floor(coarse * 4.0) / 4.0
+        return base * (0.35 + 0.7 * steps[:, None]) + 0.3 * (noise[:, None] - 0.5)
+    return base * (0.25 + 1.2 * (noise[:, None] - 0.5) + 0.6)
+
+
+def _sky(dir_x: npt.NDArray[np.float32], dir_y: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+    """Sky colour as a function of ray direction only (points at infinity: same in both views)."""
+    elevation = np.clip(-dir_y, -0.2, 1.0)
+    clouds = _value_noise(dir_x * 6.0, dir_y * 14.0, 4242)
+    blue = np.stack([0.55 - 0.3 * elevation, 0.7 - 0.25 * elevation, 0.95 - 0.1 * elevation], -1)
+    return blue + 0.12 * (clouds[..., None] - 0.5)
+
+
+# --- ray casting -----------------------------------------------------------------------------
+
+def _clip_polygon_near(points: npt.NDArray[np.float64], near_z: float) -> npt.NDArray[np.float64]:
+    """Clip a convex polygon (N, 3) to z >= near_z (Sutherland-Hodgman with one plane)."""
+    out: list[npt.NDArray[np.float64]] = []
+    count = len(points)
+    for index in range(count):
+        current, following = points[index], points[(index + 1) % count]
+        current_in, following_in = current[2] >= near_z, following[2] >= near_z
+        if current_in:
+            out.append(current)
+        if current_in != following_in:
+            t = (near_z - current[2]) / (following[2] - current[2])
+            out.append(current + t * (following - current))
+    return np.array(out) if out else np.zeros((0, 3))
+
+
+def _render_view(scene: Scene, camera: StereoCamera, eye: npt.NDArray[np.float64], cx: float,
+                 noise_std: float, rng: np.random.Generator) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
+    """Render one view: camera at ``eye`` (world), axes aligned with the world, principal point cx."""
+    width, height = camera.width, camera.height
+    dir_x = ((np.arange(width) - cx) / camera.fx).astype(np.float32)
+    dir_y = ((np.arange(height) - camera.cy) / camera.fy).astype(np.float32)
+    depth = np.full((height, width), np.inf, dtype=np.float32)
+    owner = np.full((height, width), -1, dtype=np.int32)
+    coord_a = np.zeros((height, width), dtype=np.float32)
+    coord_b = np.zeros((height, width), dtype=np.float32)
+
+    for index in range(len(scene)):
+        p0 = scene.origins[index] - eye
+        u_axis, v_axis = scene.u_axes[index], scene.v_axes[index]
+        normal = np.cross(u_axis, v_axis)
+        plane_offset = float(normal @ p0)           # n . (p0 - eye); ray hits at t = offset / (n . d)
+        if not scene.two_sided[index] and plane_offset >= 0:
+            continue                                # back face: the eye is behind it
+        u0, u1, v0, v1 = scene.extents[index]
+        corners = np.array([p0 + a * u_axis + b * v_axis for a, b in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))])
+        corners = _clip_polygon_near(corners, _NEAR)
+        if len(corners) == 0:
+            continue
+        cols = camera.fx * corners[:, 0] / corners[:, 2] + cx
+        rows = camera.fy * corners[:, 1] / corners[:, 2] + camera.cy
+        c0, c1 = max(int(np.floor(cols.min())), 0), min(int(np.ceil(cols.max())) + 1, width)
+        r0, r1 = max(int(np.floor(rows.min())), 0), min(int(np.ceil(rows.max())) + 1, height)
+        if c0 >= c1 or r0 >= r1:
+            continue
+        dx, dy = dir_x[None, c0:c1], dir_y[r0:r1, None]
+        denom = normal[0] * dx + normal[1] * dy + np.float32(normal[2])
+        with np.errstate(divide='ignore', invalid='ignore'):
+            t = np.float32(plane_offset) / denom
+        # Local coordinates of the hit: (eye + t d - p0) . axis = t (d . axis) - p0 . axis
+        a = t * (u_axis[0] * dx + u_axis[1] * dy + np.float32(u_axis[2])) - np.float32(p0 @ u_axis)
+        b = t * (v_axis[0] * dx + v_axis[1] * dy + np.float32(v_axis[2])) - np.float32(p0 @ v_axis)
+        window = depth[r0:r1, c0:c1]
+        hit = (t > _NEAR) & (t < window) & (a >= u0) & (a <= u1) & (b >= v0) & (b <= v1)
+        if not hit.any():
+            continue
+        window[hit] = t[hit]
+        owner[r0:r1, c0:c1][hit] = index
+        coord_a[r0:r1, c0:c1][hit] = a[hit]
+        coord_b[r0:r1, c0:c1][hit] = b[hit]
+
+    image = _sky(dir_x[None, :], dir_y[:, None]).astype(np.float32)
+    hit_any = owner >= 0
+    flat_owner = owner[hit_any]
+    flat_depth = depth[hit_any]
+    flat_a, flat_b = coord_a[hit_any], coord_b[hit_any]
+    rows_idx, cols_idx = np.nonzero(hit_any)
+    ray_dx, ray_dy = dir_x[cols_idx], dir_y[rows_idx]
+    ray_norm = np.sqrt(ray_dx * ray_dx + ray_dy * ray_dy + 1.0)
+    colours = np.zeros((flat_owner.size, 3), dtype=np.float32)
+    order = np.argsort(flat_owner, kind='stable')
+    bounds = np.searchsorted(flat_owner[order], np.arange(len(scene) + 1))
+    for index in range(len(scene)):
+        members = order[bounds[index]:bounds[index + 1]]
+        if members.size == 0:
+            continue
+        normal = np.cross(scene.u_axes[index], scene.v_axes[index])
+        cos_view = np.abs(normal[0] * ray_dx[members] + normal[1] * ray_dy[members] + normal[2])
+        cos_view = np.maximum(cos_view / ray_norm[members], 0.05)
+        # Pixel footprint on the surface (m): distance / focal, stretched by the viewing angle.
+        footprint = (flat_depth[members] * ray_norm[members] / camera.fx / cos_view).astype(np.float32)
+        rgb = _material(scene.kinds[index], flat_a[members], flat_b[members], footprint,
+                        scene.colours[index], scene.scales[index], scene.seeds[index])
+        light = float(normal @ _LIGHT)
+        light = abs(light) if scene.two_sided[index] else max(light, 0.0)
+        colours[members] = rgb * (0.45 + 0.55 * light)
+    image[hit_any] = colours
+    if noise_std > 0:
+        image = image + rng.normal(0.0, noise_std / 255.0, image.shape).astype(np.float32)
+    rgb8 = np.clip(image * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    depth_out = np.where(hit_any, depth, np.float32(np.nan)).astype(np.float32)
+    return rgb8, depth_out
+
+
+def render_pair(scene: Scene, camera: StereoCamera, *, position: npt.ArrayLike = (0.0, 0.0, 0.0),
+                noise_std: float = 0.0, seed: int = 0) -> StereoSample:
+    """Render the left and right views with the left camera at ``position`` (world, metres)."""
+    eye = np.asarray(position, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    left, depth = _render_view(scene, camera, eye, camera.cx_left, noise_std, rng)
+    right_eye = eye + np.array([camera.baseline, 0.0, 0.0])
+    right, right_depth = _render_view(scene, camera, right_eye, camera.cx_right, noise_std, rng)
+    return StereoSample(left=left, right=right, depth=depth, right_depth=right_depth, camera=camera)
+
+
+# --- scene generation ------------------------------------------------------------------------
+
+def random_street_scene(seed: int, *, length: float = 160.0) -> Scene:
+    """A random driving-like street in world coordinates (camera 0 at the origin, road at y = 1.6)."""
+    rng = np.random.default_rng(seed)
+    scene = Scene()
+    h = _CAMERA_HEIGHT
+    next_seed = iter(range(seed * 1000 + 1, seed * 1000 + 100000))
+
+    def colour(low: float = 0.25, high: float = 0.9) -> npt.NDArray[np.float64]:
+        return rng.uniform(low, high, 3)
+
+    # Road: u = x across (centre at road_shift), v = z along; normal (0, -1, 0) points up.
+    road_shift = rng.uniform(-1.5, 1.5)
+    scene.add_rect((road_shift, h, 0.0), (1, 0, 0), (0, 0, 1), (-80, 80, -20, length + 400),
+                   kind=ROAD, colour=np.array([0.38, 0.38, 0.4]) * rng.uniform(0.7, 1.2),
+                   scale=rng.uniform(0.3, 0.8), seed=next(next_seed))
+    # Buildings: blocks with gaps along both sides.
+    for side in (-1.0, 1.0):
+        z = rng.uniform(-10.0, 5.0)
+        while z < length:
+            block = rng.uniform(8.0, 30.0)
+            setback = rng.uniform(6.5, 13.0)
+            tall = rng.uniform(4.0, 22.0)
+            inner = road_shift + side * setback
+            outer = inner + side * rng.uniform(6.0, 15.0)
+            scene.add_box((min(inner, outer), h - tall, z), (max(inner, outer), h, z + block),
+                          kind=FACADE, colour=colour(0.3, 0.85), scale=rng.uniform(0.5, 2.0),
+                          seed=next(next_seed))
+            z += block + (rng.uniform(2.0, 15.0) if rng.random() < 0.4 else 0.0)
+    # End of the street: a backdrop far away (many pixels beyond 40 m).
+    far = rng.uniform(45.0, 95.0)
+    scene.add_box((road_shift - 60.0, h - rng.uniform(3.0, 12.0), far),
+                  (road_shift + 60.0, h, far + 10.0), kind=rng.choice([FACADE, PATCHES]),
+                  colour=colour(), scale=rng.uniform(1.0, 3.0), seed=next(next_seed))
+    # Vehicles in lanes.
+    for _ in range(rng.integers(4, 14)):
+        lane = road_shift + rng.choice([-4.9, -1.7, 1.7, 4.9]) + rng.uniform(-0.3, 0.3)
+        z = rng.uniform(3.0, far - 5.0)
+        width, tall, long = rng.uniform(1.6, 2.5), rng.uniform(1.3, 3.2), rng.uniform(3.8, 12.0)
+        scene.add_box((lane - width / 2, h - tall, z), (lane + width / 2, h, z + long),
+                      kind=VEHICLE, colour=colour(0.1, 0.95), scale=rng.uniform(0.3, 1.0),
+                      seed=next(next_seed))
+    # Poles along the kerbs.
+    for _ in range(rng.integers(3, 12)):
+        x = road_shift + rng.choice([-1.0, 1.0]) * rng.uniform(5.6, 6.3)
+        z = rng.uniform(2.0, far)
+        radius, tall = rng.uniform(0.08, 0.2), rng.uniform(3.0, 9.0)
+        scene.add_box((x - radius, h - tall, z - radius), (x + radius, h, z + radius),
+                      kind=NOISE, colour=colour(0.3, 0.7), scale=0.3, seed=next(next_seed))
+    # Random textured rectangles, fronto-parallel and slanted, near and far.
+    for _ in range(rng.integers(4, 12)):
+        z = rng.uniform(1.5, 75.0) if rng.random() < 0.7 else rng.uniform(1.5, 12.0)
+        x = rng.uniform(-0.55, 0.55) * z
+        y = rng.uniform(-0.3, 0.15) * z
+        size_u, size_v = rng.uniform(0.2, 0.06 * z + 0.6, 2)
+        if rng.random() < 0.5:
+            u_axis, v_axis = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+        else:
+            yaw, pitch = rng.uniform(-1.1, 1.1), rng.uniform(-0.7, 0.7)
+            u_axis = np.array([np.cos(yaw), 0.0, np.sin(yaw)])
+            v_axis = np.array([-np.sin(yaw) * np.sin(pitch), np.cos(pitch), np.cos(yaw) * np.sin(pitch)])
+        scene.add_rect((x, y, z), u_axis, v_axis, (-size_u / 2, size_u / 2, -size_v / 2, size_v / 2),
+                       kind=rng.choice([NOISE, PATCHES]), colour=colour(0.15, 1.0),
+                       scale=rng.uniform(0.15, 0.6) * max(size_u, size_v), seed=next(next_seed))
+    return scene
+
+
+def render_random_pair(seed: int, camera: StereoCamera = DRIVINGSTEREO_HALF, *,
+                       noise_std: float = 1.0) -> StereoSample:
+    """One random street scene rendered as a rectified pair (deterministic in ``seed``)."""
+    return render_pair(random_street_scene(seed), camera, noise_std=noise_std, seed=seed)
+
+
+def render_sequence(num_frames: int, *, seed: int = 0, camera: StereoCamera = DRIVINGSTEREO_HALF,
+                    speed: float = 8.0, frame_rate: float = 10.0,
+                    noise_std: float = 1.0) -> Iterator[StereoSample]:
+    """A camera driving forward at ``speed`` m/s down one random street, ``frame_rate`` Hz."""
+    step = speed / frame_rate
+    scene = random_street_scene(seed, length=160.0 + step * num_frames)
+    for frame in range(num_frames):
+        yield render_pair(scene, camera, position=(0.0, 0.0, frame * step), noise_std=noise_std,
+                          seed=seed * 100003 + frame)

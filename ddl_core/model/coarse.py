@@ -1,0 +1,102 @@
+"""Coarse Depth Estimation (paper Sec. 3.2): depth-plane cost volume, 3-D aggregation, soft-argmax."""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ddl_core.config import DDLConfig
+from ddl_core.model.layers import conv3d_bn
+from ddl_core.model.warping import candidate_columns, sample_columns
+
+__all__ = ['Aggregation', 'CoarseDepthEstimation', 'CoarseOutput', 'Hourglass', 'build_cost_volume']
+
+
+def build_cost_volume(left: Tensor, right: Tensor, plane_disparity: Tensor) -> Tensor:
+    """Concatenation cost volume (eq. 2).
+
+    left, right: (B, C, h, w) features; plane_disparity: (B, D) column shift of each plane *at the
+    features' resolution* (fB / d_i + cx offset, divided by the feature stride). Returns
+    (B, 2C, D, h, w); right features that fall outside the image are zero.
+    """
+    batch, channels, height, width = left.shape
+    planes = plane_disparity.shape[1]
+    columns = candidate_columns(plane_disparity.reshape(batch, planes, 1, 1), width)
+    warped = sample_columns(right, columns)                     # (B, C, D, h, w)
+    return torch.cat((left.unsqueeze(2).expand(batch, channels, planes, height, width), warped), 1)
+
+
+class Hourglass(nn.Module):
+    """3-D encoder-decoder (PSMNet style); upsampling by interpolation so any D, h, w works."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        wide = 2 * channels
+        self.down1 = nn.Sequential(conv3d_bn(channels, wide, stride=2), conv3d_bn(wide, wide))
+        self.down2 = nn.Sequential(conv3d_bn(wide, wide, stride=2), conv3d_bn(wide, wide))
+        self.up1 = conv3d_bn(wide, wide, relu=False)
+        self.up2 = conv3d_bn(wide, channels, relu=False)
+
+    def forward(self, x: Tensor) -> Tensor:
+        half = self.down1(x)
+        quarter = self.down2(half)
+        half_up = F.relu(self.up1(F.interpolate(quarter, size=half.shape[2:], mode='trilinear',
+                                                align_corners=False)) + half)
+        return F.relu(self.up2(F.interpolate(half_up, size=x.shape[2:], mode='trilinear',
+                                             align_corners=False)) + x)
+
+
+class Aggregation(nn.Module):
+    """Cost aggregation: (B, 2C, D, h, w) -> matching scores (B, D, h, w)."""
+
+    def __init__(self, in_channels: int, channels: int, hourglasses: int):
+        super().__init__()
+        self.entry = nn.Sequential(conv3d_bn(in_channels, channels), conv3d_bn(channels, channels))
+        self.residual = nn.Sequential(conv3d_bn(channels, channels),
+                                      conv3d_bn(channels, channels, relu=False))
+        self.hourglasses = nn.ModuleList(Hourglass(channels) for _ in range(hourglasses))
+        self.classifier = nn.Sequential(conv3d_bn(channels, channels),
+                                        nn.Conv3d(channels, 1, 3, padding=1, bias=False))
+
+    def forward(self, volume: Tensor) -> Tensor:
+        x = self.entry(volume)
+        x = F.relu(self.residual(x) + x)
+        for hourglass in self.hourglasses:
+            x = hourglass(x)
+        return self.classifier(x).squeeze(1)
+
+
+class CoarseOutput(NamedTuple):
+    value: Tensor          # (B, 1, H, W) coarse regression value (depth m, or disparity px)
+    probability: Tensor    # (B, D, H, W) P_c, softmax over planes
+    confidence: Tensor     # (B, 1, H, W) probability mass of the peak plane and its neighbours
+
+
+class CoarseDepthEstimation(nn.Module):
+    """f_c pair + planes -> coarse value = sum_i v_i P_c(i) at full resolution (eq. 3)."""
+
+    def __init__(self, config: DDLConfig):
+        super().__init__()
+        self.aggregation = Aggregation(2 * config.coarse_feature_channels,
+                                       config.aggregation_channels, config.hourglasses)
+
+    def forward(self, left: Tensor, right: Tensor, plane_disparity: Tensor, plane_values: Tensor,
+                output_size: tuple[int, int]) -> CoarseOutput:
+        """plane_disparity at 1/4 resolution (B, D); plane_values (B, D) in the regression space."""
+        scores = self.aggregation(build_cost_volume(left, right, plane_disparity))
+        # Upsample the score volume spatially (planes stay exact), then normalise over planes.
+        scores = F.interpolate(scores, size=output_size, mode='bilinear', align_corners=False)
+        probability = torch.softmax(scores, dim=1)
+        value = (probability * plane_values[:, :, None, None]).sum(1, keepdim=True)
+        peak = probability.argmax(1, keepdim=True)
+        planes = probability.shape[1]
+        window = torch.cat((peak - 1, peak, peak + 1), 1).clamp(0, planes - 1)
+        near_peak = torch.gather(probability, 1, window)
+        # Neighbours clamped at the ends are counted once.
+        unique = torch.ones_like(near_peak)
+        unique[:, 0:1] = (peak > 0).to(unique.dtype)
+        unique[:, 2:3] = (peak < planes - 1).to(unique.dtype)
+        confidence = (near_peak * unique).sum(1, keepdim=True)
+        return CoarseOutput(value=value, probability=probability, confidence=confidence)

@@ -1,0 +1,97 @@
+"""DDL-Net: feature extraction -> coarse depth estimation -> adaptive-grained depth refinement."""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import Tensor, nn
+
+from ddl_core.config import DDLConfig
+from ddl_core.model.coarse import CoarseDepthEstimation
+from ddl_core.model.features import FeatureExtraction
+from ddl_core.model.planes import depth_to_value, make_depth_planes, value_to_depth, value_to_disparity
+from ddl_core.model.refinement import AdaptiveGrainedRefinement
+
+__all__ = ['DDLNet', 'DDLOutput', 'FEATURE_STRIDE']
+
+#: Resolution ratio of the cost volume's features (f_c) to the input.
+FEATURE_STRIDE = 4
+
+
+class DDLOutput(NamedTuple):
+    """All maps are (B, H, W) at the input resolution."""
+
+    depth: Tensor               # final depth, metres
+    coarse_depth: Tensor        # CDE depth, metres
+    scale_uncertainty: Tensor   # SU in metres (converted from px for disparity supervision)
+    confidence: Tensor          # peak probability mass of the coarse plane distribution, [0, 1]
+
+
+class DDLNet(nn.Module):
+    """Direct Depth Learning Network (Zhang et al., CVPR 2021), and its ablation variants."""
+
+    def __init__(self, config: DDLConfig):
+        super().__init__()
+        self.config = config
+        self.features = FeatureExtraction(config)
+        self.coarse = CoarseDepthEstimation(config)
+        self.refinement = (AdaptiveGrainedRefinement(config)
+                           if config.refinement != 'none' else None)
+        self.register_buffer('mean', torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1),
+                             persistent=False)
+        self.register_buffer('std', torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1),
+                             persistent=False)
+
+    def default_planes(self, focal_baseline: Tensor) -> Tensor:
+        """(B, D) plane depths from the config's range, count and sampling."""
+        cfg = self.config
+        return make_depth_planes(cfg.min_depth, cfg.max_depth, cfg.num_planes,
+                                 sampling=cfg.plane_sampling, focal_baseline=focal_baseline)
+
+    def forward(self, left: Tensor, right: Tensor, focal_baseline: Tensor, cx_offset: Tensor,
+                depth_planes: Tensor | None = None) -> DDLOutput:
+        """Depth of the left view.
+
+        left, right: (B, 3, H, W) RGB in [0, 1]. focal_baseline: (B,) fx*B in px*m and
+        cx_offset: (B,) cx_left - cx_right in px, both at the input resolution. depth_planes:
+        (B, D) or (D,) ascending plane depths in metres (default: the config's).
+        """
+        space = self.config.supervision
+        batch = left.shape[0]
+        height, width = left.shape[-2:]
+        focal_baseline = focal_baseline.to(left.dtype).reshape(batch)
+        cx_offset = cx_offset.to(left.dtype).reshape(batch)
+        if depth_planes is None:
+            depth_planes = self.default_planes(focal_baseline)
+        depth_planes = depth_planes.to(left.dtype).expand(batch, -1)
+
+        both = torch.cat((left, right), 0)
+        coarse_features, fine_features = self.features((both - self.mean) / self.std)
+        left_coarse, right_coarse = coarse_features[:batch], coarse_features[batch:]
+        left_fine, right_fine = fine_features[:batch], fine_features[batch:]
+
+        fb = focal_baseline.view(batch, 1)
+        plane_values = depth_to_value(depth_planes, fb, space)
+        plane_disparity = (fb / depth_planes + cx_offset.view(batch, 1)) / FEATURE_STRIDE
+        coarse = self.coarse(left_coarse, right_coarse, plane_disparity, plane_values,
+                             (height, width))
+        value_range = torch.stack((plane_values.amin(1), plane_values.amax(1)), 1)
+        fb_map = focal_baseline.view(batch, 1, 1, 1)
+        if self.refinement is not None:
+            refined = self.refinement(left_fine, right_fine, coarse.value, focal_baseline,
+                                      cx_offset, value_range)
+            value, scale = refined.value, refined.scale_uncertainty
+        else:
+            value, scale = coarse.value, torch.zeros_like(coarse.value)
+        depth = value_to_depth(value, fb_map, space)
+        coarse_depth = value_to_depth(coarse.value, fb_map, space)
+        if space == 'disparity':
+            # d(depth)/d(disparity) = depth^2 / fB: SU in px -> metres at this depth.
+            scale = scale * depth * depth / fb_map
+        return DDLOutput(depth=depth.squeeze(1), coarse_depth=coarse_depth.squeeze(1),
+                         scale_uncertainty=scale.squeeze(1),
+                         confidence=coarse.confidence.squeeze(1))
+
+    def disparity(self, depth: Tensor, focal_baseline: Tensor) -> Tensor:
+        """Disparity in px without the cx offset, for disparity supervision: fB / depth."""
+        return value_to_disparity(depth, focal_baseline.view(-1, 1, 1), 'depth')

@@ -1,0 +1,32 @@
+"""ament_python package: `colcon build` and `pip install .` both work."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'ddl_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(include=['ddl_core', 'ddl_core.*', 'ddl_ros', 'ddl_ros.*']),
+    package_data={'ddl_core': ['weights/*.pt']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.xml')),
+        (f'share/{PACKAGE}/config/model', glob('config/model/*.yaml')),
+        (f'share/{PACKAGE}/launch', glob('launch/*.py')),
+    ],
+    install_requires=['numpy', 'opencv-python-headless', 'PyYAML', 'torch'],
+    extras_require={'test': ['pytest']},
+    zip_safe=True,
+    maintainer='ddl_ros developers',
+    maintainer_email='ddl-ros@example.com',
+    description='Metric depth from rectified stereo with DDL-Net.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'ddl-demo = ddl_core.demo:main',
+        ],
+    },
+)
