@@ -8,7 +8,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ddl_core.config import DDLConfig
-from ddl_core.model.layers import conv3d_bn
+from ddl_core.model.layers import Conv3d, conv3d_bn
 from ddl_core.model.warping import candidate_columns, sample_columns
 
 __all__ = ['Aggregation', 'CoarseDepthEstimation', 'CoarseOutput', 'Hourglass', 'build_cost_volume']
@@ -58,7 +58,7 @@ class Aggregation(nn.Module):
                                       conv3d_bn(channels, channels, relu=False))
         self.hourglasses = nn.ModuleList(Hourglass(channels) for _ in range(hourglasses))
         self.classifier = nn.Sequential(conv3d_bn(channels, channels),
-                                        nn.Conv3d(channels, 1, 3, padding=1, bias=False))
+                                        Conv3d(channels, 1, 3, padding=1, bias=False))
 
     def forward(self, volume: Tensor) -> Tensor:
         x = self.entry(volume)

@@ -15,7 +15,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ddl_core.config import DDLConfig
-from ddl_core.model.layers import conv2d_bn, conv3d_bn
+from ddl_core.model.layers import Conv3d, conv2d_bn, conv3d_bn
 from ddl_core.model.planes import value_to_disparity
 from ddl_core.model.warping import candidate_columns, sample_columns
 
@@ -75,7 +75,7 @@ class SimilarityEstimation(nn.Module):
         super().__init__()
         self.context = nn.Sequential(conv3d_bn(channels, channels), conv3d_bn(channels, channels))
         self.compress = nn.Sequential(conv3d_bn(3 * channels, channels),
-                                      nn.Conv3d(channels, channels, 3, padding=1, bias=False))
+                                      Conv3d(channels, channels, 3, padding=1, bias=False))
 
     @staticmethod
     def unfold(volume: Tensor) -> Tensor:

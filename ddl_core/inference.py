@@ -1,0 +1,159 @@
+"""DepthEstimator: numpy stereo pair + StereoCamera in, metric depth out."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import torch
+import torch.nn.functional as F
+
+from ddl_core.geometry import StereoCamera
+from ddl_core.model import DDLNet
+from ddl_core.model.planes import make_depth_planes
+
+__all__ = ['SIZE_MULTIPLE', 'DepthEstimator', 'DepthResult']
+
+#: Inputs are padded to a multiple of this (1/4-res features, two 2x levels in the hourglass).
+SIZE_MULTIPLE = 16
+
+FloatMap = npt.NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class DepthResult:
+    """Maps are float32 (H, W) at ``camera``'s resolution."""
+
+    depth: FloatMap              # metres along optical z; NaN where there is no estimate
+    scale_uncertainty: FloatMap  # SU, metres
+    confidence: FloatMap         # coarse-stage peak probability mass in [0, 1]
+    coarse_depth: FloatMap       # metres
+    camera: StereoCamera         # the camera of these maps
+
+
+def _as_rgb_float(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+    if image.dtype == np.uint8:
+        scaled = image.astype(np.float32) / 255.0
+    elif image.dtype == np.uint16:
+        scaled = image.astype(np.float32) / 65535.0
+    elif np.issubdtype(image.dtype, np.floating):
+        scaled = image.astype(np.float32)
+    else:
+        raise ValueError(f'images must be uint8, uint16 or float, got {image.dtype}')
+    if scaled.ndim == 2:
+        scaled = np.repeat(scaled[:, :, None], 3, axis=2)
+    return scaled
+
+
+class DepthEstimator:
+    """Runs DDL-Net on rectified pairs of any size.
+
+    ``input_scale`` resizes both images (and the camera, exactly) before the network; maps come back
+    at the input resolution (``output_resolution='input'``, nearest-neighbour so no depth is mixed
+    across edges) or at the network's. ``min_depth``/``max_depth``/``num_planes`` override the
+    checkpoint's cost-volume defaults.
+    """
+
+    def __init__(self, model: DDLNet, *, device: str | torch.device = 'cpu',
+                 num_threads: int | None = None, input_scale: float = 1.0,
+                 min_depth: float | None = None, max_depth: float | None = None,
+                 num_planes: int | None = None,
+                 output_resolution: Literal['input', 'network'] = 'input',
+                 max_scale_uncertainty: float | None = None):
+        config = model.config
+        self.min_depth = float(config.min_depth if min_depth is None else min_depth)
+        self.max_depth = float(config.max_depth if max_depth is None else max_depth)
+        self.num_planes = int(config.num_planes if num_planes is None else num_planes)
+        if not 0 < self.min_depth < self.max_depth:
+            raise ValueError(f'need 0 < min_depth < max_depth, got {self.min_depth}, {self.max_depth}')
+        if self.num_planes < 2:
+            raise ValueError(f'num_planes must be >= 2, got {self.num_planes}')
+        if not (0 < input_scale <= 4):
+            raise ValueError(f'input_scale must be in (0, 4], got {input_scale}')
+        if output_resolution not in ('input', 'network'):
+            raise ValueError(f"output_resolution must be 'input' or 'network', got {output_resolution!r}")
+        if num_threads is not None:
+            if num_threads < 1:
+                raise ValueError(f'num_threads must be >= 1, got {num_threads}')
+            torch.set_num_threads(num_threads)
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.input_scale = float(input_scale)
+        self.output_resolution = output_resolution
+        self.max_scale_uncertainty = max_scale_uncertainty
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, *, device: str | torch.device = 'cpu',
+                        **options: object) -> DepthEstimator:
+        from ddl_core.checkpoint import load_checkpoint
+        model, _ = load_checkpoint(path, device=device)
+        return cls(model, device=device, **options)  # type: ignore[arg-type]
+
+    def network_camera(self, camera: StereoCamera) -> StereoCamera:
+        """The camera of the images the network sees (after ``input_scale``)."""
+        if self.input_scale == 1.0:
+            return camera
+        width = max(SIZE_MULTIPLE, int(round(camera.width * self.input_scale)))
+        height = max(SIZE_MULTIPLE, int(round(camera.height * self.input_scale)))
+        return camera.resized(width, height)
+
+    def predict(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
+                camera: StereoCamera) -> DepthResult:
+        """Depth of the left image. left/right: (H, W, 3) RGB or (H, W) mono, same size as camera."""
+        left_arr, right_arr = np.asarray(left), np.asarray(right)
+        if left_arr.shape != right_arr.shape:
+            raise ValueError(f'left {left_arr.shape} and right {right_arr.shape} images differ in size')
+        if left_arr.ndim not in (2, 3) or (left_arr.ndim == 3 and left_arr.shape[2] != 3):
+            raise ValueError(f'images must be (H, W) or (H, W, 3), got {left_arr.shape}')
+        if left_arr.shape[:2] != (camera.height, camera.width):
+            raise ValueError(f'image size {left_arr.shape[1]}x{left_arr.shape[0]} does not match '
+                             f'the camera ({camera.width}x{camera.height})')
+        net_camera = self.network_camera(camera)
+        size = (net_camera.width, net_camera.height)
+        images = []
+        for image in (left_arr, right_arr):
+            rgb = _as_rgb_float(image)
+            if size != (camera.width, camera.height):
+                shrink = size[0] < camera.width
+                rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+            images.append(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1))
+        batch = torch.stack(images).to(self.device)                # (2, 3, h, w)
+        height, width = batch.shape[-2:]
+        pad_h = (-height) % SIZE_MULTIPLE
+        pad_w = (-width) % SIZE_MULTIPLE
+        # Pad right/bottom only, so pixel coordinates (and cx, cy) are unchanged.
+        batch = F.pad(batch, (0, pad_w, 0, pad_h), mode='replicate')
+        focal_baseline = torch.tensor([net_camera.focal_baseline], dtype=torch.float32, device=self.device)
+        cx_offset = torch.tensor([net_camera.cx_offset], dtype=torch.float32, device=self.device)
+        planes = make_depth_planes(self.min_depth, self.max_depth, self.num_planes,
+                                   sampling=self.model.config.plane_sampling, focal_baseline=focal_baseline)
+        with torch.inference_mode():
+            out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset, planes)
+        maps = [tensor[0, :height, :width].float().cpu().numpy()
+                for tensor in (out.depth, out.scale_uncertainty, out.confidence, out.coarse_depth)]
+        depth, scale, confidence, coarse = maps
+        invalid = ~np.isfinite(depth)
+        # No estimate where the match would lie outside the right image.
+        columns = np.arange(width, dtype=np.float32)[None, :]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            right_column = columns - (net_camera.focal_baseline / depth + net_camera.cx_offset)
+        invalid |= right_column < 0
+        # Saturated at the ends of the range: the true depth is there or beyond, so unknown.
+        span = self.max_depth - self.min_depth
+        invalid |= (depth <= self.min_depth + 1e-4 * span) | (depth >= self.max_depth - 1e-4 * span)
+        if self.max_scale_uncertainty is not None:
+            invalid |= scale > self.max_scale_uncertainty
+        depth = np.where(invalid, np.float32(np.nan), depth).astype(np.float32)
+        out_camera = net_camera
+        if self.output_resolution == 'input' and net_camera is not camera:
+            out_size = (camera.width, camera.height)
+            depth, scale, confidence, coarse = (
+                cv2.resize(m, out_size, interpolation=cv2.INTER_NEAREST)
+                for m in (depth, scale, confidence, coarse))
+            out_camera = camera
+        return DepthResult(depth=depth, scale_uncertainty=scale.astype(np.float32),
+                           confidence=confidence.astype(np.float32),
+                           coarse_depth=coarse.astype(np.float32), camera=out_camera)

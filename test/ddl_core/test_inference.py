@@ -1,0 +1,97 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ddl_core.checkpoint import save_checkpoint
+from ddl_core.config import preset
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+from ddl_core.inference import DepthEstimator
+from ddl_core.model import DDLNet
+
+TINY = preset('fast').replace(num_planes=8)
+CAMERA = DRIVINGSTEREO_HALF.resized(150, 67)   # odd sizes: padding and cropping are exercised
+
+
+@pytest.fixture(scope='module')
+def sample():
+    return render_random_pair(2, CAMERA)
+
+
+@pytest.fixture(scope='module')
+def model() -> DDLNet:
+    torch.manual_seed(0)
+    return DDLNet(TINY)
+
+
+def test_predict_shapes_types_and_range(model: DDLNet, sample) -> None:
+    result = DepthEstimator(model).predict(sample.left, sample.right, CAMERA)
+    for name in ('depth', 'scale_uncertainty', 'confidence', 'coarse_depth'):
+        value = getattr(result, name)
+        assert value.shape == (67, 150) and value.dtype == np.float32, name
+    finite = np.isfinite(result.depth)
+    assert finite.any()
+    assert (result.depth[finite] > TINY.min_depth).all() and (result.depth[finite] < TINY.max_depth).all()
+    assert result.camera == CAMERA
+
+
+def test_no_estimate_where_the_match_leaves_the_right_image(model: DDLNet, sample) -> None:
+    result = DepthEstimator(model).predict(sample.left, sample.right, CAMERA)
+    disparity = CAMERA.depth_to_disparity(result.coarse_depth)
+    columns = np.arange(CAMERA.width)[None, :]
+    outside = columns - CAMERA.depth_to_disparity(result.depth) < 0
+    assert np.isnan(result.depth[outside]).all()
+    assert (columns - disparity < 0).any()   # the untrained net does predict some such pixels
+
+
+def test_mono_input_equals_grey_rgb(model: DDLNet, sample) -> None:
+    estimator = DepthEstimator(model)
+    grey_left = sample.left.mean(-1).astype(np.uint8)
+    grey_right = sample.right.mean(-1).astype(np.uint8)
+    mono = estimator.predict(grey_left, grey_right, CAMERA)
+    rgb = estimator.predict(np.repeat(grey_left[..., None], 3, 2), np.repeat(grey_right[..., None], 3, 2), CAMERA)
+    np.testing.assert_array_equal(mono.depth, rgb.depth)
+
+
+def test_input_scaling_scales_the_camera(model: DDLNet, sample) -> None:
+    net_res = DepthEstimator(model, input_scale=0.5, output_resolution='network')
+    result = net_res.predict(sample.left, sample.right, CAMERA)
+    assert result.depth.shape == (34, 75)
+    assert result.camera == CAMERA.resized(75, 34)
+    assert result.camera.focal_baseline == pytest.approx(CAMERA.focal_baseline * 75 / 150)
+    full = DepthEstimator(model, input_scale=0.5).predict(sample.left, sample.right, CAMERA)
+    assert full.depth.shape == (67, 150) and full.camera == CAMERA
+    # Nearest-neighbour upsampling: every output depth is one of the network's depths.
+    values = set(np.round(result.depth[np.isfinite(result.depth)], 5).tolist())
+    assert set(np.round(full.depth[np.isfinite(full.depth)], 5).tolist()) <= values
+
+
+def test_runtime_range_and_uncertainty_threshold(model: DDLNet, sample) -> None:
+    result = DepthEstimator(model, min_depth=5.0, max_depth=30.0, num_planes=12).predict(
+        sample.left, sample.right, CAMERA)
+    finite = result.depth[np.isfinite(result.depth)]
+    assert finite.min() > 5.0 and finite.max() < 30.0
+    threshold = float(np.median(result.scale_uncertainty))
+    masked = DepthEstimator(model, min_depth=5.0, max_depth=30.0, num_planes=12,
+                            max_scale_uncertainty=threshold).predict(sample.left, sample.right, CAMERA)
+    assert np.isnan(masked.depth[result.scale_uncertainty > threshold]).all()
+
+
+def test_bad_inputs_are_rejected(model: DDLNet, sample) -> None:
+    estimator = DepthEstimator(model)
+    with pytest.raises(ValueError, match='differ in size'):
+        estimator.predict(sample.left, sample.right[:-1], CAMERA)
+    with pytest.raises(ValueError, match='does not match the camera'):
+        estimator.predict(sample.left[:-1], sample.right[:-1], CAMERA)
+    with pytest.raises(ValueError, match='min_depth'):
+        DepthEstimator(model, min_depth=10.0, max_depth=5.0)
+
+
+def test_from_checkpoint(model: DDLNet, sample, tmp_path: Path) -> None:
+    path = save_checkpoint(tmp_path / 'tiny.pt', model)
+    loaded = DepthEstimator.from_checkpoint(path, num_threads=torch.get_num_threads())
+    direct = DepthEstimator(model).predict(sample.left, sample.right, CAMERA)
+    np.testing.assert_array_equal(loaded.predict(sample.left, sample.right, CAMERA).depth, direct.depth)
