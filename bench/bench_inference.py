@@ -1,0 +1,99 @@
+"""Speed and peak memory of DepthEstimator.predict per preset vs OpenCV SGBM, on one rendered pair.
+
+    python bench/bench_inference.py [--runs 5] [--presets fast paper] [--size 881x400]
+
+Every measurement runs in its own fresh process (so peak RSS is that method's alone), on the same
+rendered DrivingStereo-size pair, in this one invocation; ratios are to SGBM with 128 disparities.
+Weights do not change the speed; the shipped checkpoint is used for `fast` when present.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict[str, float]:
+    import torch
+
+    from ddl_core.baselines import disparities_to_reach, sgbm_depth
+    from ddl_core.config import preset
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+    from ddl_core.demo import DEFAULT_CHECKPOINT
+    from ddl_core.inference import DepthEstimator
+    from ddl_core.model import DDLNet
+
+    torch.set_num_threads(threads)
+    camera = DRIVINGSTEREO_HALF.resized(*size)
+    sample = render_random_pair(1000, camera)
+    baseline_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    if method.startswith('sgbm'):
+        count = 128 if method == 'sgbm-128' else disparities_to_reach(camera, 1.0)
+
+        def call() -> object:
+            return sgbm_depth(sample.left, sample.right, camera, num_disparities=count)
+    else:
+        if method == 'fast' and DEFAULT_CHECKPOINT.is_file():
+            estimator = DepthEstimator.from_checkpoint(DEFAULT_CHECKPOINT)
+        else:
+            torch.manual_seed(0)
+            estimator = DepthEstimator(DDLNet(preset(method)))
+
+        def call() -> object:
+            return estimator.predict(sample.left, sample.right, camera)
+    call()                                   # warm-up (allocator, oneDNN primitive cache)
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        call()
+        times.append((time.perf_counter() - start) * 1000)
+    peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {'ms': statistics.median(times), 'peak_mib': peak_kib / 1024,
+            'import_mib': baseline_rss / 1024}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--runs', type=int, default=5)
+    parser.add_argument('--presets', nargs='+', default=['fast', 'paper'])
+    parser.add_argument('--size', default='881x400', help='WIDTHxHEIGHT')
+    parser.add_argument('--threads', type=int, default=2)
+    parser.add_argument('--worker', help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    width, height = (int(v) for v in args.size.lower().split('x'))
+    if args.worker:
+        print(json.dumps(_worker(args.worker, args.runs, (width, height), args.threads)))
+        return 0
+    methods = ['sgbm-128', 'sgbm-1m', *args.presets]
+    results: dict[str, dict[str, float]] = {}
+    for method in methods:
+        runs = args.runs if method != 'paper' else max(1, min(args.runs, 2))
+        command = [sys.executable, str(Path(__file__).resolve()), '--worker', method,
+                   '--runs', str(runs), '--size', args.size, '--threads', str(args.threads)]
+        done = subprocess.run(command, capture_output=True, text=True, check=False)
+        if done.returncode != 0:
+            print(f'{method}: failed\n{done.stderr}', file=sys.stderr)
+            continue
+        results[method] = json.loads(done.stdout.strip().splitlines()[-1])
+    from ddl_core.baselines import disparities_to_reach
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF
+    reach = disparities_to_reach(DRIVINGSTEREO_HALF.resized(width, height), 1.0)
+    names = {'sgbm-128': 'OpenCV SGBM 3-way, 128 disp.', 'sgbm-1m': f'OpenCV SGBM 3-way, {reach} disp. (reaches 1 m)'}
+    reference = results.get('sgbm-128', {}).get('ms')
+    print(f'{width}x{height}, {args.threads} threads, median of {args.runs} runs (paper: <= 2)')
+    print('| method | ms/frame | x SGBM-128 | peak RSS MiB |')
+    print('|---|---|---|---|')
+    for method, value in results.items():
+        ratio = f'{value["ms"] / reference:.1f}' if reference else 'n/a'
+        label = names.get(method, f'DDL-Net `{method}` (DepthEstimator.predict)')
+        print(f'| {label} | {value["ms"]:.0f} | {ratio} | {value["peak_mib"]:.0f} |')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

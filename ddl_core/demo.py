@@ -1,0 +1,101 @@
+"""The demo: render a synthetic DrivingStereo-like pair, estimate depth, score it against ground truth.
+
+    python -m ddl_core.demo --out out/demo
+
+Writes left.png, depth.png, depth_gt.png, error.png, sgbm_depth.png and metrics.md under --out and
+prints the paper's PMAE table for DDL-Net and for OpenCV SGBM on the same pair.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.config import preset
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+from ddl_core.errors import DDLError
+from ddl_core.inference import DepthEstimator
+from ddl_core.metrics import depth_metrics, format_pmae_table
+from ddl_core.model import DDLNet
+from ddl_core.visualize import colorize_depth, colorize_error, write_png
+
+__all__ = ['DEFAULT_CHECKPOINT', 'main']
+
+#: The shipped checkpoint (installed with the package, when one has been trained).
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / 'weights' / 'ddlnet_fast.pt'
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='ddl-demo', description=__doc__.splitlines()[0])
+    parser.add_argument('--out', type=Path, default=Path('out/demo'), help='output folder')
+    parser.add_argument('--checkpoint', type=Path, default=None,
+                        help=f'DDL-Net checkpoint (default: the shipped {DEFAULT_CHECKPOINT.name})')
+    parser.add_argument('--seed', type=int, default=1000, help='scene seed (held out from training)')
+    parser.add_argument('--threads', type=int, default=None, help='torch CPU threads')
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    checkpoint = args.checkpoint or (DEFAULT_CHECKPOINT if DEFAULT_CHECKPOINT.is_file() else None)
+    if checkpoint is not None:
+        estimator = DepthEstimator.from_checkpoint(checkpoint, num_threads=args.threads)
+        model_name = f'DDL-Net ({checkpoint.name})'
+    else:
+        print('WARNING: no trained checkpoint is shipped yet; running an UNTRAINED fast-preset '
+              'network, so its depth is meaningless. Pass --checkpoint to use trained weights.',
+              file=sys.stderr)
+        torch.manual_seed(0)
+        estimator = DepthEstimator(DDLNet(preset('fast')), num_threads=args.threads)
+        model_name = 'DDL-Net (untrained)'
+    camera = DRIVINGSTEREO_HALF
+    sample = render_random_pair(args.seed, camera)
+    start = time.perf_counter()
+    result = estimator.predict(sample.left, sample.right, camera)
+    network_ms = (time.perf_counter() - start) * 1000
+    sgbm_disparities = disparities_to_reach(camera, estimator.min_depth)
+    start = time.perf_counter()
+    sgbm = sgbm_depth(sample.left, sample.right, camera, num_disparities=sgbm_disparities)
+    sgbm_ms = (time.perf_counter() - start) * 1000
+
+    fb = camera.focal_baseline
+    rows = {model_name: depth_metrics(result.depth, sample.depth, focal_baseline=fb),
+            f'OpenCV SGBM ({sgbm_disparities} disp.)': depth_metrics(sgbm, sample.depth, focal_baseline=fb)}
+    table = format_pmae_table(rows)
+    out: Path = args.out
+    span = dict(min_depth=estimator.min_depth, max_depth=estimator.max_depth)
+    written = [
+        write_png(out / 'left.png', sample.left),
+        write_png(out / 'depth.png', colorize_depth(result.depth, **span)),
+        write_png(out / 'depth_gt.png', colorize_depth(sample.depth, **span)),
+        write_png(out / 'error.png', colorize_error(result.depth, sample.depth)),
+        write_png(out / 'sgbm_depth.png', colorize_depth(sgbm, **span)),
+    ]
+    header = (f'Synthetic DrivingStereo-like pair (seed {args.seed}, {camera.width}x{camera.height}, '
+              f'fx {camera.fx:.1f} px, B {camera.baseline} m). Errors in metres.\n'
+              f'DDL-Net {network_ms:.0f} ms, SGBM {sgbm_ms:.0f} ms on this machine.\n')
+    metrics_path = out / 'metrics.md'
+    metrics_path.write_text(header + '\n' + table + '\n')
+    print(header)
+    print(table)
+    print()
+    for path in [*written, metrics_path]:
+        print(f'wrote {path}')
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return run(args)
+    except (DDLError, ValueError, OSError) as error:
+        print(f'ddl-demo: {error}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

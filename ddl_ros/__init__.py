@@ -1,0 +1,1 @@
+"""ROS 2 side of ddl_ros (the node, message conversions, bag tools)."""
