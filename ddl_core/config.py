@@ -39,6 +39,7 @@ class DDLConfig:
     hourglasses: int = 3
     # Adaptive-grained depth refinement.
     uncertainty_channels: int = 32         # width of the SU and FU layers (3 2D convs each)
+    refinement_stride: int = 1             # AGDR at full (1, the paper) or half (2) resolution
     fixed_scale_uncertainty: float = 5.0   # SU when not learned: metres (depth) or px (disparity)
     # Cost volume defaults (runtime inputs, not weights).
     min_depth: float = 1.0
@@ -61,13 +62,16 @@ class DDLConfig:
                         or not all(isinstance(v, int) and v > 0 for v in value)):
                     raise ConfigError(f'{item.name} must be 4 positive integers, got {value!r}')
             elif item.type == 'int':
-                if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-                    raise ConfigError(f'{item.name} must be a positive integer, got {value!r}')
+                lowest = 0 if item.name == 'hourglasses' else 1
+                if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
+                    raise ConfigError(f'{item.name} must be an integer >= {lowest}, got {value!r}')
         choices = {'plane_sampling': ('depth', 'disparity'), 'refinement': ('gu', 'fixed-su', 'none'),
                    'supervision': ('depth', 'disparity')}
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
                 raise ConfigError(f'{key} must be one of {allowed}, got {getattr(self, key)!r}')
+        if self.refinement_stride not in (1, 2):
+            raise ConfigError(f'refinement_stride must be 1 or 2, got {self.refinement_stride}')
         if self.first_conv_layers < 1:
             raise ConfigError('first_conv_layers must be >= 1')
         if not (0 < self.min_depth < self.max_depth):
@@ -114,12 +118,12 @@ class DDLConfig:
 PRESETS: dict[str, DDLConfig] = {
     # The paper's widths (PSMNet backbone, 32-channel f_c / f_o, three hourglasses).
     'paper': DDLConfig(name='paper'),
-    # Small enough for a 2-core CPU at DrivingStereo half size.
+    # Small enough for a 2-core CPU: narrow widths, one hourglass, AGDR at half resolution.
     'fast': DDLConfig(
-        name='fast', first_conv_channels=12, first_conv_layers=2,
+        name='fast', first_conv_channels=8, first_conv_layers=2,
         layer_channels=(16, 24, 32, 32), layer_blocks=(1, 2, 1, 1),
-        coarse_feature_channels=16, fine_feature_channels=8, aggregation_channels=8,
-        hourglasses=1, uncertainty_channels=16, num_planes=32),
+        coarse_feature_channels=8, fine_feature_channels=8, aggregation_channels=8,
+        hourglasses=1, uncertainty_channels=8, refinement_stride=2, num_planes=32),
 }
 
 

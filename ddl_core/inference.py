@@ -13,6 +13,7 @@ import torch.nn.functional as F
 
 from ddl_core.geometry import StereoCamera
 from ddl_core.model import DDLNet
+from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
 
 __all__ = ['SIZE_MULTIPLE', 'DepthEstimator', 'DepthResult']
@@ -80,7 +81,8 @@ class DepthEstimator:
                 raise ValueError(f'num_threads must be >= 1, got {num_threads}')
             torch.set_num_threads(num_threads)
         self.device = torch.device(device)
-        self.model = model.to(self.device).eval()
+        # BatchNorm folded into the convolutions: the same function, fewer passes over memory.
+        self.model = optimise_for_inference(model).to(self.device)
         self.input_scale = float(input_scale)
         self.output_resolution = output_resolution
         self.max_scale_uncertainty = max_scale_uncertainty

@@ -4,6 +4,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ddl_core.config import DDLConfig
@@ -70,16 +71,21 @@ class DDLNet(nn.Module):
         left_coarse, right_coarse = coarse_features[:batch], coarse_features[batch:]
         left_fine, right_fine = fine_features[:batch], fine_features[batch:]
 
-        fb = focal_baseline.view(batch, 1)
+        # Refinement (and the coarse output it starts from) run at the resolution of f_o; with
+        # refinement_stride 2 that is half size, where disparities (and fB, cx offset) scale by
+        # the width ratio exactly (pixel-centre convention), and the maps are upsampled at the end.
+        fine_size = (left_fine.shape[-2], left_fine.shape[-1])
+        ratio = fine_size[1] / width
+        fb = focal_baseline.view(batch, 1) * ratio
         plane_values = depth_to_value(depth_planes, fb, space)
-        plane_disparity = (fb / depth_planes + cx_offset.view(batch, 1)) / FEATURE_STRIDE
-        coarse = self.coarse(left_coarse, right_coarse, plane_disparity, plane_values,
-                             (height, width))
+        plane_disparity = (focal_baseline.view(batch, 1) / depth_planes
+                           + cx_offset.view(batch, 1)) / FEATURE_STRIDE
+        coarse = self.coarse(left_coarse, right_coarse, plane_disparity, plane_values, fine_size)
         value_range = torch.stack((plane_values.amin(1), plane_values.amax(1)), 1)
-        fb_map = focal_baseline.view(batch, 1, 1, 1)
+        fb_map = fb.view(batch, 1, 1, 1)
         if self.refinement is not None:
-            refined = self.refinement(left_fine, right_fine, coarse.value, focal_baseline,
-                                      cx_offset, value_range)
+            refined = self.refinement(left_fine, right_fine, coarse.value, fb.view(batch),
+                                      cx_offset * ratio, value_range)
             value, scale = refined.value, refined.scale_uncertainty
         else:
             value, scale = coarse.value, torch.zeros_like(coarse.value)
@@ -88,9 +94,11 @@ class DDLNet(nn.Module):
         if space == 'disparity':
             # d(depth)/d(disparity) = depth^2 / fB: SU in px -> metres at this depth.
             scale = scale * depth * depth / fb_map
-        return DDLOutput(depth=depth.squeeze(1), coarse_depth=coarse_depth.squeeze(1),
-                         scale_uncertainty=scale.squeeze(1),
-                         confidence=coarse.confidence.squeeze(1))
+        maps = torch.cat((depth, coarse_depth, scale, coarse.confidence), 1)
+        if fine_size != (height, width):
+            maps = F.interpolate(maps, size=(height, width), mode='bilinear', align_corners=False)
+        return DDLOutput(depth=maps[:, 0], coarse_depth=maps[:, 1], scale_uncertainty=maps[:, 2],
+                         confidence=maps[:, 3])
 
     def disparity(self, depth: Tensor, focal_baseline: Tensor) -> Tensor:
         """Disparity in px without the cx offset, for disparity supervision: fB / depth."""

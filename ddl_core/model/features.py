@@ -22,7 +22,13 @@ class FeatureExtraction(nn.Module):
     """First-conv (full res) -> layer1 (1/2) -> layer2 (1/4) -> layer3 -> dilated layer4 (1/4).
 
     * ``f_c`` = CL1_4(layer4): (B, coarse_feature_channels, ceil(H/4), ceil(W/4))
-    * ``f_o`` = CL1_1([up(layer4), up(layer2), first-conv]): (B, fine_feature_channels, H, W)
+    * ``f_o`` = CL1_1([up(layer4), up(layer2), first-conv]): (B, fine_feature_channels, H', W'),
+      at full resolution, or at 1/2 (first-conv average-pooled) when ``refinement_stride`` is 2.
+
+    CL1_1 starts with a 1x1 conv over the concatenation; it is computed as the sum of one 1x1 conv
+    per branch, with the 1/4-resolution branches projected *before* upsampling (a 1x1 conv and
+    bilinear upsampling commute), so 32 instead of c4 + c2 channels are upsampled: the same
+    function, a fraction of the memory traffic.
     """
 
     def __init__(self, config: DDLConfig):
@@ -39,9 +45,13 @@ class FeatureExtraction(nn.Module):
         self.compress_coarse = nn.Sequential(   # CL1_4
             conv2d_bn(c4, config.coarse_feature_channels),
             nn.Conv2d(config.coarse_feature_channels, config.coarse_feature_channels, 1))
-        self.compress_fine = nn.Sequential(     # CL1_1
-            conv2d_bn(c4 + c2 + c0, config.fine_feature_channels, kernel=1),
-            nn.Conv2d(config.fine_feature_channels, config.fine_feature_channels, 1))
+        fine = config.fine_feature_channels
+        self.refinement_stride = config.refinement_stride
+        # CL1_1 = [1x1 conv over the concatenation] -> BN -> ReLU -> 1x1 conv, split per branch.
+        self.project_quarter = nn.Conv2d(c4 + c2, fine, 1, bias=False)
+        self.project_first = nn.Conv2d(c0, fine, 1, bias=False)
+        self.compress_fine = nn.Sequential(
+            nn.BatchNorm2d(fine), nn.ReLU(inplace=True), nn.Conv2d(fine, fine, 1))
 
     def forward(self, image: Tensor) -> tuple[Tensor, Tensor]:
         """image (B, 3, H, W), normalised -> (f_c, f_o)."""
@@ -50,7 +60,9 @@ class FeatureExtraction(nn.Module):
         quarter2 = self.layer2(self.layer1(first))
         quarter4 = self.layer4(self.layer3(quarter2))
         coarse = self.compress_coarse(quarter4)
-        upsampled = F.interpolate(torch.cat((quarter4, quarter2), 1), size=(height, width),
-                                  mode='bilinear', align_corners=False)
-        fine = self.compress_fine(torch.cat((upsampled, first), 1))
+        if self.refinement_stride > 1:
+            first = F.avg_pool2d(first, self.refinement_stride, ceil_mode=True)
+        projected = F.interpolate(self.project_quarter(torch.cat((quarter4, quarter2), 1)),
+                                  size=first.shape[-2:], mode='bilinear', align_corners=False)
+        fine = self.compress_fine(projected + self.project_first(first))
         return coarse, fine

@@ -1,6 +1,9 @@
 """Small building blocks shared by the DDL-Net modules."""
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -9,18 +12,25 @@ __all__ = ['BasicBlock', 'Conv3d', 'conv2d_bn', 'conv3d_bn']
 
 
 class Conv3d(nn.Conv3d):
-    """A 3x3x3 Conv3d that trains fast on CPU.
+    """A 3x3x3 Conv3d that is fast on CPU in training and in inference.
 
-    With autograd on, PyTorch's CPU Conv3d falls back to a slow im2col kernel (``slow_conv3d``);
-    the same convolution written as one Conv2d over the three neighbouring planes stacked along
-    channels runs on oneDNN and trained ~4.7x faster here. Inference (no grad) keeps the native
-    oneDNN Conv3d, which is faster still. Both paths are the same function of the same weights.
+    Two equal ways to compute it: the native ``conv3d`` (channels-last-3d), and one ``conv2d`` over
+    the three neighbouring planes stacked along channels ("stacked"). With autograd on, PyTorch's
+    CPU conv3d falls back to a slow im2col kernel, so training always uses the stacked form (~4.7x
+    faster here). Without autograd, which one wins depends on channels and sizes (oneDNN picks
+    different kernels), so the first call per input shape times both and keeps the faster.
     """
 
-    def forward(self, x: Tensor) -> Tensor:
-        if not (torch.is_grad_enabled() and x.device.type == 'cpu' and self.kernel_size == (3, 3, 3)
-                and self.padding == (1, 1, 1) and self.dilation == (1, 1, 1) and self.groups == 1):
-            return super().forward(x)
+    def __init__(self, *args: object, **kwargs: object):
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._fastest: dict[tuple[int, ...], bool] = {}   # input shape -> use the stacked form
+
+    def _eligible(self, x: Tensor) -> bool:
+        return (x.device.type == 'cpu' and self.kernel_size == (3, 3, 3) and self.padding == (1, 1, 1)
+                and self.dilation == (1, 1, 1) and self.groups == 1
+                and self.stride[0] == self.stride[1] == self.stride[2])
+
+    def stacked(self, x: Tensor) -> Tensor:
         batch, channels, planes, _, _ = x.shape
         stride = self.stride[0]
         planes_out = (planes - 1) // stride + 1
@@ -31,6 +41,30 @@ class Conv3d(nn.Conv3d):
         weight = self.weight.transpose(1, 2).reshape(self.out_channels, 3 * channels, 3, 3)
         y = F.conv2d(stacked, weight, self.bias, stride=self.stride[1:], padding=1)
         return y.reshape(batch, planes_out, self.out_channels, *y.shape[-2:]).transpose(1, 2)
+
+    def native(self, x: Tensor) -> Tensor:
+        layout = torch.channels_last_3d
+        return F.conv3d(x.contiguous(memory_format=layout), self.weight.contiguous(memory_format=layout),
+                        self.bias, self.stride, self.padding)
+
+    def forward(self, x: Tensor) -> Tensor:
+        if not self._eligible(x):
+            return super().forward(x)
+        if torch.is_grad_enabled():
+            return self.stacked(x)
+        if torch.onnx.is_in_onnx_export() or torch.jit.is_tracing() or torch.compiler.is_compiling():
+            return super().forward(x)
+        key = tuple(x.shape)
+        if key not in self._fastest:
+            self._fastest[key] = _time(self.stacked, x) < _time(self.native, x)
+        return self.stacked(x) if self._fastest[key] else self.native(x)
+
+
+def _time(function: Callable[[Tensor], Tensor], x: Tensor) -> float:
+    function(x)                      # the first call builds oneDNN primitives
+    start = time.perf_counter()
+    function(x)
+    return time.perf_counter() - start
 
 
 def conv2d_bn(in_channels: int, out_channels: int, *, kernel: int = 3, stride: int = 1,

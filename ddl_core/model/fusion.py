@@ -1,0 +1,48 @@
+"""Inference-only rewrites that leave the network's function unchanged (to float tolerance)."""
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+
+from ddl_core.model.ddlnet import DDLNet
+
+__all__ = ['fold_batch_norms', 'optimise_for_inference']
+
+_CONVS = (nn.Conv2d, nn.Conv3d)
+_NORMS = (nn.BatchNorm2d, nn.BatchNorm3d)
+
+
+def _fold(conv: nn.Conv2d | nn.Conv3d, norm: nn.BatchNorm2d | nn.BatchNorm3d) -> None:
+    """conv <- bn(conv): w' = w * g / s, b' = (b - mean) * g / s + beta, s = sqrt(var + eps)."""
+    assert norm.running_mean is not None and norm.running_var is not None
+    scale = norm.weight.detach() / torch.sqrt(norm.running_var + norm.eps)
+    shape = (-1,) + (1,) * (conv.weight.dim() - 1)
+    bias = conv.bias.detach() if conv.bias is not None else torch.zeros_like(norm.running_mean)
+    conv.weight = nn.Parameter(conv.weight.detach() * scale.view(shape))
+    conv.bias = nn.Parameter((bias - norm.running_mean) * scale + norm.bias.detach())
+
+
+def fold_batch_norms(module: nn.Module) -> int:
+    """Fold every BatchNorm that directly follows a conv in an nn.Sequential; returns the count."""
+    folded = 0
+    for child in module.modules():
+        if not isinstance(child, nn.Sequential):
+            continue
+        for index in range(len(child) - 1):
+            conv, norm = child[index], child[index + 1]
+            if isinstance(conv, _CONVS) and isinstance(norm, _NORMS) and norm.track_running_stats:
+                _fold(conv, norm)
+                child[index + 1] = nn.Identity()
+                folded += 1
+    return folded
+
+
+def optimise_for_inference(model: DDLNet) -> DDLNet:
+    """A copy of ``model`` in eval mode with BatchNorm folded into the convolutions."""
+    optimised = copy.deepcopy(model).eval()
+    fold_batch_norms(optimised)
+    for parameter in optimised.parameters():
+        parameter.requires_grad_(False)
+    return optimised
