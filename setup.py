@@ -14,7 +14,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.xml')),
-        (f'share/{PACKAGE}/config/model', glob('config/model/*.yaml')),
+        (f'share/{PACKAGE}/config/train', glob('config/train/*.yaml')),
         (f'share/{PACKAGE}/launch', glob('launch/*.py')),
     ],
     install_requires=['numpy', 'opencv-python-headless', 'PyYAML', 'torch'],
@@ -27,6 +27,7 @@ setup(
     entry_points={
         'console_scripts': [
             'ddl-demo = ddl_core.demo:main',
+            'ddl-train = ddl_core.training.cli:main',
         ],
     },
 )

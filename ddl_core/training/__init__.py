@@ -1,0 +1,1 @@
+"""Training: the paper's three-phase recipe on cached synthetic pairs."""

@@ -1,0 +1,143 @@
+"""Training configuration: frozen dataclasses loaded from one YAML file, validated once."""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from ddl_core.config import DDLConfig
+from ddl_core.errors import ConfigError
+
+__all__ = ['DataConfig', 'OptimizerConfig', 'RunConfig', 'ScheduleConfig', 'TrainConfig', 'load_train_config']
+
+T = TypeVar('T')
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    kind: str = 'synthetic'                  # synthetic (rendered into cache_dir)
+    cache_dir: str = 'out/cache/synthetic_drivingstereo_half'
+    camera: str = 'drivingstereo_half'       # drivingstereo_half | sceneflow
+    train_first_seed: int = 0
+    train_count: int = 800
+    val_first_seed: int = 1_000_000          # never overlaps training seeds
+    val_count: int = 16
+    crop: tuple[int, int] = (256, 512)       # (height, width), the paper's
+    render_workers: int = 2
+
+    def __post_init__(self) -> None:
+        if self.kind != 'synthetic':
+            raise ConfigError(f"data.kind must be 'synthetic', got {self.kind!r}")
+        if self.camera not in ('drivingstereo_half', 'sceneflow'):
+            raise ConfigError(f'data.camera must be drivingstereo_half or sceneflow, got {self.camera!r}')
+        object.__setattr__(self, 'crop', tuple(self.crop))
+        if len(self.crop) != 2 or min(self.crop) <= 0:
+            raise ConfigError(f'data.crop must be [height, width] > 0, got {self.crop}')
+        if self.train_count <= 0 or self.val_count < 0:
+            raise ConfigError('data.train_count must be > 0 and data.val_count >= 0')
+        if self.val_first_seed < self.train_first_seed + self.train_count and \
+                self.val_first_seed + self.val_count > self.train_first_seed:
+            raise ConfigError('data: validation seeds overlap training seeds')
+
+
+@dataclass(frozen=True)
+class ScheduleConfig:
+    phases: tuple[int, int, int] = (20, 5, 15)   # epochs: fixed SU/FU; + SU; all (paper, DrivingStereo)
+    steps_per_epoch: int = 0                     # 0: one pass over the training set
+    batch_size: int = 2
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'phases', tuple(self.phases))
+        if len(self.phases) != 3 or min(self.phases) < 0 or sum(self.phases) == 0:
+            raise ConfigError(f'schedule.phases must be 3 epoch counts >= 0, got {self.phases}')
+        if self.steps_per_epoch < 0 or self.batch_size <= 0:
+            raise ConfigError('schedule.steps_per_epoch must be >= 0 and batch_size > 0')
+
+
+@dataclass(frozen=True)
+class OptimizerConfig:
+    name: str = 'sgd'              # sgd (paper: momentum 0.8) | adam
+    lr: float = 1e-3
+    momentum: float = 0.8
+    weight_decay: float = 0.0
+    cosine_t_max: int = 5          # epochs (paper)
+    eta_min: float = 4e-8          # paper
+
+    def __post_init__(self) -> None:
+        if self.name not in ('sgd', 'adam'):
+            raise ConfigError(f"optimizer.name must be 'sgd' or 'adam', got {self.name!r}")
+        if not self.lr > 0 or self.cosine_t_max <= 0:
+            raise ConfigError('optimizer.lr and optimizer.cosine_t_max must be > 0')
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    seed: int = 0
+    device: str = 'cpu'
+    threads: int = 0               # 0: torch's default
+    max_minutes: float = 0.0       # 0: no limit; else stop (and save) after this wall time
+    val_every_epochs: int = 5
+    log_every_steps: int = 20
+
+    def __post_init__(self) -> None:
+        if self.max_minutes < 0 or self.val_every_epochs <= 0 or self.log_every_steps <= 0:
+            raise ConfigError('run.max_minutes >= 0, run.val_every_epochs > 0, run.log_every_steps > 0')
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    model: DDLConfig = field(default_factory=DDLConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {name: dataclasses.asdict(getattr(self, name)) for name in ('data', 'schedule', 'optimizer', 'run')}
+        for section in out.values():
+            for key, value in section.items():
+                if isinstance(value, tuple):
+                    section[key] = list(value)
+        return {'model': self.model.to_dict(), **out}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        if not isinstance(data, dict):
+            raise ConfigError('a training config must be a mapping')
+        unknown = sorted(set(data) - {'model', 'data', 'schedule', 'optimizer', 'run'})
+        if unknown:
+            raise ConfigError(f'unknown training config sections: {", ".join(unknown)}')
+        return cls(model=DDLConfig.from_dict(data.get('model') or {}),
+                   data=_section(DataConfig, data, 'data'),
+                   schedule=_section(ScheduleConfig, data, 'schedule'),
+                   optimizer=_section(OptimizerConfig, data, 'optimizer'),
+                   run=_section(RunConfig, data, 'run'))
+
+
+def _section(kind: type[T], data: dict[str, Any], name: str) -> T:
+    values = data.get(name) or {}
+    if not isinstance(values, dict):
+        raise ConfigError(f'{name} must be a mapping')
+    known = {f.name for f in dataclasses.fields(kind)}  # type: ignore[arg-type]
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ConfigError(f'unknown keys in {name}: {", ".join(unknown)}')
+    try:
+        return kind(**values)
+    except TypeError as error:
+        raise ConfigError(f'{name}: {error}') from error
+
+
+def load_train_config(path: str | Path) -> TrainConfig:
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(f'cannot read training config {path}: {error}') from error
+    try:
+        return TrainConfig.from_dict(data)
+    except ConfigError as error:
+        raise ConfigError(f'{path}: {error}') from error

@@ -1,0 +1,189 @@
+"""The paper's training recipe: three phases, L1 on both stages, cosine-annealed momentum SGD.
+
+Phase 1 trains everything but the SU and FU layers, with SU fixed (5 m) and FU = 1; phase 2 adds the
+SU layer; phase 3 trains the whole network (paper Sec. 4.2).
+"""
+from __future__ import annotations
+
+import csv
+import math
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch.utils.data import DataLoader
+
+from ddl_core.checkpoint import save_checkpoint
+from ddl_core.data.cache import cache_path, load_cached, render_cache
+from ddl_core.data.datasets import CachedPairs
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, SCENEFLOW
+from ddl_core.inference import DepthEstimator
+from ddl_core.losses import stage_losses
+from ddl_core.metrics import DepthErrorAccumulator, DepthMetrics
+from ddl_core.model import DDLNet
+from ddl_core.training.config import TrainConfig
+
+__all__ = ['PHASES', 'Trainer', 'evaluate', 'set_phase']
+
+PHASES = ('fixed SU/FU', '+ SU layer', 'all')
+CAMERAS = {'drivingstereo_half': DRIVINGSTEREO_HALF, 'sceneflow': SCENEFLOW}
+
+
+def set_phase(model: DDLNet, phase: int) -> None:
+    """Freeze/unfreeze for training phase 1, 2 or 3 and switch SU/FU between fixed and learned."""
+    if phase not in (1, 2, 3):
+        raise ValueError(f'phase must be 1, 2 or 3, got {phase}')
+    for parameter in model.parameters():
+        parameter.requires_grad_(True)
+    refinement = model.refinement
+    if refinement is None or refinement.scale_layer is None or refinement.feature_layer is None:
+        return
+    refinement.learn_scale_uncertainty = phase >= 2
+    refinement.learn_feature_uncertainty = phase >= 3
+    for parameter in refinement.scale_layer.parameters():
+        parameter.requires_grad_(phase >= 2)
+    for parameter in refinement.feature_layer.parameters():
+        parameter.requires_grad_(phase >= 3)
+
+
+def evaluate(model: DDLNet, paths: list[Path]) -> DepthMetrics:
+    """PMAE etc. of ``model`` on full cached frames, through the DepthEstimator users run."""
+    estimator = DepthEstimator(model)
+    accumulator = DepthErrorAccumulator()
+    for path in paths:
+        left, right, depth, camera = load_cached(path)
+        result = estimator.predict(left, right, camera)
+        accumulator.update(result.depth, depth, focal_baseline=camera.focal_baseline)
+    return accumulator.result()
+
+
+@dataclass
+class _Progress:
+    epoch: int = 0
+    step: int = 0
+    best_mae: float = math.inf
+
+
+class Trainer:
+    def __init__(self, config: TrainConfig, out_dir: str | Path):
+        self.config = config
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        run = config.run
+        torch.manual_seed(run.seed)
+        if run.threads:
+            torch.set_num_threads(run.threads)
+        self.device = torch.device(run.device)
+        self.model = DDLNet(config.model).to(self.device)
+        data = config.data
+        camera = CAMERAS[data.camera]
+        cache = Path(data.cache_dir)
+        train_seeds = range(data.train_first_seed, data.train_first_seed + data.train_count)
+        val_seeds = range(data.val_first_seed, data.val_first_seed + data.val_count)
+        started = time.perf_counter()
+        render_cache(cache, [*train_seeds, *val_seeds], camera=camera, workers=data.render_workers)
+        print(f'render cache ready in {time.perf_counter() - started:.0f} s: {cache}', flush=True)
+        self.val_paths = [cache_path(cache, seed) for seed in val_seeds]
+        self.dataset = CachedPairs([cache_path(cache, s) for s in train_seeds], crop=data.crop,
+                                   seed=run.seed)
+        opt = config.optimizer
+        if opt.name == 'sgd':
+            self.optimiser: torch.optim.Optimizer = torch.optim.SGD(
+                self.model.parameters(), lr=opt.lr, momentum=opt.momentum, weight_decay=opt.weight_decay)
+        else:
+            self.optimiser = torch.optim.Adam(self.model.parameters(), lr=opt.lr,
+                                              weight_decay=opt.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(
+            self.optimiser, T_max=opt.cosine_t_max, eta_min=opt.eta_min)
+        schedule = config.schedule
+        batches = math.ceil(len(self.dataset) / schedule.batch_size)
+        self.steps_per_epoch = schedule.steps_per_epoch or batches
+        self.progress = _Progress()
+
+    def phase_of(self, epoch: int) -> int:
+        first, second, _ = self.config.schedule.phases
+        return 1 if epoch < first else 2 if epoch < first + second else 3
+
+    def _batches(self, epoch: int):
+        generator = torch.Generator().manual_seed(self.config.run.seed * 1000 + epoch)
+        self.dataset.set_epoch(epoch)
+        while True:
+            loader = DataLoader(self.dataset, batch_size=self.config.schedule.batch_size, shuffle=True,
+                                generator=generator, drop_last=True, num_workers=0)
+            yield from loader
+
+    def _save(self, name: str, metrics: DepthMetrics | None, wall: float) -> Path:
+        metadata: dict[str, Any] = {
+            'epoch': self.progress.epoch, 'step': self.progress.step, 'phase': self.phase_of(
+                max(self.progress.epoch - 1, 0)), 'wall_seconds': round(wall, 1),
+            'hardware': f'{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads, '
+                        f'{self.device}', 'train_config': self.config.to_dict()}
+        if metrics is not None:
+            metadata['val_mae'] = metrics.mae
+            metadata['val_pmae'] = list(metrics.pmae)
+        return save_checkpoint(self.out_dir / name, self.model, metadata=metadata)
+
+    def run(self) -> DepthMetrics | None:
+        config = self.config
+        total_epochs = sum(config.schedule.phases)
+        deadline = time.perf_counter() + config.run.max_minutes * 60 if config.run.max_minutes else math.inf
+        started = time.perf_counter()
+        log_path = self.out_dir / 'log.csv'
+        metrics: DepthMetrics | None = None
+        with log_path.open('w', newline='') as log_file:
+            log = csv.writer(log_file)
+            log.writerow(['epoch', 'step', 'phase', 'lr', 'loss_final', 'loss_coarse', 'val_mae', 'seconds'])
+            stop = False
+            for epoch in range(total_epochs):
+                phase = self.phase_of(epoch)
+                set_phase(self.model, phase)
+                self.model.train()
+                running = [0.0, 0.0, 0]
+                batches = self._batches(epoch)
+                for _ in range(self.steps_per_epoch):
+                    batch = {k: v.to(self.device) for k, v in next(batches).items()}
+                    out = self.model(batch['left'], batch['right'], batch['focal_baseline'], batch['cx_offset'])
+                    final, coarse = stage_losses(out, batch['depth'], supervision=config.model.supervision,
+                                                 focal_baseline=batch['focal_baseline'],
+                                                 min_depth=config.model.min_depth,
+                                                 max_depth=config.model.max_depth)
+                    self.optimiser.zero_grad(set_to_none=True)
+                    (final + coarse).backward()
+                    self.optimiser.step()
+                    self.progress.step += 1
+                    running[0] += final.item()
+                    running[1] += coarse.item()
+                    running[2] += 1
+                    if self.progress.step % config.run.log_every_steps == 0:
+                        elapsed = time.perf_counter() - started
+                        print(f'epoch {epoch + 1}/{total_epochs} phase {phase} step {self.progress.step} '
+                              f'loss {running[0] / running[2]:.3f} (coarse {running[1] / running[2]:.3f}) '
+                              f'lr {self.scheduler.get_last_lr()[0]:.2e} {elapsed / 60:.1f} min', flush=True)
+                        log.writerow([epoch + 1, self.progress.step, phase, self.scheduler.get_last_lr()[0],
+                                      running[0] / running[2], running[1] / running[2], '', round(elapsed, 1)])
+                        log_file.flush()
+                        running = [0.0, 0.0, 0]
+                    if time.perf_counter() > deadline:
+                        stop = True
+                        break
+                self.scheduler.step()
+                self.progress.epoch = epoch + 1
+                last = stop or epoch + 1 == total_epochs
+                if self.val_paths and ((epoch + 1) % config.run.val_every_epochs == 0 or last):
+                    metrics = evaluate(self.model, self.val_paths)
+                    elapsed = time.perf_counter() - started
+                    print(f'validation after epoch {epoch + 1}: MAE {metrics.mae:.3f} m, PMAE '
+                          + ' '.join(f'{v:.2f}' for v in metrics.pmae), flush=True)
+                    log.writerow([epoch + 1, self.progress.step, phase, '', '', '', metrics.mae, round(elapsed, 1)])
+                    log_file.flush()
+                    if metrics.mae < self.progress.best_mae:
+                        self.progress.best_mae = metrics.mae
+                        self._save('best.pt', metrics, elapsed)
+                self._save('last.pt', metrics, time.perf_counter() - started)
+                if stop:
+                    print(f'time budget of {config.run.max_minutes} min reached after epoch {epoch + 1}', flush=True)
+                    break
+        return metrics
