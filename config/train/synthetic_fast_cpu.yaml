@@ -14,7 +14,7 @@ data:
   render_workers: 2
 schedule:
   phases: [20, 5, 15]      # the paper's DrivingStereo split
-  steps_per_epoch: 60
+  steps_per_epoch: 28
   batch_size: 2
 optimizer:
   name: adam
@@ -25,6 +25,6 @@ run:
   seed: 0
   device: cpu
   threads: 2
-  max_minutes: 80
+  max_minutes: 85
   val_every_epochs: 5
   log_every_steps: 20

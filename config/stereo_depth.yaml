@@ -1,0 +1,26 @@
+# Parameters of ddl_ros stereo_depth_node. Every parameter is listed with its default.
+# ros2 run ddl_ros stereo_depth_node --ros-args --params-file <share>/ddl_ros/config/stereo_depth.yaml
+stereo_depth_node:
+  ros__parameters:
+    # Model (read-only: restart to change)
+    checkpoint: ""              # DDL-Net checkpoint path; "" = the shipped ddl_core/weights/ddlnet_fast.pt
+    device: cpu                 # torch device: cpu, cuda, cuda:1 ...
+    num_threads: 0              # torch CPU threads; 0 = torch default (all cores)
+    input_scale: 1.0            # resize both images by this before the network; camera scaled exactly
+    # Cost volume (changeable at run time; accuracy is best near the trained range)
+    min_depth: 1.0              # metres, nearest plane
+    max_depth: 80.0             # metres, farthest plane
+    num_planes: 0               # depth planes; 0 = the checkpoint's (fast: 32)
+    # Outputs (changeable at run time)
+    output_resolution: input    # input: the camera's resolution; network: after input_scale
+    depth_encoding: 32FC1       # 32FC1 metres with NaN = no estimate (REP 118), or 16UC1 millimetres, 0 = none
+    uncertainty_threshold: 0.0  # metres; depth whose scale uncertainty exceeds this becomes NaN; 0 = off
+    point_cloud.use_color: true # packed rgb from the left image
+    point_cloud.stride: 1       # keep every stride-th row and column
+    point_cloud.max_depth: 0.0  # metres; farther points become NaN; 0 = max_depth
+    # Synchronisation and input QoS (read-only)
+    approximate_sync: false     # false: exact stamps; true: nearest within sync_tolerance_sec
+    sync_tolerance_sec: 0.01
+    queue_size: 5               # per topic, while waiting for a match
+    qos_reliability: best_effort  # best_effort (sensor data) or reliable
+    qos_depth: 5

@@ -1,0 +1,299 @@
+"""stereo_depth_node: synchronised rectified stereo + CameraInfo in; depth, points, uncertainty out.
+
+    ros2 run ddl_ros stereo_depth_node --ros-args --params-file <share>/ddl_ros/config/stereo_depth.yaml
+
+The node is wiring only: conversions (ddl_ros.conversions), synchronisation (ddl_ros.sync) and the
+network (ddl_core.inference) are pure modules. Inference runs in one worker thread; the newest
+synchronised set wins, so there is never a backlog.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import Counter, deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from stereo_msgs.msg import DisparityImage
+
+from ddl_core.demo import DEFAULT_CHECKPOINT
+from ddl_core.errors import DDLError
+from ddl_core.inference import DepthEstimator
+from ddl_ros.conversions import (camera_from_infos, camera_info_from_camera, depth_to_disparity_image,
+                                 depth_to_image, depth_to_pointcloud, image_to_array)
+from ddl_ros.errors import DDLRosError
+from ddl_ros.sync import StereoSet, StereoSynchronizer
+
+__all__ = ['StereoDepthNode', 'main']
+
+_THROTTLE_SEC = 5.0
+
+
+def _float_range(low: float, high: float) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+
+
+def _int_range(low: int, high: int) -> list[IntegerRange]:
+    return [IntegerRange(from_value=low, to_value=high, step=1)]
+
+
+# name -> (default, description, read_only, extra descriptor fields)
+_PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
+    'checkpoint': ('', "DDL-Net checkpoint; '' = the shipped one", True, {}),
+    'device': ('cpu', "torch device, e.g. 'cpu' or 'cuda'", True, {}),
+    'num_threads': (0, 'torch CPU threads (0 = torch default)', True, {'integer_range': _int_range(0, 256)}),
+    'input_scale': (1.0, 'resize factor of both images before the network (aspect ratio kept, camera scaled exactly)',
+                    True, {'floating_point_range': _float_range(0.1, 2.0)}),
+    'min_depth': (1.0, 'nearest depth of the cost volume (m)', False, {'floating_point_range': _float_range(0.05, 1000.0)}),
+    'max_depth': (80.0, 'farthest depth of the cost volume (m)', False, {'floating_point_range': _float_range(0.1, 5000.0)}),
+    'num_planes': (0, "depth planes of the cost volume (0 = the checkpoint's)", False, {'integer_range': _int_range(0, 512)}),
+    'output_resolution': ('input', "'input' (the camera's) or 'network' (after input_scale)", False, {}),
+    'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres (0 = none)", False, {}),
+    'uncertainty_threshold': (0.0, 'mask depth whose scale uncertainty (m) exceeds this; 0 = off', False,
+                              {'floating_point_range': _float_range(0.0, 1000.0)}),
+    'approximate_sync': (False, 'pair topics by nearest stamp within sync_tolerance_sec (else exact stamps)', True, {}),
+    'sync_tolerance_sec': (0.01, 'largest stamp difference paired by approximate_sync (s)', True,
+                           {'floating_point_range': _float_range(0.0, 1.0)}),
+    'queue_size': (5, 'messages kept per input topic while waiting for a match', True, {'integer_range': _int_range(1, 100)}),
+    'qos_reliability': ('best_effort', "input QoS reliability: 'best_effort' (sensor data) or 'reliable'", True, {}),
+    'qos_depth': (5, 'input QoS history depth', True, {'integer_range': _int_range(1, 100)}),
+    'point_cloud.use_color': (True, 'add packed rgb from the left image to the point cloud', False, {}),
+    'point_cloud.stride': (1, 'keep every stride-th row and column of the point cloud', False, {'integer_range': _int_range(1, 64)}),
+    'point_cloud.max_depth': (0.0, 'drop points farther than this (m); 0 = max_depth', False,
+                              {'floating_point_range': _float_range(0.0, 5000.0)}),
+}
+_CHOICES = {'output_resolution': ('input', 'network'), 'depth_encoding': ('32FC1', '16UC1'),
+            'qos_reliability': ('best_effort', 'reliable')}
+
+
+class _Latest:
+    """A one-slot mailbox: a newer set replaces an unprocessed older one (counted)."""
+
+    def __init__(self) -> None:
+        self._item: StereoSet | None = None
+        self._condition = threading.Condition()
+        self.superseded = 0
+
+    def put(self, item: StereoSet) -> None:
+        with self._condition:
+            if self._item is not None:
+                self.superseded += 1
+            self._item = item
+            self._condition.notify()
+
+    def take(self, timeout: float) -> StereoSet | None:
+        with self._condition:
+            if self._item is None:
+                self._condition.wait(timeout)
+            item, self._item = self._item, None
+            return item
+
+
+class StereoDepthNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('stereo_depth_node', **kwargs)
+        for name, (default, description, read_only, extra) in _PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, read_only=read_only, **extra))
+        p = {name: self.get_parameter(name).value for name in _PARAMETERS}
+        problem = self._check(p)
+        if problem:
+            raise ValueError(f'invalid parameter: {problem}')
+        checkpoint = Path(p['checkpoint']) if p['checkpoint'] else DEFAULT_CHECKPOINT
+        self.estimator = DepthEstimator.from_checkpoint(
+            checkpoint, device=p['device'], num_threads=p['num_threads'] or None,
+            input_scale=p['input_scale'], min_depth=p['min_depth'], max_depth=p['max_depth'],
+            num_planes=p['num_planes'] or None, output_resolution=p['output_resolution'],
+            max_scale_uncertainty=p['uncertainty_threshold'] or None)
+        self._params = p
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.sync = StereoSynchronizer(queue_size=p['queue_size'], approximate=p['approximate_sync'],
+                                       tolerance_sec=p['sync_tolerance_sec'])
+        reliability = (ReliabilityPolicy.BEST_EFFORT if p['qos_reliability'] == 'best_effort'
+                       else ReliabilityPolicy.RELIABLE)
+        qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=p['qos_depth'], reliability=reliability)
+        for slot, kind, topic in (('left', Image, 'left/image_rect'), ('right', Image, 'right/image_rect'),
+                                  ('left_info', CameraInfo, 'left/camera_info'),
+                                  ('right_info', CameraInfo, 'right/camera_info')):
+            self.create_subscription(kind, topic, self._receiver(slot), qos_in)
+        qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE)
+        self.depth_pub = self.create_publisher(Image, 'depth', qos_out)
+        self.depth_info_pub = self.create_publisher(CameraInfo, 'depth/camera_info', qos_out)
+        self.points_pub = self.create_publisher(PointCloud2, 'points', qos_out)
+        self.uncertainty_pub = self.create_publisher(Image, 'uncertainty', qos_out)
+        self.disparity_pub = self.create_publisher(DisparityImage, 'disparity', qos_out)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+        self.errors: Counter[str] = Counter()
+        self._last_logged: dict[str, float] = {}
+        self._latencies: deque[float] = deque(maxlen=200)
+        self._counts = {'sets_in': 0, 'published': 0}
+        self._rates = {'sets_in': 0, 'published': 0, 'time': time.monotonic()}
+        self._latest = _Latest()
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
+        self._worker.start()
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(
+            f'ready: {checkpoint.name}, depth {self.estimator.min_depth:g}-{self.estimator.max_depth:g} m, '
+            f'{self.estimator.num_planes} planes, input_scale {p["input_scale"]:g}, '
+            f'{"approximate" if p["approximate_sync"] else "exact"} sync')
+
+    # --- parameters ------------------------------------------------------------------------------
+    @staticmethod
+    def _check(p: dict[str, Any]) -> str | None:
+        for name, allowed in _CHOICES.items():
+            if p[name] not in allowed:
+                return f'{name} must be one of {allowed}, got {p[name]!r}'
+        if not p['min_depth'] < p['max_depth']:
+            return f'min_depth ({p["min_depth"]}) must be < max_depth ({p["max_depth"]})'
+        if p['num_planes'] == 1:
+            return 'num_planes must be 0 (checkpoint default) or >= 2'
+        return None
+
+    def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
+        proposed = dict(self._params)
+        proposed.update({change.name: change.value for change in changes})
+        problem = self._check(proposed)
+        if problem:
+            return SetParametersResult(successful=False, reason=problem)
+        estimator = self.estimator
+        estimator.min_depth, estimator.max_depth = float(proposed['min_depth']), float(proposed['max_depth'])
+        if proposed['num_planes']:
+            estimator.num_planes = int(proposed['num_planes'])
+        estimator.output_resolution = proposed['output_resolution']
+        estimator.max_scale_uncertainty = proposed['uncertainty_threshold'] or None
+        self._params = proposed
+        return SetParametersResult(successful=True)
+
+    # --- input -----------------------------------------------------------------------------------
+    def _receiver(self, slot: str):
+        def receive(msg: Image | CameraInfo) -> None:
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stereo_set = self.sync.add(slot, stamp, msg)
+            if stereo_set is not None:
+                self._counts['sets_in'] += 1
+                self._latest.put(stereo_set)
+        return receive
+
+    # --- inference -------------------------------------------------------------------------------
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            stereo_set = self._latest.take(timeout=0.2)
+            if stereo_set is None:
+                continue
+            try:
+                self._process(stereo_set)
+            except (DDLRosError, DDLError, ValueError) as error:
+                self.errors[type(error).__name__] += 1
+                self._error_throttled(f'frame {stereo_set.stamp} skipped: {error}',
+                                      key=f'{type(error).__name__}:{str(error)[:32]}')
+
+    def _process(self, stereo_set: StereoSet) -> None:
+        started = time.perf_counter()
+        left_msg, right_msg = stereo_set.left, stereo_set.right
+        left, right = image_to_array(left_msg), image_to_array(right_msg)
+        if left.shape != right.shape or left.dtype != right.dtype:
+            raise DDLRosError(f'left image {left_msg.width}x{left_msg.height} {left_msg.encoding} and right '
+                              f'{right_msg.width}x{right_msg.height} {right_msg.encoding} differ')
+        camera = camera_from_infos(stereo_set.left_info, stereo_set.right_info,
+                                   image_size=(left.shape[1], left.shape[0]))
+        result = self.estimator.predict(left, right, camera)
+        header = left_msg.header
+        p = self._params
+        self.depth_pub.publish(depth_to_image(result.depth, header, encoding=p['depth_encoding']))
+        self.depth_info_pub.publish(camera_info_from_camera(result.camera, header))
+        if self.uncertainty_pub.get_subscription_count():
+            self.uncertainty_pub.publish(depth_to_image(result.scale_uncertainty, header))
+        if self.points_pub.get_subscription_count():
+            colour = None
+            if p['point_cloud.use_color']:
+                colour = left if left.ndim == 3 else np.repeat(left[..., None], 3, 2)
+                if colour.dtype != np.uint8:
+                    colour = (colour >> 8).astype(np.uint8)
+                if colour.shape[:2] != result.depth.shape:
+                    import cv2
+                    colour = cv2.resize(colour, (result.camera.width, result.camera.height),
+                                        interpolation=cv2.INTER_AREA)
+            self.points_pub.publish(depth_to_pointcloud(
+                result.depth, result.camera, header, rgb=colour, stride=p['point_cloud.stride'],
+                max_depth=p['point_cloud.max_depth'] or self.estimator.max_depth))
+        if self.disparity_pub.get_subscription_count():
+            self.disparity_pub.publish(depth_to_disparity_image(
+                result.depth, result.camera, header, min_depth=self.estimator.min_depth,
+                max_depth=self.estimator.max_depth))
+        self._counts['published'] += 1
+        self._latencies.append(time.perf_counter() - started)
+
+    def _error_throttled(self, text: str, *, key: str) -> None:
+        """Log an error at most once per _THROTTLE_SEC *per kind*, so one bad stream cannot hide another."""
+        now = time.monotonic()
+        if now - self._last_logged.get(key, -math.inf) >= _THROTTLE_SEC:
+            self._last_logged[key] = now
+            self.get_logger().error(text)
+
+    # --- diagnostics -----------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        span = max(now - self._rates['time'], 1e-6)
+        rate_in = (self._counts['sets_in'] - self._rates['sets_in']) / span
+        rate_out = (self._counts['published'] - self._rates['published']) / span
+        self._rates.update(sets_in=self._counts['sets_in'], published=self._counts['published'], time=now)
+        latencies = sorted(self._latencies)
+        p50 = latencies[len(latencies) // 2] * 1000 if latencies else float('nan')
+        p95 = latencies[int(len(latencies) * 0.95)] * 1000 if latencies else float('nan')
+        dropped = Counter(self.sync.dropped)
+        dropped['superseded'] = self._latest.superseded
+        dropped.update({f'error_{k}': v for k, v in self.errors.items()})
+        values = [KeyValue(key='rate_in_hz', value=f'{rate_in:.2f}'),
+                  KeyValue(key='rate_out_hz', value=f'{rate_out:.2f}'),
+                  KeyValue(key='inference_ms_p50', value=f'{p50:.1f}'),
+                  KeyValue(key='inference_ms_p95', value=f'{p95:.1f}'),
+                  KeyValue(key='published', value=str(self._counts['published']))]
+        values += [KeyValue(key=f'dropped_{reason}', value=str(count)) for reason, count in sorted(dropped.items())]
+        level = DiagnosticStatus.WARN if self.errors else DiagnosticStatus.OK
+        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: stereo depth',
+                                  message='frames skipped on bad input' if self.errors else 'ok',
+                                  hardware_id='ddl_ros', values=values)
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_pub.publish(array)
+
+    def shutdown(self) -> None:
+        self._stop.set()
+        self._worker.join(timeout=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node: StereoDepthNode | None = None
+    try:
+        node = StereoDepthNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, DDLError, OSError) as error:
+        print(f'stereo_depth_node: {error}', flush=True)
+        return 1
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,152 @@
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import CameraInfo, Image, PointField
+from std_msgs.msg import Header
+
+from ddl_core.geometry import StereoCamera
+from ddl_ros.conversions import (array_to_image, camera_from_infos, camera_info_from_camera,
+                                 depth_to_disparity_image, depth_to_image, depth_to_pointcloud,
+                                 image_to_array)
+from ddl_ros.errors import CalibrationError, ConversionError
+
+RNG = np.random.default_rng(0)
+RGB = RNG.integers(0, 256, (5, 7, 3), dtype=np.uint8)
+MONO16 = RNG.integers(0, 65536, (5, 7), dtype=np.uint16)
+
+
+def padded_image(pixels: np.ndarray, encoding: str, *, pad: int = 3, big_endian: bool = False) -> Image:
+    """An Image whose rows carry `pad` junk bytes, written independently of the code under test."""
+    height, width = pixels.shape[:2]
+    dtype = pixels.dtype.newbyteorder('>' if big_endian else '<')
+    rows = [pixels[r].astype(dtype).tobytes() + b'\xab' * pad for r in range(height)]
+    row_bytes = len(rows[0])
+    return Image(height=height, width=width, encoding=encoding, is_bigendian=int(big_endian),
+                 step=row_bytes, data=b''.join(rows))
+
+
+@pytest.mark.parametrize(('encoding', 'make'), [
+    ('rgb8', lambda: RGB),
+    ('bgr8', lambda: RGB[..., ::-1]),
+    ('rgba8', lambda: np.concatenate([RGB, np.full((5, 7, 1), 9, np.uint8)], -1)),
+    ('bgra8', lambda: np.concatenate([RGB[..., ::-1], np.full((5, 7, 1), 9, np.uint8)], -1)),
+])
+def test_colour_encodings_with_padded_rows_give_rgb(encoding: str, make) -> None:
+    out = image_to_array(padded_image(np.ascontiguousarray(make()), encoding))
+    np.testing.assert_array_equal(out, RGB)
+
+
+def test_mono_encodings_and_endianness() -> None:
+    mono8 = RGB[..., 0].copy()
+    np.testing.assert_array_equal(image_to_array(padded_image(mono8, 'mono8')), mono8)
+    for big in (False, True):
+        out = image_to_array(padded_image(MONO16, 'mono16', big_endian=big))
+        assert out.dtype == np.uint16
+        np.testing.assert_array_equal(out, MONO16)
+
+
+def test_bad_images_are_named() -> None:
+    with pytest.raises(ConversionError, match='unsupported image encoding'):
+        image_to_array(Image(height=1, width=1, encoding='yuv422', step=2, data=b'\0\0'))
+    truncated = padded_image(RGB, 'rgb8')
+    truncated.data = bytes(truncated.data)[:-10]
+    with pytest.raises(ConversionError, match='truncated'):
+        image_to_array(truncated)
+    with pytest.raises(ConversionError, match='step'):
+        image_to_array(Image(height=1, width=4, encoding='rgb8', step=4, data=b'\0' * 12))
+
+
+def test_array_to_image_round_trip() -> None:
+    msg = array_to_image(RGB, 'rgb8', Header(frame_id='cam'))
+    assert (msg.width, msg.height, msg.step, msg.encoding) == (7, 5, 21, 'rgb8')
+    np.testing.assert_array_equal(image_to_array(msg), RGB)
+
+
+def test_depth_images() -> None:
+    depth = np.array([[1.5, np.nan], [70.0, np.inf]], np.float32)
+    msg = depth_to_image(depth, Header())
+    assert msg.encoding == '32FC1' and msg.step == 8
+    np.testing.assert_array_equal(np.frombuffer(bytes(msg.data), np.float32).reshape(2, 2), depth)
+    mm = depth_to_image(depth, Header(), encoding='16UC1')
+    np.testing.assert_array_equal(np.frombuffer(bytes(mm.data), np.uint16).reshape(2, 2), [[1500, 0], [0, 0]])
+
+
+def info(p: list[float], width: int = 881, height: int = 400) -> CameraInfo:
+    return CameraInfo(width=width, height=height, p=p)
+
+
+FX, CX, CY, B = 1003.556, 455.689, 197.6634, 0.5446
+P_LEFT = [FX, 0, CX, 0, 0, FX, CY, 0, 0, 0, 1, 0]
+P_RIGHT = [FX, 0, CX - 4.0, -FX * B, 0, FX, CY, 0, 0, 0, 1, 0]
+
+
+def test_camera_from_infos() -> None:
+    camera = camera_from_infos(info(P_LEFT), info(P_RIGHT), image_size=(881, 400))
+    assert camera.baseline == pytest.approx(B) and camera.cx_offset == pytest.approx(4.0)
+    with pytest.raises(CalibrationError, match='baseline'):
+        camera_from_infos(info(P_LEFT), info([FX, 0, CX, 0, 0, FX, CY, 0, 0, 0, 1, 0]))
+    with pytest.raises(CalibrationError, match='left Tx'):
+        camera_from_infos(info([FX, 0, CX, 5.0, 0, FX, CY, 0, 0, 0, 1, 0]), info(P_RIGHT))
+    with pytest.raises(CalibrationError, match='images are 880x400'):
+        camera_from_infos(info(P_LEFT), info(P_RIGHT), image_size=(880, 400))
+    with pytest.raises(CalibrationError, match='right is 881x401'):
+        camera_from_infos(info(P_LEFT), info(P_RIGHT, height=401))
+    with pytest.raises(CalibrationError, match='fx'):
+        camera_from_infos(info([0.0] * 12), info(P_RIGHT))
+
+
+def test_camera_info_of_the_depth_image() -> None:
+    camera = StereoCamera(fx=100, fy=90, cx_left=50, cx_right=48, cy=40, baseline=0.3, width=100, height=80)
+    msg = camera_info_from_camera(camera, Header(frame_id='left'))
+    assert (msg.width, msg.height) == (100, 80)
+    assert list(msg.k) == [100, 0, 50, 0, 90, 40, 0, 0, 1]
+    assert list(msg.p) == [100, 0, 50, 0, 0, 90, 40, 0, 0, 0, 1, 0]
+
+
+def read_cloud(msg) -> dict[str, np.ndarray]:
+    """Independent PointCloud2 reader: struct over every point at the advertised offsets."""
+    endian = '>' if msg.is_bigendian else '<'
+    data = bytes(msg.data)
+    out: dict[str, list[float]] = {f.name: [] for f in msg.fields}
+    assert all(f.datatype == PointField.FLOAT32 and f.count == 1 for f in msg.fields)
+    for row in range(msg.height):
+        for col in range(msg.width):
+            base = row * msg.row_step + col * msg.point_step
+            for f in msg.fields:
+                out[f.name].append(struct.unpack_from(endian + 'f', data, base + f.offset)[0])
+    return {k: np.array(v, np.float32).reshape(msg.height, msg.width) for k, v in out.items()}
+
+
+def test_pointcloud_layout_and_geometry() -> None:
+    camera = StereoCamera(fx=100, fy=80, cx_left=3.5, cx_right=3.5, cy=2.0, baseline=0.3, width=8, height=6)
+    depth = np.linspace(2, 30, 48, dtype=np.float32).reshape(6, 8)
+    depth[1, 2] = np.nan
+    rgb = RNG.integers(0, 256, (6, 8, 3), dtype=np.uint8)
+    msg = depth_to_pointcloud(depth, camera, Header(frame_id='left'), rgb=rgb)
+    assert (msg.height, msg.width, msg.point_step, msg.row_step) == (6, 8, 16, 128)
+    assert msg.is_dense is False and len(msg.data) == 6 * 128
+    cloud = read_cloud(msg)
+    np.testing.assert_array_equal(cloud['z'], depth)
+    cols, rows = np.meshgrid(np.arange(8), np.arange(6))
+    np.testing.assert_allclose(cloud['x'], (cols - 3.5) * depth / 100, rtol=1e-6)
+    np.testing.assert_allclose(cloud['y'], (rows - 2.0) * depth / 80, rtol=1e-6)
+    packed = cloud['rgb'].view(np.uint8).reshape(6, 8, 4)          # bytes b, g, r, 0
+    np.testing.assert_array_equal(packed[..., :3], rgb[..., ::-1])
+    decimated = depth_to_pointcloud(depth, camera, Header(), stride=2, max_depth=20.0)
+    small = read_cloud(decimated)
+    assert (decimated.height, decimated.width, decimated.point_step) == (3, 4, 12)
+    expected = np.where(depth[::2, ::2] <= 20.0, depth[::2, ::2], np.nan)
+    np.testing.assert_array_equal(small['z'], expected)
+
+
+def test_disparity_image() -> None:
+    camera = StereoCamera(fx=100, fy=100, cx_left=10, cx_right=8, cy=5, baseline=0.5, width=3, height=1)
+    msg = depth_to_disparity_image(np.array([[5.0, np.nan, 25.0]], np.float32), camera, Header(),
+                                   min_depth=1.0, max_depth=50.0)
+    values = np.frombuffer(bytes(msg.image.data), np.float32)
+    assert msg.f == 100 and msg.t == 0.5
+    assert msg.min_disparity == pytest.approx(1.0 + 2.0) and msg.max_disparity == pytest.approx(50.0 + 2.0)
+    np.testing.assert_allclose(values, [12.0, msg.min_disparity - 1, 4.0])

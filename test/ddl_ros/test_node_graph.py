@@ -1,0 +1,240 @@
+"""The node as users run it: a separate process with the YAML file, fed over a (loopback) graph."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import torch
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from std_msgs.msg import Header
+
+from ddl_core.checkpoint import save_checkpoint
+from ddl_core.config import preset
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+from ddl_core.demo import DEFAULT_CHECKPOINT
+from ddl_core.model import DDLNet
+from ddl_ros.conversions import array_to_image, image_to_array
+
+ROOT = Path(__file__).resolve().parents[2]
+CAMERA = DRIVINGSTEREO_HALF.resized(440, 200)
+OUTPUTS = {'depth': Image, 'depth/camera_info': CameraInfo, 'points': PointCloud2, 'uncertainty': Image}
+
+
+def camera_info(header: Header, p: list[float], width: int = CAMERA.width, height: int = CAMERA.height) -> CameraInfo:
+    return CameraInfo(header=header, width=width, height=height, p=p)
+
+
+@pytest.fixture(scope='module')
+def checkpoint(tmp_path_factory) -> Path:
+    if DEFAULT_CHECKPOINT.is_file():
+        return DEFAULT_CHECKPOINT
+    torch.manual_seed(0)
+    return save_checkpoint(tmp_path_factory.mktemp('ckpt') / 'untrained.pt', DDLNet(preset('fast')))
+
+
+@pytest.fixture(scope='module')
+def node_process(checkpoint: Path, tmp_path_factory):
+    log = tmp_path_factory.mktemp('node') / 'node.log'
+    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    command = [sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args',
+               '--params-file', str(ROOT / 'config' / 'stereo_depth.yaml'),
+               '-p', f'checkpoint:={checkpoint}', '-p', 'num_threads:=1']
+    with log.open('w') as sink:
+        process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
+        try:
+            yield process, log
+        finally:
+            process.terminate()
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+
+
+class Driver:
+    """A test node publishing stereo inputs and collecting the outputs by stamp."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('ddl_test_driver', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        qos = qos_profile_sensor_data
+        self.pubs = {name: self.node.create_publisher(kind, name, qos) for name, kind in
+                     (('left/image_rect', Image), ('right/image_rect', Image),
+                      ('left/camera_info', CameraInfo), ('right/camera_info', CameraInfo))}
+        self.received: dict[str, dict[int, object]] = {name: {} for name in OUTPUTS}
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        for name, kind in OUTPUTS.items():
+            self.node.create_subscription(kind, name, self._store(name), reliable)
+
+    def _store(self, name: str):
+        def store(msg) -> None:
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            self.received[name][stamp] = msg
+        return store
+
+    def wait_for(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def publish(self, left: Image, right: Image, left_info: CameraInfo, right_info: CameraInfo) -> None:
+        for name, msg in zip(self.pubs, (left, right, left_info, right_info)):
+            self.pubs[name].publish(msg)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture(scope='module')
+def driver(node_process):
+    process, log = node_process
+    driver = Driver()
+    try:
+        # Discovery: the node subscribes to all four inputs and publishes all outputs.
+        ready = driver.wait_for(lambda: all(p.get_subscription_count() for p in driver.pubs.values())
+                                and driver.node.count_publishers('depth') > 0, timeout=60)
+        assert ready, f'node did not come up; its log:\n{log.read_text()}'
+        yield driver
+    finally:
+        driver.close()
+
+
+SAMPLE = render_random_pair(7, CAMERA)
+P_LEFT = [float(v) for v in CAMERA.projection_left().reshape(-1)]
+P_RIGHT = [float(v) for v in CAMERA.projection_right().reshape(-1)]
+
+
+def header(stamp_ns: int) -> Header:
+    h = Header(frame_id='left_camera_optical_frame')
+    h.stamp.sec, h.stamp.nanosec = divmod(stamp_ns, 10**9)
+    return h
+
+
+def good_set(stamp_ns: int):
+    h = header(stamp_ns)
+    return (array_to_image(SAMPLE.left, 'rgb8', h), array_to_image(SAMPLE.right[..., ::-1], 'bgr8', h),
+            camera_info(h, P_LEFT), camera_info(h, P_RIGHT))
+
+
+def send_until_answered(driver: Driver, first_stamp: int, make=good_set, timeout: float = 90.0) -> int:
+    """Publish (best effort) until the node answers; returns the stamp answered."""
+    deadline = time.monotonic() + timeout
+    stamp = first_stamp
+    while time.monotonic() < deadline:
+        driver.publish(*make(stamp))
+        if driver.wait_for(lambda: stamp in driver.received['depth'], timeout=8.0):
+            return stamp
+        stamp += 1000
+    raise AssertionError('the node never answered a good stereo pair')
+
+
+def test_outputs_have_the_right_encoding_size_header_and_geometry(driver: Driver) -> None:
+    stamp = send_until_answered(driver, 1_000_000_000_000)
+    assert driver.wait_for(lambda: all(stamp in driver.received[name] for name in OUTPUTS), timeout=20)
+    depth_msg = driver.received['depth'][stamp]
+    assert depth_msg.encoding == '32FC1' and (depth_msg.width, depth_msg.height) == (440, 200)
+    assert depth_msg.header.frame_id == 'left_camera_optical_frame'
+    depth = np.frombuffer(bytes(depth_msg.data), np.float32).reshape(200, 440)
+    finite = np.isfinite(depth)
+    assert finite.mean() > 0.3
+    assert depth[finite].min() > 1.0 and depth[finite].max() < 80.0
+    info = driver.received['depth/camera_info'][stamp]
+    assert (info.width, info.height) == (440, 200)
+    assert info.p[0] == pytest.approx(CAMERA.fx) and info.p[3] == 0.0
+    uncertainty = driver.received['uncertainty'][stamp]
+    assert uncertainty.encoding == '32FC1' and (uncertainty.width, uncertainty.height) == (440, 200)
+    cloud = driver.received['points'][stamp]
+    assert (cloud.height, cloud.width) == (200, 440) and cloud.is_dense is False
+    names = [f.name for f in cloud.fields]
+    assert names == ['x', 'y', 'z', 'rgb']
+    points = np.frombuffer(bytes(cloud.data), np.float32).reshape(200, 440, 4)
+    np.testing.assert_array_equal(np.isfinite(points[..., 2]), finite)
+    np.testing.assert_allclose(points[..., 2][finite], depth[finite])
+    cols = np.broadcast_to(np.arange(440), (200, 440))
+    np.testing.assert_allclose(points[..., 0][finite], ((cols - CAMERA.cx_left) * depth / CAMERA.fx)[finite],
+                               rtol=1e-5, atol=1e-5)
+    if DEFAULT_CHECKPOINT.is_file():
+        # Trained weights: where the coarse stage is confident, depth is close to the truth.
+        truth = SAMPLE.depth
+        valid = finite & np.isfinite(truth) & (truth < 80)
+        assert np.median(np.abs(depth[valid] - truth[valid]) / truth[valid]) < 0.15
+
+
+def bad_sets():
+    """(description, factory of a bad set for a stamp)."""
+    def mismatched(stamp):
+        left, right, li, ri = good_set(stamp)
+        small = array_to_image(np.ascontiguousarray(SAMPLE.right[:100, :220]), 'rgb8', header(stamp))
+        return left, small, li, ri
+
+    def encoding(stamp):
+        left, right, li, ri = good_set(stamp)
+        left.encoding = 'yuv422'
+        return left, right, li, ri
+
+    def baseline(stamp):
+        left, right, li, ri = good_set(stamp)
+        return left, right, li, camera_info(header(stamp), P_LEFT)          # Tx = 0
+
+    def negative_baseline(stamp):
+        left, right, li, ri = good_set(stamp)
+        flipped = list(P_RIGHT)
+        flipped[3] = -flipped[3]
+        return left, right, li, camera_info(header(stamp), flipped)
+
+    def truncated(stamp):
+        left, right, li, ri = good_set(stamp)
+        left.data = bytes(left.data)[: len(left.data) // 2]
+        return left, right, li, ri
+
+    def info_size(stamp):
+        left, right, li, ri = good_set(stamp)
+        return left, right, camera_info(header(stamp), P_LEFT, width=881, height=400), \
+            camera_info(header(stamp), P_RIGHT, width=881, height=400)
+
+    return [('mismatched sizes', mismatched, 'differ'), ('unsupported encoding', encoding, 'unsupported image encoding'),
+            ('zero baseline', baseline, 'baseline'), ('negative baseline', negative_baseline, 'baseline'),
+            ('truncated data', truncated, 'truncated'), ('CameraInfo size', info_size, 'CameraInfo says')]
+
+
+def test_bad_input_is_skipped_with_a_clear_log_and_the_next_good_pair_works(driver: Driver, node_process) -> None:
+    process, log = node_process
+    stamp = 2_000_000_000_000
+    for description, make, _ in bad_sets():
+        for _ in range(2):                     # best effort: send twice
+            driver.publish(*make(stamp))
+            driver.wait_for(lambda: False, timeout=0.3)
+        stamp += 10_000
+    # Missing CameraInfo, and images with wildly different stamps: never synchronised.
+    left, right, _, _ = good_set(stamp)
+    driver.pubs['left/image_rect'].publish(left)
+    driver.pubs['right/image_rect'].publish(right)
+    far_left, _, li, ri = good_set(stamp + 10_000)
+    _, far_right, _, _ = good_set(stamp + 5 * 10**9)
+    driver.publish(far_left, far_right, li, ri)
+    driver.wait_for(lambda: False, timeout=3.0)
+    good = send_until_answered(driver, stamp + 10 * 10**9)
+    assert process.poll() is None, 'node died'
+    answered = set(driver.received['depth'])
+    assert not any(2_000_000_000_000 <= s < good for s in answered), 'a bad set produced output'
+    text = log.read_text()
+    for description, _, words in bad_sets():
+        assert words in text, f'no clear log line for {description}:\n{text}'
+    assert good in answered

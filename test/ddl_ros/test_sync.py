@@ -1,0 +1,91 @@
+from __future__ import annotations
+
+import pytest
+
+from ddl_ros.sync import SLOTS, StereoSynchronizer
+
+MS = 1_000_000
+
+
+def feed(sync: StereoSynchronizer, stamp: int, slots=SLOTS, offsets=None):
+    result = None
+    for slot in slots:
+        stamp_here = stamp + (offsets or {}).get(slot, 0)
+        got = sync.add(slot, stamp_here, f'{slot}@{stamp_here}')
+        result = got or result
+    return result
+
+
+def test_exact_pairs_all_four_topics() -> None:
+    sync = StereoSynchronizer()
+    assert sync.add('left', 100, 'L') is None
+    assert sync.add('right', 100, 'R') is None
+    assert sync.add('left_info', 100, 'LI') is None
+    out = sync.add('right_info', 100, 'RI')
+    assert out is not None and (out.stamp, out.left, out.right, out.left_info, out.right_info) == (100, 'L', 'R', 'LI', 'RI')
+    assert sync.emitted == 1 and sum(sync.dropped.values()) == 0
+    assert sync.pending() == dict.fromkeys(SLOTS, 0)
+
+
+def test_exact_does_not_pair_different_stamps() -> None:
+    sync = StereoSynchronizer()
+    assert feed(sync, 100, offsets={'right': 1}) is None
+    assert sync.emitted == 0
+
+
+def test_out_of_order_arrival_and_older_sets_dropped() -> None:
+    sync = StereoSynchronizer(queue_size=5)
+    feed(sync, 100, slots=('left', 'right', 'left_info'))       # incomplete set at 100
+    out = feed(sync, 200)                                       # complete set at 200
+    assert out is not None and out.stamp == 200
+    assert sync.dropped['unmatched'] == 3                       # the three at 100
+    assert sync.add('right_info', 100, 'late') is None          # arrives after 200 was emitted
+    assert sync.dropped['stale'] == 1
+    # A newer set whose messages arrive in any order.
+    for slot in reversed(SLOTS):
+        out = sync.add(slot, 300, slot)
+    assert out is not None and out.stamp == 300
+
+
+def test_duplicate_stamps_keep_the_newest() -> None:
+    sync = StereoSynchronizer()
+    sync.add('left', 100, 'first')
+    sync.add('left', 100, 'second')
+    assert sync.dropped['duplicate_stamp'] == 1
+    out = feed(sync, 100, slots=SLOTS[1:])
+    assert out is not None and out.left == 'second'
+
+
+def test_queue_overflow_evicts_the_oldest() -> None:
+    sync = StereoSynchronizer(queue_size=2)
+    for stamp in (1, 2, 3):
+        sync.add('left', stamp, stamp)
+    assert sync.dropped['queue_overflow'] == 1
+    assert feed(sync, 1, slots=SLOTS[1:]) is None               # stamp 1 was evicted
+    out = feed(sync, 3, slots=SLOTS[1:])
+    assert out is not None and out.stamp == 3
+
+
+def test_approximate_within_tolerance_and_edges() -> None:
+    sync = StereoSynchronizer(approximate=True, tolerance_sec=0.005)
+    out = feed(sync, 1000 * MS, offsets={'right': 5 * MS, 'left_info': -5 * MS, 'right_info': 2 * MS})
+    assert out is not None and out.stamp == 1000 * MS       # exactly at the tolerance: paired
+    assert out.right == f'right@{1005 * MS}'
+    assert feed(sync, 2000 * MS, offsets={'right': 5 * MS + 1}) is None   # 1 ns beyond: not paired
+    exact = StereoSynchronizer()
+    assert feed(exact, 1000 * MS, offsets={'right': 1}) is None
+
+
+def test_approximate_picks_the_nearest_candidate() -> None:
+    sync = StereoSynchronizer(approximate=True, tolerance_sec=0.02)
+    sync.add('right', 990 * MS, 'far')
+    sync.add('right', 1003 * MS, 'near')
+    out = feed(sync, 1000 * MS, slots=('left', 'left_info', 'right_info'))
+    assert out is not None and out.right == 'near'
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ValueError, match='queue_size'):
+        StereoSynchronizer(queue_size=0)
+    with pytest.raises(ValueError, match='slot'):
+        StereoSynchronizer().add('centre', 1, None)
