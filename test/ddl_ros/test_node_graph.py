@@ -14,6 +14,7 @@ import torch
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header
 
@@ -77,6 +78,8 @@ class Driver:
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         for name, kind in OUTPUTS.items():
             self.node.create_subscription(kind, name, self._store(name), reliable)
+        self.diagnostics: list[DiagnosticArray] = []
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 10)
 
     def _store(self, name: str):
         def store(msg) -> None:
@@ -238,3 +241,12 @@ def test_bad_input_is_skipped_with_a_clear_log_and_the_next_good_pair_works(driv
     for description, _, words in bad_sets():
         assert words in text, f'no clear log line for {description}:\n{text}'
     assert good in answered
+    # Diagnostics count what was skipped and why.
+    count = len(driver.diagnostics)
+    assert driver.wait_for(lambda: len(driver.diagnostics) > count, timeout=5)
+    values = {kv.key: kv.value for kv in driver.diagnostics[-1].status[0].values}
+    assert int(values['published']) >= 2
+    assert int(values.get('dropped_error_ConversionError', 0)) >= 1      # encoding, truncated
+    assert int(values.get('dropped_error_CalibrationError', 0)) >= 1     # baselines, CameraInfo size
+    assert int(values.get('dropped_unmatched', 0)) >= 1                  # never-synchronised images
+    assert driver.diagnostics[-1].status[0].level == b'\x01'              # WARN after bad input
