@@ -28,6 +28,7 @@ setup(
         'console_scripts': [
             'ddl-demo = ddl_core.demo:main',
             'ddl-train = ddl_core.training.cli:main',
+            'ddl-export = ddl_core.export:main',
             'stereo_depth_node = ddl_ros.stereo_depth_node:main',
         ],
     },

@@ -4,6 +4,7 @@ stereo_depth_node:
   ros__parameters:
     # Model (read-only: restart to change)
     checkpoint: ""              # DDL-Net checkpoint path; "" = the shipped ddl_core/weights/ddlnet_fast.pt
+    onnx_model: ""              # exported model (ddl-export) to run with onnxruntime instead; "" = PyTorch
     device: cpu                 # torch device: cpu, cuda, cuda:1 ...
     num_threads: 0              # torch CPU threads; 0 = torch default (all cores)
     input_scale: 1.0            # resize both images by this before the network; camera scaled exactly

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import cv2
 import numpy as np
@@ -12,6 +12,8 @@ import torch
 import torch.nn.functional as F
 
 from ddl_core.geometry import StereoCamera
+if TYPE_CHECKING:
+    from ddl_core.export import OnnxDDLNet
 from ddl_core.model import DDLNet
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
@@ -58,7 +60,7 @@ class DepthEstimator:
     checkpoint's cost-volume defaults.
     """
 
-    def __init__(self, model: DDLNet, *, device: str | torch.device = 'cpu',
+    def __init__(self, model: DDLNet | OnnxDDLNet, *, device: str | torch.device = 'cpu',
                  num_threads: int | None = None, input_scale: float = 1.0,
                  min_depth: float | None = None, max_depth: float | None = None,
                  num_planes: int | None = None,
@@ -81,8 +83,14 @@ class DepthEstimator:
                 raise ValueError(f'num_threads must be >= 1, got {num_threads}')
             torch.set_num_threads(num_threads)
         self.device = torch.device(device)
-        # BatchNorm folded into the convolutions: the same function, fewer passes over memory.
-        self.model = optimise_for_inference(model).to(self.device)
+        self.model: DDLNet | OnnxDDLNet
+        if isinstance(model, DDLNet):
+            # BatchNorm folded into the convolutions: the same function, fewer passes over memory.
+            self.model = optimise_for_inference(model).to(self.device)
+        else:
+            self.model = model
+        #: An exported ONNX graph has one input size; inputs are padded up to it.
+        self.fixed_input_size: tuple[int, int] | None = getattr(model, 'input_size', None)
         self.input_scale = float(input_scale)
         self.output_resolution = output_resolution
         self.max_scale_uncertainty = max_scale_uncertainty
@@ -93,6 +101,13 @@ class DepthEstimator:
         from ddl_core.checkpoint import load_checkpoint
         model, _ = load_checkpoint(path, device=device)
         return cls(model, device=device, **options)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_onnx(cls, path: str | Path, *, num_threads: int | None = None,
+                  **options: object) -> DepthEstimator:
+        """Run an exported model (``ddl-export``) with onnxruntime on the CPU."""
+        from ddl_core.export import OnnxDDLNet
+        return cls(OnnxDDLNet(path, num_threads=num_threads), **options)  # type: ignore[arg-type]
 
     def network_camera(self, camera: StereoCamera) -> StereoCamera:
         """The camera of the images the network sees (after ``input_scale``)."""
@@ -124,8 +139,13 @@ class DepthEstimator:
             images.append(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1))
         batch = torch.stack(images).to(self.device)                # (2, 3, h, w)
         height, width = batch.shape[-2:]
-        pad_h = (-height) % SIZE_MULTIPLE
-        pad_w = (-width) % SIZE_MULTIPLE
+        if self.fixed_input_size is None:
+            pad_h, pad_w = (-height) % SIZE_MULTIPLE, (-width) % SIZE_MULTIPLE
+        else:
+            pad_h, pad_w = self.fixed_input_size[0] - height, self.fixed_input_size[1] - width
+            if pad_h < 0 or pad_w < 0:
+                raise ValueError(f'network input {width}x{height} is larger than the ONNX model\'s '
+                                 f'{self.fixed_input_size[1]}x{self.fixed_input_size[0]}')
         # Pad right/bottom only, so pixel coordinates (and cx, cy) are unchanged.
         batch = F.pad(batch, (0, pad_w, 0, pad_h), mode='replicate')
         focal_baseline = torch.tensor([net_camera.focal_baseline], dtype=torch.float32, device=self.device)

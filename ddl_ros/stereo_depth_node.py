@@ -51,6 +51,8 @@ def _int_range(low: int, high: int) -> list[IntegerRange]:
 # name -> (default, description, read_only, extra descriptor fields)
 _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'checkpoint': ('', "DDL-Net checkpoint; '' = the shipped one", True, {}),
+    'onnx_model': ('', "exported ONNX model (ddl-export) run with onnxruntime instead of checkpoint; '' = off",
+                   True, {}),
     'device': ('cpu', "torch device, e.g. 'cpu' or 'cuda'", True, {}),
     'num_threads': (0, 'torch CPU threads (0 = torch default)', True, {'integer_range': _int_range(0, 256)}),
     'input_scale': (1.0, 'resize factor of both images before the network (aspect ratio kept, camera scaled exactly)',
@@ -111,11 +113,16 @@ class StereoDepthNode(Node):
         if problem:
             raise ValueError(f'invalid parameter: {problem}')
         checkpoint = Path(p['checkpoint']) if p['checkpoint'] else DEFAULT_CHECKPOINT
-        self.estimator = DepthEstimator.from_checkpoint(
-            checkpoint, device=p['device'], num_threads=p['num_threads'] or None,
-            input_scale=p['input_scale'], min_depth=p['min_depth'], max_depth=p['max_depth'],
-            num_planes=p['num_planes'] or None, output_resolution=p['output_resolution'],
-            max_scale_uncertainty=p['uncertainty_threshold'] or None)
+        options = dict(input_scale=p['input_scale'], min_depth=p['min_depth'], max_depth=p['max_depth'],
+                       num_planes=p['num_planes'] or None, output_resolution=p['output_resolution'],
+                       max_scale_uncertainty=p['uncertainty_threshold'] or None)
+        if p['onnx_model']:
+            checkpoint = Path(p['onnx_model'])
+            self.estimator = DepthEstimator.from_onnx(checkpoint, num_threads=p['num_threads'] or None,
+                                                      **options)
+        else:
+            self.estimator = DepthEstimator.from_checkpoint(
+                checkpoint, device=p['device'], num_threads=p['num_threads'] or None, **options)
         self._params = p
         self.add_on_set_parameters_callback(self._on_set_parameters)
 

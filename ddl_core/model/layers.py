@@ -48,12 +48,11 @@ class Conv3d(nn.Conv3d):
                         self.bias, self.stride, self.padding)
 
     def forward(self, x: Tensor) -> Tensor:
-        if not self._eligible(x):
+        exporting = torch.onnx.is_in_onnx_export() or torch.jit.is_tracing() or torch.compiler.is_compiling()
+        if exporting or not self._eligible(x):
             return super().forward(x)
         if torch.is_grad_enabled():
             return self.stacked(x)
-        if torch.onnx.is_in_onnx_export() or torch.jit.is_tracing() or torch.compiler.is_compiling():
-            return super().forward(x)
         key = tuple(x.shape)
         if key not in self._fastest:
             self._fastest[key] = _time(self.stacked, x) < _time(self.native, x)

@@ -1,0 +1,39 @@
+"""ONNX export matches PyTorch (when onnx and onnxruntime are installed; they are optional)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ddl_core.config import preset
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+from ddl_core.inference import DepthEstimator
+from ddl_core.model import DDLNet
+
+pytest.importorskip('onnx')
+pytest.importorskip('onnxruntime')
+
+from ddl_core.export import compare, export_onnx  # noqa: E402
+
+
+def test_onnx_matches_pytorch_and_runs_as_an_estimator_backend(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    model = DDLNet(preset('fast').replace(num_planes=16))
+    path = export_onnx(model, tmp_path / 'fast.onnx', height=64, width=128)
+    differences = compare(model, path, height=64, width=128)
+    assert max(differences.values()) < 1e-3, differences
+    camera = DRIVINGSTEREO_HALF.resized(120, 60)          # padded up to the exported 128x64
+    sample = render_random_pair(4, camera)
+    onnx_result = DepthEstimator.from_onnx(path).predict(sample.left, sample.right, camera)
+    torch_result = DepthEstimator(model).predict(sample.left, sample.right, camera)
+    # Same padding (128x64) in both: equal up to float differences.
+    torch_padded = DepthEstimator(model)
+    torch_padded.fixed_input_size = (64, 128)
+    padded = torch_padded.predict(sample.left, sample.right, camera)
+    np.testing.assert_allclose(onnx_result.coarse_depth, padded.coarse_depth, rtol=1e-3, atol=1e-3)
+    assert onnx_result.depth.shape == torch_result.depth.shape == (60, 120)
+    with pytest.raises(ValueError, match='larger than the ONNX model'):
+        DepthEstimator.from_onnx(path).predict(*(np.zeros((70, 130, 3), np.uint8),) * 2,
+                                               DRIVINGSTEREO_HALF.resized(130, 70))
