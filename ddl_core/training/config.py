@@ -18,19 +18,33 @@ T = TypeVar('T')
 
 @dataclass(frozen=True)
 class DataConfig:
-    kind: str = 'synthetic'                  # synthetic (rendered into cache_dir)
+    kind: str = 'synthetic'                  # synthetic | drivingstereo | sceneflow | folder
+    # synthetic: pairs rendered (once) into cache_dir, by seed
     cache_dir: str = 'out/cache/synthetic_drivingstereo_half'
     camera: str = 'drivingstereo_half'       # drivingstereo_half | sceneflow
     train_first_seed: int = 0
     train_count: int = 800
     val_first_seed: int = 1_000_000          # never overlaps training seeds
-    val_count: int = 16
+    val_count: int = 16                      # real data: the last val_count frames are held out
+    # drivingstereo / sceneflow / folder: explicit folders
+    left_dir: str = ''
+    right_dir: str = ''
+    depth_dir: str = ''                      # drivingstereo, folder
+    disparity_dir: str = ''                  # sceneflow (PFM)
+    calibration: str = ''                    # drivingstereo: the sequence's calibration file
+    camera_file: str = ''                    # folder: camera YAML
     crop: tuple[int, int] = (256, 512)       # (height, width), the paper's
     render_workers: int = 2
 
     def __post_init__(self) -> None:
-        if self.kind != 'synthetic':
-            raise ConfigError(f"data.kind must be 'synthetic', got {self.kind!r}")
+        required = {'synthetic': (), 'drivingstereo': ('left_dir', 'right_dir', 'depth_dir', 'calibration'),
+                    'sceneflow': ('left_dir', 'right_dir', 'disparity_dir'),
+                    'folder': ('left_dir', 'right_dir', 'depth_dir', 'camera_file')}
+        if self.kind not in required:
+            raise ConfigError(f'data.kind must be one of {", ".join(required)}, got {self.kind!r}')
+        missing = [key for key in required[self.kind] if not getattr(self, key)]
+        if missing:
+            raise ConfigError(f'data.kind {self.kind} needs data.{", data.".join(missing)}')
         if self.camera not in ('drivingstereo_half', 'sceneflow'):
             raise ConfigError(f'data.camera must be drivingstereo_half or sceneflow, got {self.camera!r}')
         object.__setattr__(self, 'crop', tuple(self.crop))

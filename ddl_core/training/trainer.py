@@ -17,16 +17,19 @@ import torch
 from torch.utils.data import DataLoader
 
 from ddl_core.checkpoint import save_checkpoint
-from ddl_core.data.cache import cache_path, load_cached, render_cache
-from ddl_core.data.datasets import CachedPairs
+from ddl_core.data.cache import cache_path, render_cache
+from ddl_core.data.datasets import CachedFrames, CroppedPairs, StereoFrames
+from ddl_core.data.drivingstereo import DrivingStereoFrames
+from ddl_core.data.folder import FolderFrames
+from ddl_core.data.sceneflow import SceneFlowFrames
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, SCENEFLOW
 from ddl_core.inference import DepthEstimator
 from ddl_core.losses import stage_losses
 from ddl_core.metrics import DepthErrorAccumulator, DepthMetrics
 from ddl_core.model import DDLNet
-from ddl_core.training.config import TrainConfig
+from ddl_core.training.config import DataConfig, TrainConfig
 
-__all__ = ['PHASES', 'Trainer', 'evaluate', 'set_phase']
+__all__ = ['PHASES', 'Trainer', 'build_frames', 'evaluate', 'set_phase']
 
 PHASES = ('fixed SU/FU', '+ SU layer', 'all')
 CAMERAS = {'drivingstereo_half': DRIVINGSTEREO_HALF, 'sceneflow': SCENEFLOW}
@@ -49,15 +52,54 @@ def set_phase(model: DDLNet, phase: int) -> None:
         parameter.requires_grad_(phase >= 3)
 
 
-def evaluate(model: DDLNet, paths: list[Path]) -> DepthMetrics:
-    """PMAE etc. of ``model`` on full cached frames, through the DepthEstimator users run."""
+def evaluate(model: DDLNet, frames: StereoFrames) -> DepthMetrics:
+    """PMAE etc. of ``model`` on whole frames, through the DepthEstimator users run."""
     estimator = DepthEstimator(model)
     accumulator = DepthErrorAccumulator()
-    for path in paths:
-        left, right, depth, camera = load_cached(path)
+    for index in range(len(frames)):
+        left, right, depth, camera = frames.read(index)
+        if depth is None:
+            raise ValueError(f'validation frame {index} has no depth ground truth')
         result = estimator.predict(left, right, camera)
         accumulator.update(result.depth, depth, focal_baseline=camera.focal_baseline)
     return accumulator.result()
+
+
+class _Slice:
+    """Frames [start, stop) of another source."""
+
+    def __init__(self, frames: StereoFrames, start: int, stop: int):
+        self.frames, self.start, self.stop = frames, start, stop
+
+    def __len__(self) -> int:
+        return max(0, self.stop - self.start)
+
+    def read(self, index: int):  # type: ignore[no-untyped-def]
+        return self.frames.read(self.start + index)
+
+
+def build_frames(data: DataConfig) -> tuple[StereoFrames, StereoFrames]:
+    """(training frames, validation frames) for the configured data source."""
+    if data.kind == 'synthetic':
+        cache = Path(data.cache_dir)
+        train_seeds = range(data.train_first_seed, data.train_first_seed + data.train_count)
+        val_seeds = range(data.val_first_seed, data.val_first_seed + data.val_count)
+        started = time.perf_counter()
+        render_cache(cache, [*train_seeds, *val_seeds], camera=CAMERAS[data.camera], workers=data.render_workers)
+        print(f'render cache ready in {time.perf_counter() - started:.0f} s: {cache}', flush=True)
+        return (CachedFrames([cache_path(cache, s) for s in train_seeds]),
+                CachedFrames([cache_path(cache, s) for s in val_seeds]))
+    source: StereoFrames
+    if data.kind == 'drivingstereo':
+        source = DrivingStereoFrames(left_dir=data.left_dir, right_dir=data.right_dir,
+                                     depth_dir=data.depth_dir, calibration=data.calibration)
+    elif data.kind == 'sceneflow':
+        source = SceneFlowFrames(left_dir=data.left_dir, right_dir=data.right_dir, disparity_dir=data.disparity_dir)
+    else:
+        source = FolderFrames(left_dir=data.left_dir, right_dir=data.right_dir, depth_dir=data.depth_dir,
+                              camera=data.camera_file)
+    held_out = min(data.val_count, len(source) - 1)
+    return _Slice(source, 0, len(source) - held_out), _Slice(source, len(source) - held_out, len(source))
 
 
 @dataclass
@@ -78,17 +120,8 @@ class Trainer:
             torch.set_num_threads(run.threads)
         self.device = torch.device(run.device)
         self.model = DDLNet(config.model).to(self.device)
-        data = config.data
-        camera = CAMERAS[data.camera]
-        cache = Path(data.cache_dir)
-        train_seeds = range(data.train_first_seed, data.train_first_seed + data.train_count)
-        val_seeds = range(data.val_first_seed, data.val_first_seed + data.val_count)
-        started = time.perf_counter()
-        render_cache(cache, [*train_seeds, *val_seeds], camera=camera, workers=data.render_workers)
-        print(f'render cache ready in {time.perf_counter() - started:.0f} s: {cache}', flush=True)
-        self.val_paths = [cache_path(cache, seed) for seed in val_seeds]
-        self.dataset = CachedPairs([cache_path(cache, s) for s in train_seeds], crop=data.crop,
-                                   seed=run.seed)
+        train_frames, self.val_frames = build_frames(config.data)
+        self.dataset = CroppedPairs(train_frames, crop=config.data.crop, seed=run.seed)
         opt = config.optimizer
         if opt.name == 'sgd':
             self.optimiser: torch.optim.Optimizer = torch.optim.SGD(
@@ -172,8 +205,8 @@ class Trainer:
                 self.scheduler.step()
                 self.progress.epoch = epoch + 1
                 last = stop or epoch + 1 == total_epochs
-                if self.val_paths and ((epoch + 1) % config.run.val_every_epochs == 0 or last):
-                    metrics = evaluate(self.model, self.val_paths)
+                if len(self.val_frames) and ((epoch + 1) % config.run.val_every_epochs == 0 or last):
+                    metrics = evaluate(self.model, self.val_frames)
                     elapsed = time.perf_counter() - started
                     print(f'validation after epoch {epoch + 1}: MAE {metrics.mae:.3f} m, PMAE '
                           + ' '.join(f'{v:.2f}' for v in metrics.pmae), flush=True)
