@@ -1,4 +1,7 @@
-"""ddl-train --config config/train/NAME.yaml [--out DIR] [--max-minutes M]"""
+"""ddl-train --config config/train/NAME.yaml [--out DIR] [--max-minutes M] [--resume DIR/state.pt]
+
+Multi-process / multi-GPU: torchrun --nproc_per_node N -m ddl_core.training.cli --config ...
+"""
 from __future__ import annotations
 
 import argparse
@@ -15,6 +18,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--config', type=Path, required=True, help='training YAML')
     parser.add_argument('--out', type=Path, default=None, help='run folder (default out/train/<config name>)')
     parser.add_argument('--max-minutes', type=float, default=None, help='override run.max_minutes')
+    parser.add_argument('--resume', type=Path, default=None, help='state.pt of an earlier run to continue')
     parser.add_argument('--steps-per-epoch', type=int, default=None, help='override schedule.steps_per_epoch')
     args = parser.parse_args(argv)
     try:
@@ -26,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
                 config.schedule, steps_per_epoch=args.steps_per_epoch))
         from ddl_core.training.trainer import Trainer
         out = args.out or Path('out/train') / args.config.stem
-        Trainer(config, out).run()
+        Trainer(config, out, resume=args.resume).run()
         print(f'checkpoints: {out / "best.pt"}, {out / "last.pt"}; log: {out / "log.csv"}')
         return 0
     except (DDLError, ValueError, OSError) as error:

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+import pickle
 import platform
 import time
 from dataclasses import dataclass
@@ -14,9 +16,12 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torch.utils.data import DataLoader
+import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader, DistributedSampler
 
 from ddl_core.checkpoint import save_checkpoint
+from ddl_core.errors import CheckpointError
 from ddl_core.data.cache import cache_path, render_cache
 from ddl_core.data.datasets import CachedFrames, CroppedPairs, StereoFrames
 from ddl_core.data.drivingstereo import DrivingStereoFrames
@@ -104,22 +109,42 @@ def build_frames(data: DataConfig) -> tuple[StereoFrames, StereoFrames]:
 
 @dataclass
 class _Progress:
-    epoch: int = 0
+    epoch: int = 0          # epochs completed
     step: int = 0
     best_mae: float = math.inf
 
 
 class Trainer:
-    def __init__(self, config: TrainConfig, out_dir: str | Path):
+    """Runs the schedule; DDP when started by torchrun (gloo on CPU, nccl on GPU), rank 0 writes.
+
+    ``state.pt`` (weights, optimiser, scheduler, progress) is written after every epoch;
+    ``resume=`` continues from it exactly (epoch granularity: crops, shuffles and jitter are
+    functions of (seed, epoch, index), not of hidden state).
+    """
+
+    def __init__(self, config: TrainConfig, out_dir: str | Path, *, resume: str | Path | None = None):
         self.config = config
         self.out_dir = Path(out_dir)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
         run = config.run
+        self.world_size = int(os.environ.get('WORLD_SIZE', '1'))
+        self.rank = int(os.environ.get('RANK', '0'))
+        if self.world_size > 1 and not dist.is_initialized():
+            dist.init_process_group('nccl' if run.device.startswith('cuda') else 'gloo')
+        self.is_main = self.rank == 0
+        if self.is_main:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
         torch.manual_seed(run.seed)
         if run.threads:
             torch.set_num_threads(run.threads)
-        self.device = torch.device(run.device)
+        device = run.device
+        if device.startswith('cuda') and self.world_size > 1:
+            device = f'cuda:{int(os.environ.get("LOCAL_RANK", "0"))}'
+        self.device = torch.device(device)
         self.model = DDLNet(config.model).to(self.device)
+        if self.world_size > 1 and self.is_main:
+            build_frames(config.data)          # rank 0 renders the cache, the others wait
+        if self.world_size > 1:
+            dist.barrier()
         train_frames, self.val_frames = build_frames(config.data)
         self.dataset = CroppedPairs(train_frames, crop=config.data.crop, seed=run.seed)
         opt = config.optimizer
@@ -132,91 +157,153 @@ class Trainer:
         self.scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(
             self.optimiser, T_max=opt.cosine_t_max, eta_min=opt.eta_min)
         schedule = config.schedule
-        batches = math.ceil(len(self.dataset) / schedule.batch_size)
-        self.steps_per_epoch = schedule.steps_per_epoch or batches
+        per_rank = math.ceil(len(self.dataset) / self.world_size)
+        self.steps_per_epoch = schedule.steps_per_epoch or max(1, per_rank // schedule.batch_size)
         self.progress = _Progress()
+        if resume is not None:
+            self._load_state(Path(resume))
 
-    def phase_of(self, epoch: int) -> int:
-        first, second, _ = self.config.schedule.phases
-        return 1 if epoch < first else 2 if epoch < first + second else 3
+    # --- state ---------------------------------------------------------------------------------
+    def _state(self) -> dict[str, Any]:
+        return {'model': self.model.state_dict(), 'optimiser': self.optimiser.state_dict(),
+                'scheduler': self.scheduler.state_dict(), 'epoch': self.progress.epoch,
+                'step': self.progress.step, 'best_mae': self.progress.best_mae,
+                'config': self.config.to_dict()}
 
-    def _batches(self, epoch: int):
-        generator = torch.Generator().manual_seed(self.config.run.seed * 1000 + epoch)
-        self.dataset.set_epoch(epoch)
-        while True:
-            loader = DataLoader(self.dataset, batch_size=self.config.schedule.batch_size, shuffle=True,
-                                generator=generator, drop_last=True, num_workers=0)
-            yield from loader
+    def _load_state(self, path: Path) -> None:
+        try:
+            state = torch.load(path, map_location=self.device, weights_only=True)
+            self.model.load_state_dict(state['model'])
+            self.optimiser.load_state_dict(state['optimiser'])
+            self.scheduler.load_state_dict(state['scheduler'])
+        except (OSError, RuntimeError, KeyError, pickle.UnpicklingError) as error:
+            raise CheckpointError(f'cannot resume from {path}: {error}') from error
+        if state.get('config', {}).get('model') != self.config.model.to_dict():
+            raise CheckpointError(f'{path} was trained with another model config')
+        self.progress = _Progress(epoch=int(state['epoch']), step=int(state['step']),
+                                  best_mae=float(state['best_mae']))
 
     def _save(self, name: str, metrics: DepthMetrics | None, wall: float) -> Path:
         metadata: dict[str, Any] = {
-            'epoch': self.progress.epoch, 'step': self.progress.step, 'phase': self.phase_of(
-                max(self.progress.epoch - 1, 0)), 'wall_seconds': round(wall, 1),
+            'epoch': self.progress.epoch, 'step': self.progress.step,
+            'phase': self.phase_of(max(self.progress.epoch - 1, 0)), 'wall_seconds': round(wall, 1),
             'hardware': f'{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads, '
-                        f'{self.device}', 'train_config': self.config.to_dict()}
+                        f'{self.device} x {self.world_size}', 'train_config': self.config.to_dict()}
         if metrics is not None:
             metadata['val_mae'] = metrics.mae
             metadata['val_pmae'] = list(metrics.pmae)
         return save_checkpoint(self.out_dir / name, self.model, metadata=metadata)
 
-    def run(self) -> DepthMetrics | None:
+    # --- schedule ------------------------------------------------------------------------------
+    def phase_of(self, epoch: int) -> int:
+        first, second, _ = self.config.schedule.phases
+        return 1 if epoch < first else 2 if epoch < first + second else 3
+
+    def _batches(self, epoch: int):
+        seed = self.config.run.seed * 1000 + epoch
+        self.dataset.set_epoch(epoch)
+        batch_size = self.config.schedule.batch_size
+        while True:
+            if self.world_size > 1:
+                sampler = DistributedSampler(self.dataset, num_replicas=self.world_size, rank=self.rank,
+                                             shuffle=True, seed=seed, drop_last=True)
+                loader = DataLoader(self.dataset, batch_size=batch_size, sampler=sampler, drop_last=True)
+            else:
+                generator = torch.Generator().manual_seed(seed)
+                loader = DataLoader(self.dataset, batch_size=batch_size, shuffle=True, generator=generator,
+                                    drop_last=True)
+            yield from loader
+            seed += 7919     # another pass within the same epoch: another order
+
+    def run(self, *, max_epochs: int | None = None) -> DepthMetrics | None:
+        """Train to the end of the schedule (or only the next ``max_epochs`` epochs)."""
         config = self.config
         total_epochs = sum(config.schedule.phases)
         deadline = time.perf_counter() + config.run.max_minutes * 60 if config.run.max_minutes else math.inf
         started = time.perf_counter()
-        log_path = self.out_dir / 'log.csv'
         metrics: DepthMetrics | None = None
-        with log_path.open('w', newline='') as log_file:
-            log = csv.writer(log_file)
+        log_file = None
+        if self.is_main:
+            log_path = self.out_dir / 'log.csv'
+            fresh = self.progress.epoch == 0 or not log_path.exists()
+            log_file = log_path.open('w' if fresh else 'a', newline='')
+        log = csv.writer(log_file) if log_file is not None else None
+        if log is not None and self.progress.epoch == 0:
             log.writerow(['epoch', 'step', 'phase', 'lr', 'loss_final', 'loss_coarse', 'val_mae', 'seconds'])
-            stop = False
-            for epoch in range(total_epochs):
+        try:
+            end = total_epochs if max_epochs is None else min(total_epochs, self.progress.epoch + max_epochs)
+            for epoch in range(self.progress.epoch, end):
                 phase = self.phase_of(epoch)
                 set_phase(self.model, phase)
                 self.model.train()
-                running = [0.0, 0.0, 0]
-                batches = self._batches(epoch)
-                for _ in range(self.steps_per_epoch):
-                    batch = {k: v.to(self.device) for k, v in next(batches).items()}
-                    out = self.model(batch['left'], batch['right'], batch['focal_baseline'], batch['cx_offset'])
-                    final, coarse = stage_losses(out, batch['depth'], supervision=config.model.supervision,
-                                                 focal_baseline=batch['focal_baseline'],
-                                                 min_depth=config.model.min_depth,
-                                                 max_depth=config.model.max_depth)
-                    self.optimiser.zero_grad(set_to_none=True)
-                    (final + coarse).backward()
-                    self.optimiser.step()
-                    self.progress.step += 1
-                    running[0] += final.item()
-                    running[1] += coarse.item()
-                    running[2] += 1
-                    if self.progress.step % config.run.log_every_steps == 0:
-                        elapsed = time.perf_counter() - started
-                        print(f'epoch {epoch + 1}/{total_epochs} phase {phase} step {self.progress.step} '
-                              f'loss {running[0] / running[2]:.3f} (coarse {running[1] / running[2]:.3f}) '
-                              f'lr {self.scheduler.get_last_lr()[0]:.2e} {elapsed / 60:.1f} min', flush=True)
-                        log.writerow([epoch + 1, self.progress.step, phase, self.scheduler.get_last_lr()[0],
-                                      running[0] / running[2], running[1] / running[2], '', round(elapsed, 1)])
-                        log_file.flush()
-                        running = [0.0, 0.0, 0]
-                    if time.perf_counter() > deadline:
-                        stop = True
-                        break
+                # DDP is (re)built per epoch: which parameters train changes between phases.
+                network: torch.nn.Module = self.model
+                if self.world_size > 1:
+                    network = DistributedDataParallel(self.model)
+                stop = self._train_epoch(network, epoch, phase, total_epochs, started, deadline, log, log_file)
                 self.scheduler.step()
                 self.progress.epoch = epoch + 1
                 last = stop or epoch + 1 == total_epochs
-                if len(self.val_frames) and ((epoch + 1) % config.run.val_every_epochs == 0 or last):
-                    metrics = evaluate(self.model, self.val_frames)
-                    elapsed = time.perf_counter() - started
-                    print(f'validation after epoch {epoch + 1}: MAE {metrics.mae:.3f} m, PMAE '
-                          + ' '.join(f'{v:.2f}' for v in metrics.pmae), flush=True)
-                    log.writerow([epoch + 1, self.progress.step, phase, '', '', '', metrics.mae, round(elapsed, 1)])
-                    log_file.flush()
-                    if metrics.mae < self.progress.best_mae:
-                        self.progress.best_mae = metrics.mae
-                        self._save('best.pt', metrics, elapsed)
-                self._save('last.pt', metrics, time.perf_counter() - started)
+                if self.is_main:
+                    if len(self.val_frames) and ((epoch + 1) % config.run.val_every_epochs == 0 or last):
+                        metrics = evaluate(self.model, self.val_frames)
+                        elapsed = time.perf_counter() - started
+                        print(f'validation after epoch {epoch + 1}: MAE {metrics.mae:.3f} m, PMAE '
+                              + ' '.join(f'{v:.2f}' for v in metrics.pmae), flush=True)
+                        assert log is not None and log_file is not None
+                        log.writerow([epoch + 1, self.progress.step, phase, '', '', '', metrics.mae, round(elapsed, 1)])
+                        log_file.flush()
+                        if metrics.mae < self.progress.best_mae:
+                            self.progress.best_mae = metrics.mae
+                            self._save('best.pt', metrics, elapsed)
+                    self._save('last.pt', metrics, time.perf_counter() - started)
+                    tmp = self.out_dir / 'state.pt.tmp'
+                    torch.save(self._state(), tmp)
+                    tmp.replace(self.out_dir / 'state.pt')
+                if self.world_size > 1:
+                    dist.barrier()
                 if stop:
-                    print(f'time budget of {config.run.max_minutes} min reached after epoch {epoch + 1}', flush=True)
+                    if self.is_main:
+                        print(f'time budget of {config.run.max_minutes} min reached after epoch {epoch + 1}',
+                              flush=True)
                     break
+        finally:
+            if log_file is not None:
+                log_file.close()
         return metrics
+
+    def _train_epoch(self, network: torch.nn.Module, epoch: int, phase: int, total_epochs: int,
+                     started: float, deadline: float, log: Any, log_file: Any) -> bool:
+        """One epoch of steps; True when the time budget ran out (all ranks agree)."""
+        config = self.config
+        running = [0.0, 0.0, 0]
+        batches = self._batches(epoch)
+        for _ in range(self.steps_per_epoch):
+            batch = {k: v.to(self.device) for k, v in next(batches).items()}
+            out = network(batch['left'], batch['right'], batch['focal_baseline'], batch['cx_offset'])
+            final, coarse = stage_losses(out, batch['depth'], supervision=config.model.supervision,
+                                         focal_baseline=batch['focal_baseline'],
+                                         min_depth=config.model.min_depth, max_depth=config.model.max_depth)
+            self.optimiser.zero_grad(set_to_none=True)
+            (final + coarse).backward()
+            self.optimiser.step()
+            self.progress.step += 1
+            running[0] += final.item()
+            running[1] += coarse.item()
+            running[2] += 1
+            if self.is_main and self.progress.step % config.run.log_every_steps == 0:
+                elapsed = time.perf_counter() - started
+                lr = self.scheduler.get_last_lr()[0]
+                print(f'epoch {epoch + 1}/{total_epochs} phase {phase} step {self.progress.step} '
+                      f'loss {running[0] / running[2]:.3f} (coarse {running[1] / running[2]:.3f}) '
+                      f'lr {lr:.2e} {elapsed / 60:.1f} min', flush=True)
+                log.writerow([epoch + 1, self.progress.step, phase, lr, running[0] / running[2],
+                              running[1] / running[2], '', round(elapsed, 1)])
+                log_file.flush()
+                running = [0.0, 0.0, 0]
+            out_of_time = torch.tensor([float(time.perf_counter() > deadline)])
+            if self.world_size > 1:
+                dist.all_reduce(out_of_time, op=dist.ReduceOp.MAX)
+            if out_of_time.item():
+                return True
+        return False
