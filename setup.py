@@ -29,6 +29,7 @@ setup(
             'ddl-demo = ddl_core.demo:main',
             'ddl-train = ddl_core.training.cli:main',
             'ddl-export = ddl_core.export:main',
+            'ddl-eval = ddl_core.evaluation:main',
             'stereo_depth_node = ddl_ros.stereo_depth_node:main',
         ],
     },
