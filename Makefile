@@ -10,7 +10,7 @@ export ROS_DOMAIN_ID ?= 87
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_loopback.xml
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 
-.PHONY: venv demo test bench clean
+.PHONY: venv demo demo-pair test bench clean
 
 venv: $(STAMP)
 
@@ -22,7 +22,10 @@ $(STAMP): requirements.txt setup.py
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m ddl_core.demo --out out/demo
+	$(PY) -m ddl_ros.demo --out out/demo
+
+demo-pair: $(STAMP)
+	$(PY) -m ddl_core.demo --out out/demo_pair
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

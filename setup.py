@@ -31,6 +31,8 @@ setup(
             'ddl-export = ddl_core.export:main',
             'ddl-eval = ddl_core.evaluation:main',
             'stereo_depth_node = ddl_ros.stereo_depth_node:main',
+            'ddl-bag = ddl_ros.bag_cli:main',
+            'ddl-demo-bag = ddl_ros.demo:main',
         ],
     },
 )

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ['colorize_depth', 'colorize_error', 'write_png']
+__all__ = ['colorize_depth', 'colorize_error', 'write_ply', 'write_png']
 
 
 def _apply(values: npt.NDArray[np.floating], valid: npt.NDArray[np.bool_], colormap: int) -> npt.NDArray[np.uint8]:
@@ -43,4 +43,26 @@ def write_png(path: str | Path, rgb: npt.NDArray[np.uint8]) -> Path:
     image = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR) if rgb.ndim == 3 else rgb
     if not cv2.imwrite(str(path), image):
         raise OSError(f'could not write {path}')
+    return path
+
+
+def write_ply(path: str | Path, points: npt.ArrayLike, colours: npt.ArrayLike | None = None) -> Path:
+    """Binary little-endian PLY of (N, 3) points (non-finite rows dropped), optional (N, 3) uint8 RGB."""
+    xyz = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    keep = np.isfinite(xyz).all(1)
+    xyz = xyz[keep]
+    fields = [('x', '<f4'), ('y', '<f4'), ('z', '<f4')]
+    header = ['ply', 'format binary_little_endian 1.0', f'element vertex {len(xyz)}',
+              'property float x', 'property float y', 'property float z']
+    if colours is not None:
+        rgb = np.asarray(colours, dtype=np.uint8).reshape(-1, 3)[keep]
+        fields += [('red', 'u1'), ('green', 'u1'), ('blue', 'u1')]
+        header += ['property uchar red', 'property uchar green', 'property uchar blue']
+    records = np.empty(len(xyz), dtype=fields)
+    records['x'], records['y'], records['z'] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    if colours is not None:
+        records['red'], records['green'], records['blue'] = rgb[:, 0], rgb[:, 1], rgb[:, 2]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(('\n'.join(header) + '\nend_header\n').encode() + records.tobytes())
     return path

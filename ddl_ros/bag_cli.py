@@ -1,0 +1,202 @@
+"""ddl-bag: rosbag2 tools for stereo depth.
+
+    ddl-bag convert-drivingstereo ROOT --sequence SEQ --out BAG [--size half|full] [--storage sqlite3|mcap]
+                                       [--limit N] [--skip-bad] [--calibration FILE] [--with-disparity]
+    ddl-bag synth --frames N --out BAG [--seed S] [--width W --height H]
+    ddl-bag replay BAG [--rate R] [--loop] [--topics T ...]
+    ddl-bag record OUT --topics T ... [--duration S]
+    ddl-bag eval --recorded BAG --gt BAG [--out DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import TypeVar
+
+from ddl_core.errors import DDLError
+from ddl_ros.errors import DDLRosError
+
+__all__ = ['main']
+
+T = TypeVar('T')
+
+
+def progress(items: Iterable[T], *, total: int | None, label: str) -> Iterator[T]:
+    """A plain progress bar on stderr (no dependency)."""
+    count = 0
+    for item in items:
+        count += 1
+        if total:
+            filled = int(30 * count / total)
+            sys.stderr.write(f'\r{label} [{"#" * filled}{"." * (30 - filled)}] {count}/{total}')
+        else:
+            sys.stderr.write(f'\r{label} {count}')
+        sys.stderr.flush()
+        yield item
+    sys.stderr.write('\n')
+
+
+def _find_calibration(root: Path, sequence: str, size: str) -> Path:
+    candidates = sorted(root.rglob(f'{sequence}.txt'))
+    preferred = [c for c in candidates if size in str(c.parent)]
+    if preferred or candidates:
+        return (preferred or candidates)[0]
+    raise DDLRosError(f'no calibration file {sequence}.txt under {root}; pass --calibration')
+
+
+def convert_drivingstereo(args: argparse.Namespace) -> int:
+    from ddl_core.data.drivingstereo import DrivingStereoFrames, sequence_folders
+    from ddl_ros.bagtools import StereoFrame, write_stereo_bag
+    root = Path(args.root)
+    split = args.split
+    folders = sequence_folders(root, args.sequence, split=split)
+    if args.left_dir:
+        folders['left'] = Path(args.left_dir)
+    if args.right_dir:
+        folders['right'] = Path(args.right_dir)
+    if args.depth_dir:
+        folders['depth'] = Path(args.depth_dir)
+    calibration = Path(args.calibration) if args.calibration else _find_calibration(root, args.sequence, args.size)
+    frames = DrivingStereoFrames(left_dir=folders['left'], right_dir=folders['right'], calibration=calibration,
+                                 depth_dir=folders['depth'] if folders['depth'].is_dir() else None,
+                                 skip_bad=args.skip_bad)
+    indices = range(len(frames) if args.limit is None else min(args.limit, len(frames)))
+    skipped: list[str] = list(frames.skipped)
+
+    def stream() -> Iterator[StereoFrame]:
+        for index in progress(indices, total=len(indices), label='converting'):
+            frame = frames.frames[index]
+            try:
+                left, right, depth, camera = frames.read(index)
+            except DDLError as error:
+                if not args.skip_bad:
+                    raise
+                skipped.append(str(error))
+                continue
+            yield StereoFrame(stamp_ns=frame.stamp_ns, left=left, right=right, camera=camera, depth=depth)
+
+    written = write_stereo_bag(args.out, stream(), storage=args.storage)
+    print(f'wrote {written} frames to {args.out} (camera: fx {frames.camera.fx:.3f} px, '
+          f'B {frames.camera.baseline:.4f} m, from {calibration})')
+    if skipped:
+        print(f'skipped {len(skipped)}:')
+        for reason in skipped:
+            print(f'  {reason}')
+    return 0
+
+
+def synth(args: argparse.Namespace) -> int:
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
+    from ddl_ros.bagtools import StereoFrame, write_stereo_bag
+    camera = DRIVINGSTEREO_HALF.resized(args.width, args.height)
+    period_ns = int(round(1e9 / args.rate))
+    start_ns = 1_700_000_000 * 1_000_000_000
+
+    def stream() -> Iterator[StereoFrame]:
+        samples = render_sequence(args.frames, seed=args.seed, camera=camera, frame_rate=args.rate)
+        for index, sample in enumerate(progress(samples, total=args.frames, label='rendering')):
+            yield StereoFrame(stamp_ns=start_ns + index * period_ns, left=sample.left, right=sample.right,
+                              camera=sample.camera, depth=sample.depth)
+
+    written = write_stereo_bag(args.out, stream(), storage=args.storage)
+    print(f'wrote {written} synthetic frames ({camera.width}x{camera.height}, {args.rate:g} Hz) to {args.out}')
+    return 0
+
+
+def replay_command(args: argparse.Namespace) -> int:
+    from ddl_ros.graph import replay
+    stop = threading.Event()
+    try:
+        count = replay(args.bag, rate=args.rate, loop=args.loop, topics=args.topics, stop=stop)
+    except KeyboardInterrupt:
+        stop.set()
+        return 0
+    print(f'published {count} messages from {args.bag}')
+    return 0
+
+
+def record_command(args: argparse.Namespace) -> int:
+    from ddl_ros.graph import Recorder
+    recorder = Recorder(args.topics)
+    try:
+        recorder.spin(duration=args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        count = recorder.save(args.out, storage=args.storage)
+        recorder.close()
+    print(f'recorded {count} messages to {args.out}')
+    return 0
+
+
+def eval_command(args: argparse.Namespace) -> int:
+    from ddl_ros.bag_eval import evaluate_bags
+    result = evaluate_bags(args.recorded, args.gt, args.out)
+    print(f'frames: {result.frames} in ground truth, {result.received} with depth, {result.missing} without')
+    if result.node_dropped:
+        print('node dropped: ' + ', '.join(f'{k} {v}' for k, v in sorted(result.node_dropped.items())))
+    print(result.table)
+    for path in result.paths:
+        print(f'wrote {path}')
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='ddl-bag', description='rosbag2 tools for stereo depth.')
+    verbs = parser.add_subparsers(dest='verb', required=True)
+    convert = verbs.add_parser('convert-drivingstereo', help='DrivingStereo sequence -> rosbag2')
+    convert.add_argument('root', type=Path)
+    convert.add_argument('--sequence', required=True)
+    convert.add_argument('--out', type=Path, required=True)
+    convert.add_argument('--size', choices=('half', 'full'), default='half')
+    convert.add_argument('--split', choices=('train', 'test'), default='train')
+    convert.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
+    convert.add_argument('--limit', type=int, default=None)
+    convert.add_argument('--skip-bad', action='store_true', help='skip (and count) bad frames instead of failing')
+    convert.add_argument('--calibration', type=Path, default=None)
+    for name in ('left-dir', 'right-dir', 'depth-dir'):
+        convert.add_argument(f'--{name}', type=Path, default=None, help='explicit folder (other unpacking)')
+    convert.set_defaults(run=convert_drivingstereo)
+    synthetic = verbs.add_parser('synth', help='rendered moving-camera sequence -> rosbag2')
+    synthetic.add_argument('--frames', type=int, required=True)
+    synthetic.add_argument('--out', type=Path, required=True)
+    synthetic.add_argument('--seed', type=int, default=2024)
+    synthetic.add_argument('--width', type=int, default=881)
+    synthetic.add_argument('--height', type=int, default=400)
+    synthetic.add_argument('--rate', type=float, default=10.0, help='frames per second')
+    synthetic.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
+    synthetic.set_defaults(run=synth)
+    play = verbs.add_parser('replay', help='publish a bag on the live graph')
+    play.add_argument('bag', type=Path)
+    play.add_argument('--rate', type=float, default=1.0)
+    play.add_argument('--loop', action='store_true')
+    play.add_argument('--topics', nargs='+', default=None)
+    play.set_defaults(run=replay_command)
+    record = verbs.add_parser('record', help='write live topics into a bag')
+    record.add_argument('out', type=Path)
+    record.add_argument('--topics', nargs='+', required=True)
+    record.add_argument('--duration', type=float, default=None)
+    record.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
+    record.set_defaults(run=record_command)
+    evaluate = verbs.add_parser('eval', help='PMAE of recorded depth against ground truth')
+    evaluate.add_argument('--recorded', type=Path, required=True)
+    evaluate.add_argument('--gt', type=Path, required=True)
+    evaluate.add_argument('--out', type=Path, default=Path('out/bag_eval'))
+    evaluate.set_defaults(run=eval_command)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return int(args.run(args))
+    except (DDLError, DDLRosError, OSError, ValueError) as error:
+        print(f'ddl-bag: {error}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

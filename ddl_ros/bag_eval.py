@@ -1,0 +1,110 @@
+"""Score recorded depth against a bag's ground truth, matched by header stamp."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ddl_core.evaluation import Evaluation, write_report
+from ddl_core.metrics import DepthErrorAccumulator, depth_metrics, format_pmae_table
+from ddl_core.visualize import colorize_depth, colorize_error, write_ply, write_png
+from ddl_ros.bagtools import decode, read_messages
+from ddl_ros.conversions import camera_from_infos
+from ddl_ros.errors import DDLRosError
+
+__all__ = ['BagEvaluation', 'evaluate_bags']
+
+
+def _stamp(msg) -> int:  # type: ignore[no-untyped-def]
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def _depth_array(msg) -> np.ndarray:  # type: ignore[no-untyped-def]
+    if msg.encoding == '32FC1':
+        rows = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)[:, :msg.width * 4]
+        return np.ascontiguousarray(rows).view('>f4' if msg.is_bigendian else '<f4').reshape(
+            msg.height, msg.width).astype(np.float32)
+    if msg.encoding == '16UC1':
+        rows = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)[:, :msg.width * 2]
+        mm = np.ascontiguousarray(rows).view('>u2' if msg.is_bigendian else '<u2').reshape(msg.height, msg.width)
+        return np.where(mm > 0, mm.astype(np.float32) / 1000.0, np.float32(np.nan))
+    raise DDLRosError(f'depth encoding {msg.encoding!r} is not 32FC1 or 16UC1')
+
+
+@dataclass
+class BagEvaluation:
+    frames: int
+    received: int
+    table: str
+    paths: list[Path] = field(default_factory=list)
+    node_dropped: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def missing(self) -> int:
+        return self.frames - self.received
+
+
+def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Path, *,
+                  depth_topic: str = '/depth', gt_topic: str = '/depth_gt') -> BagEvaluation:
+    out = Path(out)
+    gt: dict[int, np.ndarray] = {}
+    infos: dict[str, object] = {}
+    for message in read_messages(ground_truth):
+        if message.topic == gt_topic:
+            msg = decode(message)
+            gt[_stamp(msg)] = _depth_array(msg)
+        elif message.topic in ('/left/camera_info', '/right/camera_info') and message.topic not in infos:
+            infos[message.topic] = decode(message)
+    if not gt:
+        raise DDLRosError(f'{ground_truth} has no {gt_topic} messages')
+    predictions: dict[int, np.ndarray] = {}
+    cloud = None
+    diagnostics = None
+    for message in read_messages(recorded):
+        if message.topic == depth_topic:
+            msg = decode(message)
+            predictions[_stamp(msg)] = _depth_array(msg)
+        elif message.topic == '/points' and cloud is None:
+            cloud = decode(message)
+        elif message.topic == '/diagnostics':
+            diagnostics = decode(message)
+    camera = None
+    if len(infos) == 2:
+        camera = camera_from_infos(infos['/left/camera_info'], infos['/right/camera_info'])  # type: ignore[arg-type]
+    fb = camera.focal_baseline if camera is not None else None
+    accumulator = DepthErrorAccumulator()
+    rows: list[dict[str, object]] = []
+    matched = sorted(set(gt) & set(predictions))
+    for stamp in matched:
+        prediction, truth = predictions[stamp], gt[stamp]
+        if prediction.shape != truth.shape:
+            raise DDLRosError(f'recorded depth {prediction.shape} and ground truth {truth.shape} differ in size '
+                              '(record at output_resolution: input)')
+        accumulator.update(prediction, truth, focal_baseline=fb)
+        single = depth_metrics(prediction, truth, focal_baseline=fb)
+        rows.append({'frame': stamp, 'method': 'recorded', 'ms': '', 'mae': round(single.mae, 4),
+                     'density': round(single.density, 4)})
+    node_dropped: dict[str, int] = {}
+    if diagnostics is not None and diagnostics.status:
+        node_dropped = {kv.key[len('dropped_'):]: int(kv.value) for kv in diagnostics.status[0].values
+                        if kv.key.startswith('dropped_')}
+    if not matched:
+        return BagEvaluation(frames=len(gt), received=0, table='(no depth frame matched the ground truth)',
+                             node_dropped=node_dropped)
+    evaluation = Evaluation({'DDL-Net (recorded)': accumulator.result()}, rows)
+    title = (f'{len(matched)} of {len(gt)} ground-truth frames received a depth image; errors in metres.')
+    paths = write_report(out, evaluation, title=title)
+    sample = matched[len(matched) // 2]
+    paths.append(write_png(out / 'depth.png', colorize_depth(predictions[sample], min_depth=1.0, max_depth=80.0)))
+    paths.append(write_png(out / 'error.png', colorize_error(predictions[sample], gt[sample])))
+    if cloud is not None:
+        points = np.frombuffer(bytes(cloud.data), np.float32).reshape(-1, cloud.point_step // 4)
+        colours = None
+        if cloud.point_step == 16:
+            colours = points[:, 3].copy().view(np.uint8).reshape(-1, 4)[:, [2, 1, 0]]
+        paths.append(write_ply(out / 'points.ply', points[:, :3], colours))
+    elif camera is not None:
+        paths.append(write_ply(out / 'points.ply', camera.backproject(predictions[sample]).reshape(-1, 3)))
+    return BagEvaluation(frames=len(gt), received=len(matched), table=format_pmae_table(evaluation.metrics),
+                         paths=paths, node_dropped=node_dropped)

@@ -1,0 +1,143 @@
+"""rosbag2 files for stereo depth: writing stereo sequences, reading messages back (no graph).
+
+Bags are written and read with ``rosbags`` (rosbag2 itself has no pip wheels); messages are
+serialised to CDR with rclpy, so what is written is exactly what a ROS 2 publisher would send.
+"""
+from __future__ import annotations
+
+import importlib
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from std_msgs.msg import Header
+
+from ddl_core.geometry import StereoCamera
+from ddl_ros.conversions import array_to_image, camera_info_from_camera, depth_to_image
+from ddl_ros.errors import DDLRosError
+
+__all__ = ['STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'message_class', 'read_messages', 'write_raw_bag',
+           'write_stereo_bag']
+
+#: Topic -> type of the bags this package writes (absolute names; the node's relative inputs
+#: resolve to these in the root namespace).
+STEREO_TOPICS = {
+    '/left/image_rect': 'sensor_msgs/msg/Image',
+    '/right/image_rect': 'sensor_msgs/msg/Image',
+    '/left/camera_info': 'sensor_msgs/msg/CameraInfo',
+    '/right/camera_info': 'sensor_msgs/msg/CameraInfo',
+    '/depth_gt': 'sensor_msgs/msg/Image',
+}
+_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+_STORAGE = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}
+
+
+@dataclass(frozen=True)
+class StereoFrame:
+    """One rectified pair to write: RGB uint8 images, depth in metres (NaN = none) or None."""
+
+    stamp_ns: int
+    left: np.ndarray
+    right: np.ndarray
+    camera: StereoCamera
+    depth: np.ndarray | None = None
+    frame_id: str = 'left_camera_optical_frame'
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    topic: str
+    msgtype: str
+    timestamp: int      # bag (receive/record) time, ns
+    rawdata: bytes      # CDR, as published
+
+
+def message_class(msgtype: str) -> Any:
+    """'sensor_msgs/msg/Image' -> the rclpy message class."""
+    package, _, name = msgtype.replace('/msg/', '/').partition('/')
+    try:
+        return getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError) as error:
+        raise DDLRosError(f'message type {msgtype} is not available in this ROS 2 installation') from error
+
+
+def _header(stamp_ns: int, frame_id: str) -> Header:
+    header = Header(frame_id=frame_id)
+    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return header
+
+
+def _stereo_messages(frame: StereoFrame) -> Iterator[tuple[str, Any]]:
+    header = _header(frame.stamp_ns, frame.frame_id)
+    camera = frame.camera
+    yield '/left/image_rect', array_to_image(frame.left, 'rgb8', header)
+    yield '/right/image_rect', array_to_image(frame.right, 'rgb8', _header(frame.stamp_ns, 'right_camera_optical_frame'))
+    left_info = camera_info_from_camera(camera, header)
+    right_info = camera_info_from_camera(camera, _header(frame.stamp_ns, 'right_camera_optical_frame'))
+    right_info.k[2] = camera.cx_right
+    right_info.p = [float(v) for v in camera.projection_right().reshape(-1)]
+    yield '/left/camera_info', left_info
+    yield '/right/camera_info', right_info
+    if frame.depth is not None:
+        yield '/depth_gt', depth_to_image(frame.depth.astype(np.float32), header)
+
+
+def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage: str = 'sqlite3') -> int:
+    """Stream frames into a new rosbag2 (one frame in memory at a time); returns the frame count."""
+    path = Path(path)
+    if path.exists():
+        raise DDLRosError(f'{path} already exists; rosbag2 output must be a new folder')
+    if storage not in _STORAGE:
+        raise DDLRosError(f'storage must be sqlite3 or mcap, got {storage!r}')
+    count = 0
+    with Writer(path, version=9, storage_plugin=_STORAGE[storage]) as writer:
+        connections = {topic: writer.add_connection(topic, msgtype, typestore=_TYPESTORE)
+                       for topic, msgtype in STEREO_TOPICS.items()}
+        for frame in frames:
+            for topic, message in _stereo_messages(frame):
+                writer.write(connections[topic], frame.stamp_ns, serialize_message(message))
+            count += 1
+    return count
+
+
+def write_raw_bag(path: str | Path, messages: Iterable[BagMessage], *, storage: str = 'sqlite3') -> int:
+    """Write already-serialised messages (record, copies) into a new rosbag2."""
+    path = Path(path)
+    if path.exists():
+        raise DDLRosError(f'{path} already exists; rosbag2 output must be a new folder')
+    count = 0
+    with Writer(path, version=9, storage_plugin=_STORAGE[storage]) as writer:
+        connections: dict[str, Any] = {}
+        for message in messages:
+            if message.topic not in connections:
+                connections[message.topic] = writer.add_connection(message.topic, message.msgtype,
+                                                                   typestore=_TYPESTORE)
+            writer.write(connections[message.topic], message.timestamp, message.rawdata)
+            count += 1
+    return count
+
+
+def read_messages(path: str | Path, *, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+    """Messages of a rosbag2 in bag-time order (optionally only ``topics``)."""
+    path = Path(path)
+    if not (path / 'metadata.yaml').is_file():
+        raise DDLRosError(f'{path} is not a rosbag2 folder (no metadata.yaml)')
+    wanted = set(topics) if topics is not None else None
+    with Reader(path) as reader:
+        connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        if wanted is not None:
+            missing = wanted - {c.topic for c in connections}
+            if missing:
+                raise DDLRosError(f'{path} has no topic {", ".join(sorted(missing))}')
+        for connection, timestamp, rawdata in reader.messages(connections=connections):
+            yield BagMessage(connection.topic, connection.msgtype, timestamp, bytes(rawdata))
+
+
+def decode(message: BagMessage) -> Any:
+    """The rclpy message of a bag message."""
+    return deserialize_message(message.rawdata, message_class(message.msgtype))

@@ -1,0 +1,127 @@
+"""Live-graph halves of the bag tools: replay a bag onto topics, record topics into a bag."""
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ddl_ros.bagtools import BagMessage, message_class, read_messages, write_raw_bag
+from ddl_ros.errors import DDLRosError
+
+__all__ = ['Recorder', 'replay']
+
+_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: Iterable[str] | None = None,
+           wait_for_subscribers: float = 10.0, stop: threading.Event | None = None,
+           context: Context | None = None) -> int:
+    """Publish a bag's messages as they are (raw CDR) with their original spacing / ``rate``.
+
+    Waits up to ``wait_for_subscribers`` seconds for every topic to have a subscriber first.
+    Returns the number of messages published.
+    """
+    if rate <= 0:
+        raise DDLRosError(f'rate must be > 0, got {rate}')
+    own_context = context is None
+    context = context or Context()
+    if own_context:
+        rclpy.init(context=context)
+    node = rclpy.create_node('ddl_bag_replay', context=context)
+    published = 0
+    try:
+        first = list(read_messages(path, topics=topics))
+        if not first:
+            raise DDLRosError(f'{path} has no messages to replay')
+        publishers = {}
+        for message in first:
+            if message.topic not in publishers:
+                publishers[message.topic] = node.create_publisher(message_class(message.msgtype), message.topic, _QOS)
+        deadline = time.monotonic() + wait_for_subscribers
+        while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
+            time.sleep(0.05)
+        while True:
+            start_wall, start_bag = time.monotonic(), first[0].timestamp
+            for message in first:
+                if stop is not None and stop.is_set():
+                    return published
+                due = start_wall + (message.timestamp - start_bag) / 1e9 / rate
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                publishers[message.topic].publish(message.rawdata)
+                published += 1
+            if not loop:
+                return published
+    finally:
+        node.destroy_node()
+        if own_context:
+            rclpy.try_shutdown(context=context)
+
+
+class Recorder:
+    """Subscribes (raw) to topics and keeps every message, then writes them as a rosbag2."""
+
+    def __init__(self, topics: Iterable[str], *, context: Context | None = None,
+                 type_timeout: float = 30.0, types: dict[str, str] | None = None):
+        self.topics = list(topics)
+        self._own_context = context is None
+        self.context = context or Context()
+        if self._own_context:
+            rclpy.init(context=self.context)
+        self.node = rclpy.create_node('ddl_bag_record', context=self.context)
+        self.messages: list[BagMessage] = []
+        self._lock = threading.Lock()
+        self._types = dict(types or {})
+        self._type_deadline = time.monotonic() + type_timeout
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._subscribed: set[str] = set()
+        self._subscribe_known()
+
+    def _subscribe_known(self) -> None:
+        graph = dict((name, types[0]) for name, types in self.node.get_topic_names_and_types())
+        for topic in self.topics:
+            if topic in self._subscribed:
+                continue
+            msgtype = self._types.get(topic) or graph.get(topic)
+            if msgtype is None:
+                continue
+            self._types[topic] = msgtype
+            self.node.create_subscription(message_class(msgtype), topic, self._store(topic, msgtype), _QOS, raw=True)
+            self._subscribed.add(topic)
+
+    def _store(self, topic: str, msgtype: str):
+        def store(raw: bytes) -> None:
+            with self._lock:
+                self.messages.append(BagMessage(topic, msgtype, time.time_ns(), bytes(raw)))
+        return store
+
+    def spin(self, *, duration: float | None = None, stop: threading.Event | None = None) -> None:
+        """Record until ``duration`` seconds passed or ``stop`` is set."""
+        end = time.monotonic() + duration if duration is not None else float('inf')
+        while time.monotonic() < end and not (stop is not None and stop.is_set()):
+            if len(self._subscribed) < len(self.topics):
+                self._subscribe_known()
+            self.executor.spin_once(timeout_sec=0.05)
+
+    @property
+    def ready(self) -> bool:
+        return len(self._subscribed) == len(self.topics)
+
+    def save(self, path: str | Path, *, storage: str = 'sqlite3') -> int:
+        with self._lock:
+            messages = sorted(self.messages, key=lambda m: m.timestamp)
+        return write_raw_bag(path, messages, storage=storage)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        if self._own_context:
+            rclpy.try_shutdown(context=self.context)

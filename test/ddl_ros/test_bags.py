@@ -1,0 +1,126 @@
+"""rosbag2 tools: DrivingStereo conversion, replay/record round trip, and the end-to-end job."""
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import torch
+from drivingstereo_fixture import SEQ, make_sequence, write_calibration
+from rclpy.context import Context
+
+from ddl_core.checkpoint import save_checkpoint
+from ddl_core.config import preset
+from ddl_core.demo import DEFAULT_CHECKPOINT
+from ddl_core.model import DDLNet
+from ddl_ros.bag_cli import main as bag_main
+from ddl_ros.bag_eval import evaluate_bags
+from ddl_ros.bagtools import decode, read_messages
+from ddl_ros.demo import run_pipeline
+from ddl_ros.graph import Recorder, replay
+
+
+def convert(tmp_path: Path, *extra: str) -> tuple[int, Path]:
+    out = tmp_path / 'bag'
+    code = bag_main(['convert-drivingstereo', str(tmp_path), '--sequence', SEQ, '--out', str(out),
+                     '--calibration', str(tmp_path / 'calib.txt'), *extra])
+    return code, out
+
+
+def test_convert_drivingstereo(tmp_path: Path) -> None:
+    make_sequence(tmp_path)
+    write_calibration(tmp_path / 'calib.txt')
+    code, out = convert(tmp_path)
+    assert code == 0
+    messages = list(read_messages(out))
+    by_topic: dict[str, list] = {}
+    for message in messages:
+        by_topic.setdefault(message.topic, []).append(decode(message))
+    assert {k: len(v) for k, v in by_topic.items()} == {
+        '/left/image_rect': 3, '/right/image_rect': 3, '/left/camera_info': 3, '/right/camera_info': 3,
+        '/depth_gt': 3}
+    right_info = by_topic['/right/camera_info'][0]
+    assert -right_info.p[3] / right_info.p[0] == pytest.approx(0.5446, abs=1e-3)   # not twice it
+    assert by_topic['/left/camera_info'][0].p[3] == 0.0
+    depth = np.frombuffer(bytes(by_topic['/depth_gt'][1].data), np.float32).reshape(32, 64)
+    assert depth[5, 7] == 12.5 and np.isnan(depth[0, 0])
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in by_topic['/left/image_rect']]
+    assert stamps == sorted(stamps) and len(set(stamps)) == 3
+    assert by_topic['/left/image_rect'][0].encoding == 'rgb8'
+
+
+def test_convert_bad_fixtures(tmp_path: Path, capsys) -> None:
+    folders = make_sequence(tmp_path)
+    write_calibration(tmp_path / 'calib.txt')
+    missing = sorted(folders['right'].glob('*.jpg'))[1]
+    missing.unlink()
+    code, out = convert(tmp_path)
+    assert code == 1 and missing.name in capsys.readouterr().err
+    code, out = convert(tmp_path, '--skip-bad')
+    assert code == 0 and 'skipped 1' in capsys.readouterr().out
+    assert sum(1 for m in read_messages(out, topics=['/left/image_rect'])) == 2
+    sorted(folders['depth'].glob('*.png'))[0].write_bytes(b'corrupt')
+    code = bag_main(['convert-drivingstereo', str(tmp_path), '--sequence', SEQ, '--out', str(tmp_path / 'bag2'),
+                     '--calibration', str(tmp_path / 'calib.txt'), '--skip-bad'])
+    output = capsys.readouterr().out
+    assert code == 0 and 'skipped 2' in output and 'corrupt PNG' in output
+
+
+@pytest.fixture(scope='module')
+def synthetic_bag(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp('synth') / 'bag'
+    assert bag_main(['synth', '--frames', '4', '--out', str(out), '--width', '220', '--height', '100']) == 0
+    return out
+
+
+def test_replay_then_record_is_byte_identical(synthetic_bag: Path, tmp_path: Path) -> None:
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        topics = ['/left/image_rect', '/right/camera_info', '/depth_gt']
+        types = {m.topic: m.msgtype for m in read_messages(synthetic_bag, topics=topics)}
+        recorder = Recorder(topics, context=context, types=types)
+        done = threading.Event()
+        thread = threading.Thread(target=lambda: (replay(synthetic_bag, rate=2.0, topics=topics, context=context),
+                                                  done.set()))
+        thread.start()
+        recorder.spin(stop=done)
+        recorder.spin(duration=1.0)
+        thread.join()
+        recorder.save(tmp_path / 'copy')
+        recorder.close()
+    finally:
+        rclpy.try_shutdown(context=context)
+    original = [(m.topic, m.rawdata) for m in read_messages(synthetic_bag, topics=topics)]
+    copied = [(m.topic, m.rawdata) for m in read_messages(tmp_path / 'copy')]
+    assert sorted(copied) == sorted(original)
+    for topic in topics:   # and in order within each topic
+        assert [d for t, d in copied if t == topic] == [d for t, d in original if t == topic]
+
+
+@pytest.fixture(scope='module')
+def checkpoint(tmp_path_factory) -> Path:
+    if DEFAULT_CHECKPOINT.is_file():
+        return DEFAULT_CHECKPOINT
+    torch.manual_seed(0)
+    return save_checkpoint(tmp_path_factory.mktemp('ckpt') / 'untrained.pt', DDLNet(preset('fast')))
+
+
+def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, checkpoint: Path, tmp_path: Path) -> None:
+    counts = run_pipeline(synthetic_bag, tmp_path / 'recorded', checkpoint=checkpoint, rate=0.5,
+                          node_log=tmp_path / 'node.log', extra_parameters=('num_threads:=1',))
+    result = evaluate_bags(tmp_path / 'recorded', synthetic_bag, tmp_path / 'eval')
+    assert result.frames == counts['frames'] == 4
+    assert result.received >= 1
+    # Every frame got a depth image or was counted as dropped by the node.
+    dropped = sum(result.node_dropped.values())
+    assert result.received + dropped >= result.frames, (result.received, result.node_dropped)
+    # Headers match the left images.
+    left = {(m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id)
+            for m in map(decode, read_messages(synthetic_bag, topics=['/left/image_rect']))}
+    depth = [decode(m) for m in read_messages(tmp_path / 'recorded', topics=['/depth'])]
+    assert {(m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) for m in depth} <= left
+    assert '| DDL-Net (recorded) |' in result.table
+    assert (tmp_path / 'eval' / 'metrics.csv').is_file() and (tmp_path / 'eval' / 'points.ply').is_file()
