@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import cv2
 import numpy as np
@@ -17,7 +18,7 @@ def disparities_to_reach(camera: StereoCamera, min_depth: float) -> int:
     return int(math.ceil(camera.focal_baseline / min_depth / 16.0)) * 16
 
 
-def _grey(image: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+def _grey(image: npt.NDArray[np.uint8]) -> npt.NDArray[Any]:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
 
 

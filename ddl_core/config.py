@@ -10,13 +10,16 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal
+from collections.abc import Callable
+from typing import Any, Literal, TypeVar
 
 import yaml
 
 from ddl_core.errors import ConfigError
 
-__all__ = ['PRESETS', 'DDLConfig', 'load_config', 'preset']
+__all__ = ['PRESETS', 'DDLConfig', 'load_config', 'load_yaml_config', 'preset']
+
+T = TypeVar('T')
 
 PlaneSamplingMode = Literal['depth', 'disparity']
 RefinementMode = Literal['gu', 'fixed-su', 'none']
@@ -135,14 +138,19 @@ def preset(name: str) -> DDLConfig:
         raise ConfigError(f'unknown preset {name!r}; choose from {", ".join(PRESETS)}') from None
 
 
-def load_config(path: str | Path) -> DDLConfig:
-    """Load a model config YAML file (a mapping of DDLConfig fields, optionally ``preset:``)."""
+def load_yaml_config(path: str | Path, build: Callable[[Any], T], *, what: str) -> T:
+    """``build`` the parsed YAML file; every failure is a ConfigError naming the file."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as error:
-        raise ConfigError(f'cannot read model config {path}: {error}') from error
+        raise ConfigError(f'cannot read {what} {path}: {error}') from error
     try:
-        return DDLConfig.from_dict(data)
+        return build(data)
     except ConfigError as error:
         raise ConfigError(f'{path}: {error}') from error
+
+
+def load_config(path: str | Path) -> DDLConfig:
+    """Load a model config YAML file (a mapping of DDLConfig fields, optionally ``preset:``)."""
+    return load_yaml_config(path, DDLConfig.from_dict, what='model config')

@@ -12,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from ddl_core.baselines import disparities_to_reach, sgbm_depth

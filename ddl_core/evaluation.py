@@ -104,9 +104,9 @@ def write_report(out: Path, evaluation: Evaluation, *, title: str) -> list[Path]
                              m.density, m.count])
     frames_csv = out / 'frames.csv'
     with frames_csv.open('w', newline='') as stream:
-        writer = csv.DictWriter(stream, fieldnames=['frame', 'method', 'ms', 'mae', 'density'])
-        writer.writeheader()
-        writer.writerows(evaluation.frame_rows)
+        rows_writer = csv.DictWriter(stream, fieldnames=['frame', 'method', 'ms', 'mae', 'density'])
+        rows_writer.writeheader()
+        rows_writer.writerows(evaluation.frame_rows)
     chart = out / 'pmae.png'
     cv2.imwrite(str(chart), cv2.cvtColor(pmae_bar_chart(evaluation.metrics), cv2.COLOR_RGB2BGR))
     return [markdown, table_csv, frames_csv, chart]
@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         estimator = DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads)
         frames = _frames(args)
         methods: dict[str, Predictor] = {
-            f'DDL-Net ({args.checkpoint.name})': lambda l, r, c: estimator.predict(l, r, c).depth}
+            f'DDL-Net ({args.checkpoint.name})': lambda left, right, camera: estimator.predict(left, right, camera).depth}
         if not args.no_sgbm:
             def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
                 count = disparities_to_reach(camera, estimator.min_depth)
@@ -164,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         print(title)
         print(format_pmae_table(evaluation.metrics))
         for name in methods:
-            times = [row['ms'] for row in evaluation.frame_rows if row['method'] == name]
+            times = [float(str(row['ms'])) for row in evaluation.frame_rows if row['method'] == name]
             print(f'{name}: median {np.median(times):.0f} ms/frame')
         for path in paths:
             print(f'wrote {path}')

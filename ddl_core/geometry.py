@@ -78,7 +78,7 @@ class StereoCamera:
                 raise ValueError(f'{side} projection matrix must have 12 entries, got {p.size}')
             if not np.all(np.isfinite(p)):
                 raise ValueError(f'{side} projection matrix has non-finite entries: {p.tolist()}')
-        p_left, p_right = p_left.reshape(3, 4), p_right.reshape(3, 4)
+        p_left, p_right = p_left.reshape(3, 4), p_right.reshape(3, 4)  # type: ignore[assignment]
         fx = float(p_left[0, 0])
         if fx <= 0:
             raise ValueError(f'left fx = P[0,0] must be > 0, got {fx}')

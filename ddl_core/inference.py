@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import cv2
 import numpy as np
@@ -132,7 +132,7 @@ class DepthEstimator:
         size = (net_camera.width, net_camera.height)
         images = []
         for image in (left_arr, right_arr):
-            rgb = _as_rgb_float(image)
+            rgb: npt.NDArray[Any] = _as_rgb_float(image)
             if size != (camera.width, camera.height):
                 shrink = size[0] < camera.width
                 rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
@@ -154,7 +154,7 @@ class DepthEstimator:
                                    sampling=self.model.config.plane_sampling, focal_baseline=focal_baseline)
         with torch.inference_mode():
             out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset, planes)
-        maps = [tensor[0, :height, :width].float().cpu().numpy()
+        maps: list[npt.NDArray[Any]] = [tensor[0, :height, :width].float().cpu().numpy()
                 for tensor in (out.depth, out.scale_uncertainty, out.confidence, out.coarse_depth)]
         depth, scale, confidence, coarse = maps
         invalid = ~np.isfinite(depth)
@@ -176,6 +176,6 @@ class DepthEstimator:
                 cv2.resize(m, out_size, interpolation=cv2.INTER_NEAREST)
                 for m in (depth, scale, confidence, coarse))
             out_camera = camera
-        return DepthResult(depth=depth, scale_uncertainty=scale.astype(np.float32),
+        return DepthResult(depth=depth.astype(np.float32), scale_uncertainty=scale.astype(np.float32),
                            confidence=confidence.astype(np.float32),
                            coarse_depth=coarse.astype(np.float32), camera=out_camera)

@@ -74,7 +74,11 @@ def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, no
         recorder.spin(duration=1.0)          # let the node's publishers match the recorder
         done = threading.Event()
         published: list[int] = []
-        thread = threading.Thread(target=lambda: (published.append(replay(bag, rate=rate, context=context)), done.set()))
+        def play() -> None:
+            published.append(replay(bag, rate=rate, context=context))
+            done.set()
+
+        thread = threading.Thread(target=play)
         thread.start()
         recorder.spin(stop=done)
         thread.join()

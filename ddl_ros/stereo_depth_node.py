@@ -225,14 +225,14 @@ class StereoDepthNode(Node):
         if self.uncertainty_pub.get_subscription_count():
             self.uncertainty_pub.publish(depth_to_image(result.scale_uncertainty, header))
         if self.points_pub.get_subscription_count():
-            colour = None
+            colour: np.ndarray[Any, Any] | None = None
             if p['point_cloud.use_color']:
                 colour = left if left.ndim == 3 else np.repeat(left[..., None], 3, 2)
                 if colour.dtype != np.uint8:
-                    colour = (colour >> 8).astype(np.uint8)
+                    colour = (colour.astype(np.uint16) >> 8).astype(np.uint8)
                 if colour.shape[:2] != result.depth.shape:
                     import cv2
-                    colour = cv2.resize(colour, (result.camera.width, result.camera.height),
+                    colour = cv2.resize(np.asarray(colour, dtype=np.uint8), (result.camera.width, result.camera.height),
                                         interpolation=cv2.INTER_AREA)
             self.points_pub.publish(depth_to_pointcloud(
                 result.depth, result.camera, header, rgb=colour, stride=p['point_cloud.stride'],

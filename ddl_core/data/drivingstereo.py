@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -60,7 +61,7 @@ def read_calibration(path: str | Path) -> StereoCamera:
         raise DrivingStereoError(f'{path}: {error}') from error
 
 
-def _read_uint16_png(path: Path) -> npt.NDArray[np.uint16]:
+def _read_uint16_png(path: Path) -> npt.NDArray[Any]:
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise DrivingStereoError(f'cannot read {path} (missing or corrupt PNG)')

@@ -14,11 +14,14 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from ddl_core.geometry import StereoCamera
+
+Array = npt.NDArray[Any]
 
 __all__ = [
     'DRIVINGSTEREO_HALF',
@@ -52,13 +55,13 @@ _CAMERA_HEIGHT = 1.6
 class Scene:
     """Struct-of-arrays of textured rectangles ``p0 + a u + b v``, a in [u0, u1], b in [v0, v1]."""
 
-    origins: list[npt.NDArray[np.float64]] = field(default_factory=list)
-    u_axes: list[npt.NDArray[np.float64]] = field(default_factory=list)
-    v_axes: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    origins: list[Array] = field(default_factory=list)
+    u_axes: list[Array] = field(default_factory=list)
+    v_axes: list[Array] = field(default_factory=list)
     extents: list[tuple[float, float, float, float]] = field(default_factory=list)
     two_sided: list[bool] = field(default_factory=list)
     kinds: list[int] = field(default_factory=list)
-    colours: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    colours: list[Array] = field(default_factory=list)
     scales: list[float] = field(default_factory=list)
     seeds: list[int] = field(default_factory=list)
 
@@ -106,16 +109,16 @@ class Scene:
 class StereoSample:
     """One rendered rectified pair. Depth maps are float32 metres with NaN where there is none."""
 
-    left: npt.NDArray[np.uint8]          # (H, W, 3) RGB
-    right: npt.NDArray[np.uint8]         # (H, W, 3) RGB
-    depth: npt.NDArray[np.float32]       # (H, W) left-view depth
-    right_depth: npt.NDArray[np.float32]  # (H, W) right-view depth
+    left: Array          # (H, W, 3) RGB
+    right: Array         # (H, W, 3) RGB
+    depth: Array       # (H, W) left-view depth
+    right_depth: Array  # (H, W) right-view depth
     camera: StereoCamera
 
 
 # --- procedural textures ---------------------------------------------------------------------
 
-def _hash(ix: npt.NDArray[np.int64], iy: npt.NDArray[np.int64], seed: int) -> npt.NDArray[np.float32]:
+def _hash(ix: Array, iy: Array, seed: int) -> Array:
     """Deterministic lattice hash -> [0, 1)."""
     h = (ix.astype(np.uint32) * np.uint32(73856093)) ^ (iy.astype(np.uint32) * np.uint32(19349663))
     h ^= np.uint32((seed * 83492791) & 0xFFFFFFFF)
@@ -125,7 +128,7 @@ def _hash(ix: npt.NDArray[np.int64], iy: npt.NDArray[np.int64], seed: int) -> np
     return (h >> np.uint32(8)).astype(np.float32) * np.float32(1.0 / (1 << 24))
 
 
-def _value_noise(x: npt.NDArray[np.float32], y: npt.NDArray[np.float32], seed: int) -> npt.NDArray[np.float32]:
+def _value_noise(x: Array, y: Array, seed: int) -> Array:
     xf, yf = np.floor(x), np.floor(y)
     tx, ty = x - xf, y - yf
     tx = tx * tx * (3 - 2 * tx)
@@ -137,9 +140,9 @@ def _value_noise(x: npt.NDArray[np.float32], y: npt.NDArray[np.float32], seed: i
 
 
 def _band_limited_noise(
-    a: npt.NDArray[np.float32], b: npt.NDArray[np.float32], footprint: npt.NDArray[np.float32],
+    a: Array, b: Array, footprint: Array,
     *, scale: float, seed: int, octaves: int = 7,
-) -> npt.NDArray[np.float32]:
+) -> Array:
     """Fractal value noise in [0, 1]; octaves finer than ~3 pixels fade out (no aliasing)."""
     total = np.full(a.shape, 0.5, dtype=np.float32)
     wavelength, amplitude = scale, 0.5
@@ -155,15 +158,15 @@ def _band_limited_noise(
     return np.clip(total, 0.0, 1.0)
 
 
-def _soft_band(distance: npt.NDArray[np.float32], half_width: float,
-               footprint: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+def _soft_band(distance: Array, half_width: float,
+               footprint: Array) -> Array:
     """1 inside |distance| < half_width, 0 outside, with an edge one footprint wide (antialiased)."""
     return np.clip((half_width - np.abs(distance)) / footprint + 0.5, 0.0, 1.0)
 
 
-def _material(kind: int, a: npt.NDArray[np.float32], b: npt.NDArray[np.float32],
-              footprint: npt.NDArray[np.float32], colour: npt.NDArray[np.float64], scale: float,
-              seed: int) -> npt.NDArray[np.float32]:
+def _material(kind: int, a: Array, b: Array,
+              footprint: Array, colour: Array, scale: float,
+              seed: int) -> Array:
     """(N, 3) RGB in [0, 1] for surface coordinates (a, b) in metres."""
     noise = _band_limited_noise(a, b, footprint, scale=scale, seed=seed)
     base = colour.astype(np.float32)[None, :]
@@ -194,7 +197,7 @@ def _material(kind: int, a: npt.NDArray[np.float32], b: npt.NDArray[np.float32],
     return base * (0.25 + 1.2 * (noise[:, None] - 0.5) + 0.6)
 
 
-def _sky(dir_x: npt.NDArray[np.float32], dir_y: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+def _sky(dir_x: Array, dir_y: Array) -> Array:
     """Sky colour as a function of ray direction only (points at infinity: same in both views)."""
     elevation = np.clip(-dir_y, -0.2, 1.0)
     clouds = _value_noise(dir_x * 6.0, dir_y * 14.0, 4242)
@@ -204,9 +207,9 @@ def _sky(dir_x: npt.NDArray[np.float32], dir_y: npt.NDArray[np.float32]) -> npt.
 
 # --- ray casting -----------------------------------------------------------------------------
 
-def _clip_polygon_near(points: npt.NDArray[np.float64], near_z: float) -> npt.NDArray[np.float64]:
+def _clip_polygon_near(points: Array, near_z: float) -> Array:
     """Clip a convex polygon (N, 3) to z >= near_z (Sutherland-Hodgman with one plane)."""
-    out: list[npt.NDArray[np.float64]] = []
+    out: list[Array] = []
     count = len(points)
     for index in range(count):
         current, following = points[index], points[(index + 1) % count]
@@ -219,8 +222,8 @@ def _clip_polygon_near(points: npt.NDArray[np.float64], near_z: float) -> npt.ND
     return np.array(out) if out else np.zeros((0, 3))
 
 
-def _render_view(scene: Scene, camera: StereoCamera, eye: npt.NDArray[np.float64], cx: float,
-                 noise_std: float, rng: np.random.Generator) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
+def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
+                 noise_std: float, rng: np.random.Generator) -> tuple[Array, Array]:
     """Render one view: camera at ``eye`` (world), axes aligned with the world, principal point cx."""
     width, height = camera.width, camera.height
     dir_x = ((np.arange(width) - cx) / camera.fx).astype(np.float32)
@@ -317,7 +320,7 @@ def random_street_scene(seed: int, *, length: float = 160.0) -> Scene:
     h = _CAMERA_HEIGHT
     next_seed = iter(range(seed * 1000 + 1, seed * 1000 + 100000))
 
-    def colour(low: float = 0.25, high: float = 0.9) -> npt.NDArray[np.float64]:
+    def colour(low: float = 0.25, high: float = 0.9) -> Array:
         return rng.uniform(low, high, 3)
 
     # Road: u = x across (centre at road_shift), v = z along; normal (0, -1, 0) points up.

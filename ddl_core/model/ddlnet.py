@@ -31,6 +31,9 @@ class DDLOutput(NamedTuple):
 class DDLNet(nn.Module):
     """Direct Depth Learning Network (Zhang et al., CVPR 2021), and its ablation variants."""
 
+    mean: Tensor
+    std: Tensor
+
     def __init__(self, config: DDLConfig):
         super().__init__()
         self.config = config

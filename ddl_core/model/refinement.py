@@ -35,6 +35,7 @@ def _positive_unit(x: Tensor) -> Tensor:
 def _three_convs(in_channels: int, channels: int, out_channels: int) -> nn.Sequential:
     head = nn.Conv2d(channels, out_channels, 3, padding=1)
     nn.init.normal_(head.weight, std=1e-3)     # start close to the fixed SU / FU of phase 1
+    assert head.bias is not None
     nn.init.zeros_(head.bias)
     return nn.Sequential(conv2d_bn(in_channels, channels), conv2d_bn(channels, channels), head)
 

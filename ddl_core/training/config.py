@@ -6,9 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-import yaml
-
-from ddl_core.config import DDLConfig
+from ddl_core.config import DDLConfig, load_yaml_config
 from ddl_core.errors import ConfigError
 
 __all__ = ['DataConfig', 'OptimizerConfig', 'RunConfig', 'ScheduleConfig', 'TrainConfig', 'load_train_config']
@@ -146,12 +144,4 @@ def _section(kind: type[T], data: dict[str, Any], name: str) -> T:
 
 
 def load_train_config(path: str | Path) -> TrainConfig:
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as error:
-        raise ConfigError(f'cannot read training config {path}: {error}') from error
-    try:
-        return TrainConfig.from_dict(data)
-    except ConfigError as error:
-        raise ConfigError(f'{path}: {error}') from error
+    return load_yaml_config(path, TrainConfig.from_dict, what='training config')

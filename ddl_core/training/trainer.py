@@ -205,8 +205,9 @@ class Trainer:
         batch_size = self.config.schedule.batch_size
         while True:
             if self.world_size > 1:
-                sampler = DistributedSampler(self.dataset, num_replicas=self.world_size, rank=self.rank,
-                                             shuffle=True, seed=seed, drop_last=True)
+                sampler: DistributedSampler[dict[str, torch.Tensor]] = DistributedSampler(
+                    self.dataset, num_replicas=self.world_size, rank=self.rank, shuffle=True, seed=seed,
+                    drop_last=True)
                 loader = DataLoader(self.dataset, batch_size=batch_size, sampler=sampler, drop_last=True)
             else:
                 generator = torch.Generator().manual_seed(seed)

@@ -7,14 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
-import torch
 from drivingstereo_fixture import SEQ, make_sequence, write_calibration
 from rclpy.context import Context
 
-from ddl_core.checkpoint import save_checkpoint
-from ddl_core.config import preset
-from ddl_core.demo import DEFAULT_CHECKPOINT
-from ddl_core.model import DDLNet
 from ddl_ros.bag_cli import main as bag_main
 from ddl_ros.bag_eval import evaluate_bags
 from ddl_ros.bagtools import decode, read_messages
@@ -100,16 +95,8 @@ def test_replay_then_record_is_byte_identical(synthetic_bag: Path, tmp_path: Pat
         assert [d for t, d in copied if t == topic] == [d for t, d in original if t == topic]
 
 
-@pytest.fixture(scope='module')
-def checkpoint(tmp_path_factory) -> Path:
-    if DEFAULT_CHECKPOINT.is_file():
-        return DEFAULT_CHECKPOINT
-    torch.manual_seed(0)
-    return save_checkpoint(tmp_path_factory.mktemp('ckpt') / 'untrained.pt', DDLNet(preset('fast')))
-
-
-def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, checkpoint: Path, tmp_path: Path) -> None:
-    counts = run_pipeline(synthetic_bag, tmp_path / 'recorded', checkpoint=checkpoint, rate=0.5,
+def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, node_checkpoint: Path, tmp_path: Path) -> None:
+    counts = run_pipeline(synthetic_bag, tmp_path / 'recorded', checkpoint=node_checkpoint, rate=0.5,
                           node_log=tmp_path / 'node.log', extra_parameters=('num_threads:=1',))
     result = evaluate_bags(tmp_path / 'recorded', synthetic_bag, tmp_path / 'eval')
     assert result.frames == counts['frames'] == 4

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
-import torch
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -18,12 +17,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header
 
-from ddl_core.checkpoint import save_checkpoint
-from ddl_core.config import preset
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.demo import DEFAULT_CHECKPOINT
-from ddl_core.model import DDLNet
-from ddl_ros.conversions import array_to_image, image_to_array
+from ddl_ros.conversions import array_to_image
 
 ROOT = Path(__file__).resolve().parents[2]
 CAMERA = DRIVINGSTEREO_HALF.resized(440, 200)
@@ -35,20 +31,12 @@ def camera_info(header: Header, p: list[float], width: int = CAMERA.width, heigh
 
 
 @pytest.fixture(scope='module')
-def checkpoint(tmp_path_factory) -> Path:
-    if DEFAULT_CHECKPOINT.is_file():
-        return DEFAULT_CHECKPOINT
-    torch.manual_seed(0)
-    return save_checkpoint(tmp_path_factory.mktemp('ckpt') / 'untrained.pt', DDLNet(preset('fast')))
-
-
-@pytest.fixture(scope='module')
-def node_process(checkpoint: Path, tmp_path_factory):
+def node_process(node_checkpoint: Path, tmp_path_factory):
     log = tmp_path_factory.mktemp('node') / 'node.log'
     env = dict(os.environ, PYTHONUNBUFFERED='1')
     command = [sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args',
                '--params-file', str(ROOT / 'config' / 'stereo_depth.yaml'),
-               '-p', f'checkpoint:={checkpoint}', '-p', 'num_threads:=1']
+               '-p', f'checkpoint:={node_checkpoint}', '-p', 'num_threads:=1']
     with log.open('w') as sink:
         process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
         try:

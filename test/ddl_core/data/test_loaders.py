@@ -10,7 +10,7 @@ from ddl_core.data.drivingstereo import (DrivingStereoError, DrivingStereoFrames
                                          read_disparity_png)
 from ddl_core.data.sceneflow import PFMError, SceneFlowFrames, read_pfm, write_pfm
 
-from drivingstereo_fixture import B, FX_HALF, SEQ, make_sequence, write_calibration
+from drivingstereo_fixture import FX_HALF, SEQ, make_sequence, write_calibration
 
 
 def test_calibration_baseline_trap_and_camera(tmp_path: Path) -> None:

@@ -1,0 +1,130 @@
+"""The node under a steady camera stream: output rate, end-to-end latency over time, drops, peak RSS.
+
+    python bench/bench_node.py [--seconds 120] [--rate 10] [--width 881 --height 400]
+
+Publishes rendered pairs (restamped with the current time) at --rate Hz to a stereo_depth_node
+process with the shipped checkpoint, for --seconds, on loopback; measures left-stamp -> depth-received
+latency per 30 s window (bounded = no backlog), rates, the node's drop counters and its peak RSS.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))   # run from a checkout without installing
+
+from ddl_ros.demo import loopback_environment  # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=120.0)
+    parser.add_argument('--rate', type=float, default=10.0)
+    parser.add_argument('--width', type=int, default=881)
+    parser.add_argument('--height', type=int, default=400)
+    parser.add_argument('--frames', type=int, default=10, help='distinct rendered frames, cycled')
+    parser.add_argument('--checkpoint', type=Path, default=None, help='default: the shipped one')
+    parser.add_argument('--param', action='append', default=[], help='extra node parameter NAME:=VALUE')
+    args = parser.parse_args()
+    os.environ.update(loopback_environment(int(os.environ.get('ROS_DOMAIN_ID', '89'))))
+
+    import rclpy
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo, Image
+    from diagnostic_msgs.msg import DiagnosticArray
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
+    from ddl_core.demo import DEFAULT_CHECKPOINT
+    from ddl_ros.conversions import array_to_image, camera_info_from_camera
+    from std_msgs.msg import Header
+
+    camera = DRIVINGSTEREO_HALF.resized(args.width, args.height)
+    samples = list(render_sequence(args.frames, seed=77, camera=camera))
+    command = [sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args', '--params-file',
+               str(ROOT / 'config' / 'stereo_depth.yaml'), '-p', f'checkpoint:={args.checkpoint or DEFAULT_CHECKPOINT}',
+               *[a for p in args.param for a in ('-p', p)]]
+    node_process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rclpy.init()
+    driver = rclpy.create_node('ddl_bench_driver')
+    pubs = {name: driver.create_publisher(kind, name, qos_profile_sensor_data) for name, kind in
+            (('left/image_rect', Image), ('right/image_rect', Image), ('left/camera_info', CameraInfo),
+             ('right/camera_info', CameraInfo))}
+    received: list[tuple[float, float]] = []     # (receive time, latency s)
+    diagnostics: list[DiagnosticArray] = []
+
+    def on_depth(msg: Image) -> None:
+        now = time.time()
+        received.append((now, now - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)))
+
+    driver.create_subscription(Image, 'depth', on_depth, 10)
+    driver.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+    try:
+        deadline = time.monotonic() + 60
+        while not all(p.get_subscription_count() for p in pubs.values()):
+            if time.monotonic() > deadline or node_process.poll() is not None:
+                print('node did not start', file=sys.stderr)
+                return 1
+            rclpy.spin_once(driver, timeout_sec=0.1)
+        right_info = camera_info_from_camera(camera, Header())
+        right_info.p = [float(v) for v in camera.projection_right().reshape(-1)]
+        period = 1.0 / args.rate
+        start = time.monotonic()
+        sent = 0
+        next_send = start
+        while time.monotonic() - start < args.seconds:
+            now = time.monotonic()
+            if now >= next_send:
+                sample = samples[sent % len(samples)]
+                header = Header(frame_id='left_camera_optical_frame')
+                header.stamp = driver.get_clock().now().to_msg()
+                left_info = camera_info_from_camera(camera, header)
+                right_info.header = header
+                pubs['left/image_rect'].publish(array_to_image(sample.left, 'rgb8', header))
+                pubs['right/image_rect'].publish(array_to_image(sample.right, 'rgb8', header))
+                pubs['left/camera_info'].publish(left_info)
+                pubs['right/camera_info'].publish(right_info)
+                sent += 1
+                next_send += period
+            rclpy.spin_once(driver, timeout_sec=max(0.0, min(0.01, next_send - time.monotonic())))
+        end = time.time()
+        settle = time.monotonic() + 3
+        while time.monotonic() < settle:
+            rclpy.spin_once(driver, timeout_sec=0.1)
+        peak_kib = 0
+        for line in Path(f'/proc/{node_process.pid}/status').read_text().splitlines():
+            if line.startswith('VmHWM:'):
+                peak_kib = int(line.split()[1])
+    finally:
+        node_process.send_signal(signal.SIGINT)
+        try:
+            node_process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            node_process.kill()
+        driver.destroy_node()
+        rclpy.try_shutdown()
+    begin = end - args.seconds
+    print(f'{args.width}x{args.height}, {args.rate:g} Hz in for {args.seconds:g} s: sent {sent} pairs, '
+          f'received {len(received)} depth images ({len(received) / args.seconds:.2f} Hz out)')
+    print('| window | depth out | latency p50 ms | p95 ms | max ms |')
+    print('|---|---|---|---|---|')
+    for window in range(int(args.seconds // 30) or 1):
+        low, high = begin + 30 * window, begin + 30 * (window + 1)
+        lat = sorted(latency for t, latency in received if low <= t < high)
+        if lat:
+            print(f'| {30 * window}-{30 * (window + 1)} s | {len(lat)} | {statistics.median(lat) * 1000:.0f} | '
+                  f'{lat[int(0.95 * (len(lat) - 1))] * 1000:.0f} | {lat[-1] * 1000:.0f} |')
+    if diagnostics:
+        values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+        print('node diagnostics: ' + ', '.join(f'{k} {v}' for k, v in values.items()))
+    print(f'node peak RSS: {peak_kib / 1024:.0f} MiB')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
