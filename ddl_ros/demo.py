@@ -117,6 +117,9 @@ def main(argv: list[str] | None = None) -> int:
                         help='replay speed factor (the bag is 10 Hz; 0.1 = one frame per second, which the '
                              'fast preset keeps up with on 2 cores)')
     parser.add_argument('--checkpoint', type=Path, default=DEFAULT_CHECKPOINT)
+    parser.add_argument('--bag', type=Path, default=None,
+                        help='an existing bag with /depth_gt (e.g. from ddl-bag convert-drivingstereo) '
+                             'instead of the synthetic one')
     args = parser.parse_args(argv)
     for key, value in loopback_environment(int(os.environ.get('ROS_DOMAIN_ID', '87'))).items():
         os.environ.setdefault(key, value)
@@ -126,7 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         from ddl_ros.bag_eval import evaluate_bags
         if not args.checkpoint.is_file():
             raise DDLError(f'checkpoint {args.checkpoint} not found')
-        bag = args.out / f'synthetic_{args.frames}f_{args.width}x{args.height}'
+        bag = args.bag or args.out / f'synthetic_{args.frames}f_{args.width}x{args.height}'
+        if args.bag is not None and not (bag / 'metadata.yaml').is_file():
+            raise DDLError(f'{bag} is not a rosbag2 folder')
         if not (bag / 'metadata.yaml').is_file():
             if bag.exists():
                 raise DDLError(f'{bag} exists but is not a bag; remove it')
@@ -139,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         stamp = time.strftime('%Y%m%d-%H%M%S')
         recorded = args.out / f'recorded_{stamp}'
         print(f'running stereo_depth_node on {bag} (replay x{args.rate:g}) ...', flush=True)
-        counts = run_pipeline(bag, recorded, checkpoint=args.checkpoint, rate=args.rate,
+        run_pipeline(bag, recorded, checkpoint=args.checkpoint, rate=args.rate,
                               node_log=args.out / 'node.log')
         result = evaluate_bags(recorded, bag, args.out / 'eval')
         print(f'frames: {result.frames} replayed, {result.received} got a depth image, {result.missing} '
@@ -149,7 +154,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f'recorded outputs: {recorded}; node log: {args.out / "node.log"}')
         for path in result.paths:
             print(f'wrote {path}')
-        del counts
         return 0
     except (DDLError, DDLRosError, OSError, ValueError) as error:
         print(f'ddl-demo: {error}', file=sys.stderr)
