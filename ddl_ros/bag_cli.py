@@ -48,7 +48,7 @@ def _find_calibration(root: Path, sequence: str, size: str) -> Path:
 
 
 def convert_drivingstereo(args: argparse.Namespace) -> int:
-    from ddl_core.data.drivingstereo import DrivingStereoFrames, sequence_folders
+    from ddl_core.data.drivingstereo import DrivingStereoFrames, read_disparity_png, sequence_folders
     from ddl_ros.bagtools import StereoFrame, write_stereo_bag
     root = Path(args.root)
     split = args.split
@@ -59,6 +59,8 @@ def convert_drivingstereo(args: argparse.Namespace) -> int:
         folders['right'] = Path(args.right_dir)
     if args.depth_dir:
         folders['depth'] = Path(args.depth_dir)
+    if args.with_disparity and not folders['disparity'].is_dir():
+        raise DDLRosError(f'--with-disparity: no disparity folder {folders["disparity"]}')
     calibration = Path(args.calibration) if args.calibration else _find_calibration(root, args.sequence, args.size)
     frames = DrivingStereoFrames(left_dir=folders['left'], right_dir=folders['right'], calibration=calibration,
                                  depth_dir=folders['depth'] if folders['depth'].is_dir() else None,
@@ -71,12 +73,18 @@ def convert_drivingstereo(args: argparse.Namespace) -> int:
             frame = frames.frames[index]
             try:
                 left, right, depth, camera = frames.read(index)
-            except DDLError as error:
+                disparity = None
+                if args.with_disparity:
+                    disparity = read_disparity_png(folders['disparity'] / f'{frame.name}.png', size=args.size)
+                    if disparity.shape != left.shape[:2]:
+                        raise DDLRosError(f'{folders["disparity"] / frame.name}.png is not the size of the images')
+            except (DDLError, DDLRosError) as error:
                 if not args.skip_bad:
                     raise
                 skipped.append(str(error))
                 continue
-            yield StereoFrame(stamp_ns=frame.stamp_ns, left=left, right=right, camera=camera, depth=depth)
+            yield StereoFrame(stamp_ns=frame.stamp_ns, left=left, right=right, camera=camera, depth=depth,
+                              disparity=disparity)
 
     written = write_stereo_bag(args.out, stream(), storage=args.storage)
     print(f'wrote {written} frames to {args.out} (camera: fx {frames.camera.fx:.3f} px, '
@@ -157,6 +165,8 @@ def _parser() -> argparse.ArgumentParser:
     convert.add_argument('--limit', type=int, default=None)
     convert.add_argument('--skip-bad', action='store_true', help='skip (and count) bad frames instead of failing')
     convert.add_argument('--calibration', type=Path, default=None)
+    convert.add_argument('--with-disparity', action='store_true',
+                         help='also write /disparity_gt (32FC1 px) from <split>-disparity-map')
     for name in ('left-dir', 'right-dir', 'depth-dir'):
         convert.add_argument(f'--{name}', type=Path, default=None, help='explicit folder (other unpacking)')
     convert.set_defaults(run=convert_drivingstereo)

@@ -32,6 +32,7 @@ STEREO_TOPICS = {
     '/left/camera_info': 'sensor_msgs/msg/CameraInfo',
     '/right/camera_info': 'sensor_msgs/msg/CameraInfo',
     '/depth_gt': 'sensor_msgs/msg/Image',
+    '/disparity_gt': 'sensor_msgs/msg/Image',
 }
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _STORAGE = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}
@@ -46,6 +47,7 @@ class StereoFrame:
     right: np.ndarray
     camera: StereoCamera
     depth: np.ndarray | None = None
+    disparity: np.ndarray | None = None     # px, NaN = none (written as /disparity_gt 32FC1)
     frame_id: str = 'left_camera_optical_frame'
 
 
@@ -85,6 +87,8 @@ def _stereo_messages(frame: StereoFrame) -> Iterator[tuple[str, Any]]:
     yield '/right/camera_info', right_info
     if frame.depth is not None:
         yield '/depth_gt', depth_to_image(frame.depth.astype(np.float32), header)
+    if frame.disparity is not None:
+        yield '/disparity_gt', depth_to_image(frame.disparity.astype(np.float32), header)
 
 
 def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage: str = 'sqlite3') -> int:
@@ -96,10 +100,11 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage
         raise DDLRosError(f'storage must be sqlite3 or mcap, got {storage!r}')
     count = 0
     with Writer(path, version=9, storage_plugin=_STORAGE[storage]) as writer:
-        connections = {topic: writer.add_connection(topic, msgtype, typestore=_TYPESTORE)
-                       for topic, msgtype in STEREO_TOPICS.items()}
+        connections: dict[str, Any] = {}
         for frame in frames:
             for topic, message in _stereo_messages(frame):
+                if topic not in connections:   # only topics that have messages
+                    connections[topic] = writer.add_connection(topic, STEREO_TOPICS[topic], typestore=_TYPESTORE)
                 writer.write(connections[topic], frame.stamp_ns, serialize_message(message))
             count += 1
     return count

@@ -46,4 +46,7 @@ def make_sequence(root: Path, count: int = 3, *, width: int = 64, height: int = 
         depth[5, 7] = int(12.5 * 256)        # 12.5 m
         depth[6, 8] = int(80.25 * 256)
         cv2.imwrite(str(folders['depth'] / f'{name}.png'), depth)
+        disparity = np.zeros((height, width), np.uint16)
+        disparity[5, 7] = int(43.75 * 256)    # px at half size
+        cv2.imwrite(str(folders['disparity'] / f'{name}.png'), disparity)
     return folders

@@ -70,6 +70,15 @@ def evaluate(model: DDLNet, frames: StereoFrames) -> DepthMetrics:
     return accumulator.result()
 
 
+def _tensorboard(folder: Path) -> Any:
+    """A TensorBoard writer when tensorboard is installed (optional), else None."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(folder / 'tensorboard'))
+
+
 class _Slice:
     """Frames [start, stop) of another source."""
 
@@ -229,6 +238,7 @@ class Trainer:
             fresh = self.progress.epoch == 0 or not log_path.exists()
             log_file = log_path.open('w' if fresh else 'a', newline='')
         log = csv.writer(log_file) if log_file is not None else None
+        self._tensorboard = _tensorboard(self.out_dir) if self.is_main else None
         if log is not None and self.progress.epoch == 0:
             log.writerow(['epoch', 'step', 'phase', 'lr', 'loss_final', 'loss_coarse', 'val_mae', 'seconds'])
         try:
@@ -254,6 +264,8 @@ class Trainer:
                         assert log is not None and log_file is not None
                         log.writerow([epoch + 1, self.progress.step, phase, '', '', '', metrics.mae, round(elapsed, 1)])
                         log_file.flush()
+                        if self._tensorboard is not None:
+                            self._tensorboard.add_scalar('val/mae', metrics.mae, self.progress.step)
                         if metrics.mae < self.progress.best_mae:
                             self.progress.best_mae = metrics.mae
                             self._save('best.pt', metrics, elapsed)
@@ -271,6 +283,8 @@ class Trainer:
         finally:
             if log_file is not None:
                 log_file.close()
+            if self._tensorboard is not None:
+                self._tensorboard.close()
         return metrics
 
     def _train_epoch(self, network: torch.nn.Module, epoch: int, phase: int, total_epochs: int,
@@ -300,6 +314,9 @@ class Trainer:
                       f'lr {lr:.2e} {elapsed / 60:.1f} min', flush=True)
                 log.writerow([epoch + 1, self.progress.step, phase, lr, running[0] / running[2],
                               running[1] / running[2], '', round(elapsed, 1)])
+                if self._tensorboard is not None:
+                    self._tensorboard.add_scalar('train/loss_final', running[0] / running[2], self.progress.step)
+                    self._tensorboard.add_scalar('train/lr', lr, self.progress.step)
                 log_file.flush()
                 running = [0.0, 0.0, 0]
             out_of_time = torch.tensor([float(time.perf_counter() > deadline)])

@@ -44,6 +44,13 @@ def test_convert_drivingstereo(tmp_path: Path) -> None:
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in by_topic['/left/image_rect']]
     assert stamps == sorted(stamps) and len(set(stamps)) == 3
     assert by_topic['/left/image_rect'][0].encoding == 'rgb8'
+    with_disparity = tmp_path / 'bag_disp'
+    code, _ = convert(tmp_path, '--with-disparity', '--out', str(with_disparity))   # the last --out wins
+    assert code == 0
+    disparity = [decode(m) for m in read_messages(with_disparity, topics=['/disparity_gt'])]
+    assert len(disparity) == 3
+    values = np.frombuffer(bytes(disparity[0].data), np.float32).reshape(32, 64)
+    assert values[5, 7] == 43.75 and np.isnan(values[0, 0])
 
 
 def test_convert_bad_fixtures(tmp_path: Path, capsys) -> None:
