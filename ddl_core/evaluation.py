@@ -135,7 +135,8 @@ def _frames(args: argparse.Namespace) -> StereoFrames:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='ddl-eval', description='PMAE table of a checkpoint (and SGBM).')
-    parser.add_argument('--checkpoint', type=Path, required=True)
+    parser.add_argument('--checkpoint', type=Path, nargs='+', required=True,
+                        help='one or more checkpoints: one row each (e.g. the ablation rows)')
     parser.add_argument('--kind', choices=('synthetic', 'drivingstereo', 'sceneflow', 'folder'), default='synthetic')
     parser.add_argument('--seeds', default='2000000:20', help='synthetic: FIRST:COUNT (held out from training)')
     parser.add_argument('--cache-dir', type=Path, default=Path('out/cache/eval_synthetic'))
@@ -148,10 +149,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         from ddl_core.inference import DepthEstimator
-        estimator = DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads)
+        estimators = [DepthEstimator.from_checkpoint(path, num_threads=args.threads) for path in args.checkpoint]
+        estimator = estimators[0]
         frames = _frames(args)
-        methods: dict[str, Predictor] = {
-            f'DDL-Net ({args.checkpoint.name})': lambda left, right, camera: estimator.predict(left, right, camera).depth}
+        methods: dict[str, Predictor] = {}
+        for path, each in zip(args.checkpoint, estimators):
+            methods[f'{path.parent.name}/{path.name}'] = (
+                lambda left, right, camera, each=each: each.predict(left, right, camera).depth)
         if not args.no_sgbm:
             def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
                 count = disparities_to_reach(camera, estimator.min_depth)
