@@ -22,6 +22,7 @@ from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.data.datasets import StereoFrames
 from ddl_core.errors import DDLError
 from ddl_core.geometry import StereoCamera
+from ddl_core.inference import DepthEstimator
 from ddl_core.metrics import DepthErrorAccumulator, DepthMetrics, depth_metrics, format_pmae_table
 
 __all__ = ['Evaluation', 'evaluate_methods', 'main', 'pmae_bar_chart', 'write_report']
@@ -112,6 +113,12 @@ def write_report(out: Path, evaluation: Evaluation, *, title: str) -> list[Path]
     return [markdown, table_csv, frames_csv, chart]
 
 
+def _depth_of(estimator: DepthEstimator) -> Predictor:
+    def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
+        return estimator.predict(left, right, camera).depth
+    return predict
+
+
 def _frames(args: argparse.Namespace) -> StereoFrames:
     if args.kind == 'synthetic':
         from ddl_core.data.cache import cache_path, render_cache
@@ -148,14 +155,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--out', type=Path, default=Path('out/eval'))
     args = parser.parse_args(argv)
     try:
-        from ddl_core.inference import DepthEstimator
         estimators = [DepthEstimator.from_checkpoint(path, num_threads=args.threads) for path in args.checkpoint]
         estimator = estimators[0]
         frames = _frames(args)
         methods: dict[str, Predictor] = {}
         for path, each in zip(args.checkpoint, estimators):
-            methods[f'{path.parent.name}/{path.name}'] = (
-                lambda left, right, camera, each=each: each.predict(left, right, camera).depth)
+            methods[f'{path.parent.name}/{path.name}'] = _depth_of(each)
         if not args.no_sgbm:
             def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
                 count = disparities_to_reach(camera, estimator.min_depth)
