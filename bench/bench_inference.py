@@ -38,11 +38,23 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
         def call() -> object:
             return sgbm_depth(sample.left, sample.right, camera, num_disparities=count)
     else:
-        if method == 'fast' and DEFAULT_CHECKPOINT.is_file():
-            estimator = DepthEstimator.from_checkpoint(DEFAULT_CHECKPOINT)
+        name, _, variant = method.partition(':')      # e.g. fast, fast:onnx, fast:half, fast:compile
+        torch.manual_seed(0)
+        model = DDLNet(preset(name))
+        if name == 'fast' and DEFAULT_CHECKPOINT.is_file():
+            from ddl_core.checkpoint import load_checkpoint
+            model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+        if variant == 'onnx':
+            import tempfile
+
+            from ddl_core.export import export_onnx
+            path = Path(tempfile.mkdtemp()) / 'model.onnx'
+            pad = lambda v: -(-v // 16) * 16  # noqa: E731
+            export_onnx(model, path, height=pad(camera.height), width=pad(camera.width))
+            estimator = DepthEstimator.from_onnx(path, num_threads=threads)
         else:
-            torch.manual_seed(0)
-            estimator = DepthEstimator(DDLNet(preset(method)))
+            estimator = DepthEstimator(model, input_scale=0.5 if variant == 'half' else 1.0,
+                                       compile=variant == 'compile')
 
         def call() -> object:
             return estimator.predict(sample.left, sample.right, camera)
@@ -60,7 +72,8 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=5)
-    parser.add_argument('--presets', nargs='+', default=['fast', 'paper'])
+    parser.add_argument('--presets', nargs='+', default=['fast', 'fast:onnx', 'fast:half', 'paper'],
+                        help='PRESET[:onnx|:half|:compile] (half = input_scale 0.5)')
     parser.add_argument('--size', default='881x400', help='WIDTHxHEIGHT')
     parser.add_argument('--threads', type=int, default=2)
     parser.add_argument('--worker', help=argparse.SUPPRESS)
@@ -72,7 +85,7 @@ def main() -> int:
     methods = ['sgbm-128', 'sgbm-1m', *args.presets]
     results: dict[str, dict[str, float]] = {}
     for method in methods:
-        runs = args.runs if method != 'paper' else max(1, min(args.runs, 2))
+        runs = args.runs if not method.startswith('paper') else max(1, min(args.runs, 2))
         command = [sys.executable, str(Path(__file__).resolve()), '--worker', method,
                    '--runs', str(runs), '--size', args.size, '--threads', str(args.threads)]
         done = subprocess.run(command, capture_output=True, text=True, check=False)
@@ -90,7 +103,9 @@ def main() -> int:
     print('|---|---|---|---|')
     for method, value in results.items():
         ratio = f'{value["ms"] / reference:.1f}' if reference else 'n/a'
-        label = names.get(method, f'DDL-Net `{method}` (DepthEstimator.predict)')
+        preset_name, _, variant = method.partition(':')
+        how = {'onnx': 'onnxruntime', 'half': 'input_scale 0.5', 'compile': 'torch.compile'}.get(variant, 'PyTorch')
+        label = names.get(method, f'DDL-Net `{preset_name}`, {how} (DepthEstimator.predict)')
         print(f'| {label} | {value["ms"]:.0f} | {ratio} | {value["peak_mib"]:.0f} |')
     return 0
 

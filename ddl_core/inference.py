@@ -57,7 +57,7 @@ class DepthEstimator:
     ``input_scale`` resizes both images (and the camera, exactly) before the network; maps come back
     at the input resolution (``output_resolution='input'``, nearest-neighbour so no depth is mixed
     across edges) or at the network's. ``min_depth``/``max_depth``/``num_planes`` override the
-    checkpoint's cost-volume defaults.
+    checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
     """
 
     def __init__(self, model: DDLNet | OnnxDDLNet, *, device: str | torch.device = 'cpu',
@@ -65,7 +65,7 @@ class DepthEstimator:
                  min_depth: float | None = None, max_depth: float | None = None,
                  num_planes: int | None = None,
                  output_resolution: Literal['input', 'network'] = 'input',
-                 max_scale_uncertainty: float | None = None):
+                 max_scale_uncertainty: float | None = None, compile: bool = False):
         config = model.config
         self.min_depth = float(config.min_depth if min_depth is None else min_depth)
         self.max_depth = float(config.max_depth if max_depth is None else max_depth)
@@ -87,6 +87,9 @@ class DepthEstimator:
         if isinstance(model, DDLNet):
             # BatchNorm folded into the convolutions: the same function, fewer passes over memory.
             self.model = optimise_for_inference(model).to(self.device)
+            if compile:
+                # Opt-in: the first call per input size compiles (tens of seconds on a CPU).
+                self.model = torch.compile(self.model, dynamic=False)  # type: ignore[assignment]
         else:
             self.model = model
         #: An exported ONNX graph has one input size; inputs are padded up to it.

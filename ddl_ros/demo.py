@@ -49,7 +49,7 @@ def _config_file() -> Path:
 
 
 def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, node_log: Path,
-                 extra_parameters: tuple[str, ...] = (), settle: float = 8.0) -> dict[str, int]:
+                 extra_parameters: tuple[str, ...] = (), settle: float = 12.0) -> dict[str, int]:
     """Node process + replay + record. Returns counts (published input frames, recorded depth)."""
     from ddl_ros.bagtools import read_messages
     from ddl_ros.graph import Recorder, replay
@@ -87,7 +87,7 @@ def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, no
         settle_end = time.monotonic() + settle
         last = depth_count()
         while time.monotonic() < settle_end:
-            recorder.spin(duration=1.2)
+            recorder.spin(duration=3.0)           # longer than one inference
             if depth_count() == last and depth_count() > 0:
                 break
             last = depth_count()
@@ -113,8 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--frames', type=int, default=12)
     parser.add_argument('--width', type=int, default=881)
     parser.add_argument('--height', type=int, default=400)
-    parser.add_argument('--rate', type=float, default=0.1,
-                        help='replay speed factor (the bag is 10 Hz; 0.1 = one frame per second, which the '
+    parser.add_argument('--rate', type=float, default=0.05,
+                        help='replay speed factor (the bag is 10 Hz; 0.05 = one frame every 2 s, which the '
                              'fast preset keeps up with on 2 cores)')
     parser.add_argument('--checkpoint', type=Path, default=DEFAULT_CHECKPOINT)
     parser.add_argument('--bag', type=Path, default=None,
