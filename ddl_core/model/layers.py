@@ -18,12 +18,13 @@ class Conv3d(nn.Conv3d):
     the three neighbouring planes stacked along channels ("stacked"). With autograd on, PyTorch's
     CPU conv3d falls back to a slow im2col kernel, so training always uses the stacked form (~4.7x
     faster here). Without autograd, which one wins depends on channels and sizes (oneDNN picks
-    different kernels), so the first call per input shape times both and keeps the faster.
+    different kernels), so the first call per (layer shape, input shape) times both and keeps the
+    faster, for every layer of that shape in the process (so equal models compute equally; the two
+    forms agree to ~1e-6 relative, not bit for bit).
     """
 
-    def __init__(self, *args: object, **kwargs: object):
-        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
-        self._fastest: dict[tuple[int, ...], bool] = {}   # input shape -> use the stacked form
+    #: (in, out, stride, input shape) -> use the stacked form. Shared by all instances.
+    _fastest: dict[tuple[int, ...], bool] = {}
 
     def _eligible(self, x: Tensor) -> bool:
         return (x.device.type == 'cpu' and self.kernel_size == (3, 3, 3) and self.padding == (1, 1, 1)
@@ -53,7 +54,7 @@ class Conv3d(nn.Conv3d):
             return super().forward(x)
         if torch.is_grad_enabled():
             return self.stacked(x)
-        key = tuple(x.shape)
+        key = (self.in_channels, self.out_channels, self.stride[0], *x.shape)
         if key not in self._fastest:
             self._fastest[key] = _time(self.stacked, x) < _time(self.native, x)
         return self.stacked(x) if self._fastest[key] else self.native(x)

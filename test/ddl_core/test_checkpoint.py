@@ -29,6 +29,7 @@ def test_round_trip_is_bit_exact(tmp_path: Path) -> None:
     net.eval()
     x = (torch.rand(1, 3, 32, 48), torch.rand(1, 3, 32, 48), torch.tensor([80.0]), torch.tensor([0.0]))
     with torch.no_grad():
+        # Same weights and (process-wide) the same conv kernels: the same depth.
         assert torch.equal(net(*x).depth, loaded(*x).depth)
 
 

@@ -49,4 +49,4 @@ def test_both_inference_paths_of_conv3d_agree() -> None:
     with torch.no_grad():
         torch.testing.assert_close(conv.stacked(x), conv.native(x), rtol=1e-5, atol=1e-5)
         torch.testing.assert_close(conv(x), torch.nn.Conv3d.forward(conv, x), rtol=1e-5, atol=1e-5)
-    assert tuple(x.shape) in conv._fastest          # the choice is cached per input shape
+    assert (8, 8, 1, *x.shape) in Conv3d._fastest   # the choice is cached per layer and input shape
