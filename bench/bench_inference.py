@@ -24,7 +24,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
     from ddl_core.baselines import disparities_to_reach, sgbm_depth
     from ddl_core.config import preset
     from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
-    from ddl_core.demo import DEFAULT_CHECKPOINT
+    from ddl_core.checkpoint import DEFAULT_CHECKPOINT
     from ddl_core.inference import DepthEstimator
     from ddl_core.model import DDLNet
 

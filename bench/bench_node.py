@@ -40,7 +40,7 @@ def main() -> int:
     from sensor_msgs.msg import CameraInfo, Image
     from diagnostic_msgs.msg import DiagnosticArray
     from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
-    from ddl_core.demo import DEFAULT_CHECKPOINT
+    from ddl_core.checkpoint import DEFAULT_CHECKPOINT
     from ddl_ros.conversions import array_to_image, camera_info_from_camera
     from std_msgs.msg import Header
 

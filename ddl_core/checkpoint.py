@@ -13,7 +13,10 @@ from ddl_core.config import DDLConfig
 from ddl_core.errors import CheckpointError, ConfigError
 from ddl_core.model import DDLNet
 
-__all__ = ['FORMAT', 'FORMAT_VERSION', 'load_checkpoint', 'read_checkpoint', 'save_checkpoint']
+__all__ = ['DEFAULT_CHECKPOINT', 'FORMAT', 'FORMAT_VERSION', 'load_checkpoint', 'read_checkpoint', 'save_checkpoint']
+
+#: The shipped checkpoint (installed with the package): the default of the node and the demos.
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / 'weights' / 'ddlnet_fast.pt'
 
 FORMAT = 'ddl_ros.ddlnet'
 FORMAT_VERSION = 1

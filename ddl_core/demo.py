@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.config import preset
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.errors import DDLError
@@ -23,10 +24,8 @@ from ddl_core.metrics import depth_metrics, format_pmae_table
 from ddl_core.model import DDLNet
 from ddl_core.visualize import colorize_depth, colorize_error, write_png
 
-__all__ = ['DEFAULT_CHECKPOINT', 'main']
+__all__ = ['main']
 
-#: The shipped checkpoint (installed with the package, when one has been trained).
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / 'weights' / 'ddlnet_fast.pt'
 
 
 def _parser() -> argparse.ArgumentParser:

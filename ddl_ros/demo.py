@@ -20,7 +20,7 @@ from pathlib import Path
 import rclpy
 from rclpy.context import Context
 
-from ddl_core.demo import DEFAULT_CHECKPOINT
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.errors import DDLError
 from ddl_ros.errors import DDLRosError
 

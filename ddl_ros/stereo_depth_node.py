@@ -15,6 +15,7 @@ from collections import Counter, deque
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -27,7 +28,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from stereo_msgs.msg import DisparityImage
 
-from ddl_core.demo import DEFAULT_CHECKPOINT
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.errors import DDLError
 from ddl_core.inference import DepthEstimator
 from ddl_ros.conversions import (camera_from_infos, camera_info_from_camera, depth_to_disparity_image,
@@ -231,7 +232,6 @@ class StereoDepthNode(Node):
                 if colour.dtype != np.uint8:
                     colour = (colour.astype(np.uint16) >> 8).astype(np.uint8)
                 if colour.shape[:2] != result.depth.shape:
-                    import cv2
                     colour = cv2.resize(np.asarray(colour, dtype=np.uint8), (result.camera.width, result.camera.height),
                                         interpolation=cv2.INTER_AREA)
             self.points_pub.publish(depth_to_pointcloud(

@@ -7,7 +7,7 @@ import torch
 
 from ddl_core.checkpoint import save_checkpoint
 from ddl_core.config import preset
-from ddl_core.demo import DEFAULT_CHECKPOINT
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.model import DDLNet
 
 

@@ -18,7 +18,7 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header
 
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
-from ddl_core.demo import DEFAULT_CHECKPOINT
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_ros.conversions import array_to_image
 
 ROOT = Path(__file__).resolve().parents[2]
