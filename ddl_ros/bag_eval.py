@@ -10,7 +10,7 @@ from ddl_core.evaluation import Evaluation, write_report
 from ddl_core.metrics import DepthErrorAccumulator, depth_metrics, format_pmae_table
 from ddl_core.visualize import colorize_depth, colorize_error, write_ply, write_png
 from ddl_ros.bagtools import decode, read_messages
-from ddl_ros.conversions import camera_from_infos
+from ddl_ros.conversions import camera_from_infos, depth_image_to_array
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['BagEvaluation', 'evaluate_bags']
@@ -18,18 +18,6 @@ __all__ = ['BagEvaluation', 'evaluate_bags']
 
 def _stamp(msg) -> int:  # type: ignore[no-untyped-def]
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-
-def _depth_array(msg) -> np.ndarray:  # type: ignore[no-untyped-def]
-    if msg.encoding == '32FC1':
-        rows = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)[:, :msg.width * 4]
-        return np.ascontiguousarray(rows).view('>f4' if msg.is_bigendian else '<f4').reshape(
-            msg.height, msg.width).astype(np.float32)
-    if msg.encoding == '16UC1':
-        rows = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)[:, :msg.width * 2]
-        mm = np.ascontiguousarray(rows).view('>u2' if msg.is_bigendian else '<u2').reshape(msg.height, msg.width)
-        return np.where(mm > 0, mm.astype(np.float32) / 1000.0, np.float32(np.nan))
-    raise DDLRosError(f'depth encoding {msg.encoding!r} is not 32FC1 or 16UC1')
 
 
 @dataclass
@@ -53,7 +41,7 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     for message in read_messages(ground_truth):
         if message.topic == gt_topic:
             msg = decode(message)
-            gt[_stamp(msg)] = _depth_array(msg)
+            gt[_stamp(msg)] = depth_image_to_array(msg)
         elif message.topic in ('/left/camera_info', '/right/camera_info') and message.topic not in infos:
             infos[message.topic] = decode(message)
     if not gt:
@@ -64,7 +52,7 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     for message in read_messages(recorded):
         if message.topic == depth_topic:
             msg = decode(message)
-            predictions[_stamp(msg)] = _depth_array(msg)
+            predictions[_stamp(msg)] = depth_image_to_array(msg)
         elif message.topic == '/points' and cloud is None:
             cloud = decode(message)
         elif message.topic == '/diagnostics':

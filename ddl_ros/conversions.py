@@ -6,6 +6,7 @@ NaN = no estimate; optional 16UC1 millimetres, 0 = no estimate).
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -23,6 +24,7 @@ __all__ = [
     'camera_info_from_camera',
     'depth_to_disparity_image',
     'depth_to_image',
+    'depth_image_to_array',
     'depth_to_pointcloud',
     'image_to_array',
 ]
@@ -40,17 +42,8 @@ SUPPORTED_ENCODINGS = tuple(_ENCODINGS)
 _NATIVE_BIG_ENDIAN = sys.byteorder == 'big'
 
 
-def image_to_array(msg: Image) -> npt.NDArray[np.generic]:
-    """Image -> (H, W, 3) RGB uint8 for colour encodings, (H, W) uint8/uint16 for mono.
-
-    Raises ConversionError naming the problem: unsupported encoding, zero size, ``step`` smaller than
-    a row, or ``data`` shorter than ``step * height``.
-    """
-    encoding = msg.encoding.lower()
-    if encoding not in _ENCODINGS:
-        raise ConversionError(
-            f'unsupported image encoding {msg.encoding!r}; supported: {", ".join(SUPPORTED_ENCODINGS)}')
-    channels, dtype, order = _ENCODINGS[encoding]
+def _pixels(msg: Image, channels: int, dtype: type[np.generic]) -> npt.NDArray[Any]:
+    """(H, W, C) native-endian pixels of an Image, honouring step (row padding) and is_bigendian."""
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
     if height <= 0 or width <= 0:
         raise ConversionError(f'image has zero size ({width}x{height})')
@@ -66,8 +59,31 @@ def image_to_array(msg: Image) -> npt.NDArray[np.generic]:
                            dtype=np.uint8, count=step * height)
     rows = buffer.reshape(height, step)[:, :row_bytes]
     wire = np.dtype(dtype).newbyteorder('>' if msg.is_bigendian else '<')
-    pixels = np.ascontiguousarray(rows).view(wire).reshape(height, width, channels)
-    pixels = pixels.astype(dtype, copy=False)
+    return np.ascontiguousarray(rows).view(wire).reshape(height, width, channels).astype(dtype, copy=False)
+
+
+def depth_image_to_array(msg: Image) -> npt.NDArray[np.float32]:
+    """A depth Image -> (H, W) float32 metres: 32FC1 as is, 16UC1 millimetres with 0 -> NaN."""
+    if msg.encoding == '32FC1':
+        return np.ascontiguousarray(_pixels(msg, 1, np.float32)[:, :, 0])
+    if msg.encoding == '16UC1':
+        millimetres = _pixels(msg, 1, np.uint16)[:, :, 0]
+        return np.where(millimetres > 0, millimetres.astype(np.float32) / 1000.0, np.float32(np.nan))
+    raise ConversionError(f'depth encoding {msg.encoding!r} is not 32FC1 or 16UC1')
+
+
+def image_to_array(msg: Image) -> npt.NDArray[np.generic]:
+    """Image -> (H, W, 3) RGB uint8 for colour encodings, (H, W) uint8/uint16 for mono.
+
+    Raises ConversionError naming the problem: unsupported encoding, zero size, ``step`` smaller than
+    a row, or ``data`` shorter than ``step * height``.
+    """
+    encoding = msg.encoding.lower()
+    if encoding not in _ENCODINGS:
+        raise ConversionError(
+            f'unsupported image encoding {msg.encoding!r}; supported: {", ".join(SUPPORTED_ENCODINGS)}')
+    channels, dtype, order = _ENCODINGS[encoding]
+    pixels = _pixels(msg, channels, dtype)
     if order is None:
         return np.ascontiguousarray(pixels[:, :, 0])
     return np.ascontiguousarray(pixels[:, :, list(order)])

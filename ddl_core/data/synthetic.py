@@ -172,7 +172,7 @@ def _material(kind: int, a: Array, b: Array,
     base = colour.astype(np.float32)[None, :]
     if kind == ROAD:
         # a = x across the road (0 = centre), b = z along it. Dashed centre line + solid edges.
-        grain = 0.55 + 0.9 * (noise[:, None] - 0.5) + 0.0 * base
+        grain = 0.55 + 0.9 * (noise[:, None] - 0.5)
         rgb = base * grain
         dash = _soft_band(np.mod(b, 6.0) - 1.5, 1.5, footprint)
         centre = _soft_band(a, 0.08, footprint) * dash

@@ -10,7 +10,7 @@ from torch import Tensor, nn
 from ddl_core.config import DDLConfig
 from ddl_core.model.coarse import CoarseDepthEstimation
 from ddl_core.model.features import FeatureExtraction
-from ddl_core.model.planes import depth_to_value, make_depth_planes, value_to_depth, value_to_disparity
+from ddl_core.model.planes import depth_to_value, make_depth_planes, value_to_depth
 from ddl_core.model.refinement import AdaptiveGrainedRefinement
 
 __all__ = ['DDLNet', 'DDLOutput', 'FEATURE_STRIDE']
@@ -102,7 +102,3 @@ class DDLNet(nn.Module):
             maps = F.interpolate(maps, size=(height, width), mode='bilinear', align_corners=False)
         return DDLOutput(depth=maps[:, 0], coarse_depth=maps[:, 1], scale_uncertainty=maps[:, 2],
                          confidence=maps[:, 3])
-
-    def disparity(self, depth: Tensor, focal_baseline: Tensor) -> Tensor:
-        """Disparity in px without the cx offset, for disparity supervision: fB / depth."""
-        return value_to_disparity(depth, focal_baseline.view(-1, 1, 1), 'depth')

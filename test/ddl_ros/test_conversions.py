@@ -8,7 +8,7 @@ from sensor_msgs.msg import CameraInfo, Image, PointField
 from std_msgs.msg import Header
 
 from ddl_core.geometry import StereoCamera
-from ddl_ros.conversions import (array_to_image, camera_from_infos, camera_info_from_camera,
+from ddl_ros.conversions import (array_to_image, camera_from_infos, camera_info_from_camera, depth_image_to_array,
                                  depth_to_disparity_image, depth_to_image, depth_to_pointcloud,
                                  image_to_array)
 from ddl_ros.errors import CalibrationError, ConversionError
@@ -72,6 +72,12 @@ def test_depth_images() -> None:
     np.testing.assert_array_equal(np.frombuffer(bytes(msg.data), np.float32).reshape(2, 2), depth)
     mm = depth_to_image(depth, Header(), encoding='16UC1')
     np.testing.assert_array_equal(np.frombuffer(bytes(mm.data), np.uint16).reshape(2, 2), [[1500, 0], [0, 0]])
+    np.testing.assert_array_equal(depth_image_to_array(msg), depth)
+    np.testing.assert_array_equal(depth_image_to_array(mm), [[1.5, np.nan], [np.nan, np.nan]])
+    padded = padded_image(depth, '32FC1', big_endian=True)
+    np.testing.assert_array_equal(depth_image_to_array(padded), depth)
+    with pytest.raises(ConversionError, match='not 32FC1 or 16UC1'):
+        depth_image_to_array(array_to_image(RGB, 'rgb8', Header()))
 
 
 def info(p: list[float], width: int = 881, height: int = 400) -> CameraInfo:
