@@ -22,6 +22,7 @@ from rclpy.context import Context
 
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.errors import DDLError
+from ddl_ros.bagtools import BagMessage
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['loopback_environment', 'main', 'run_pipeline']
@@ -48,14 +49,31 @@ def _config_file() -> Path:
     return Path(get_package_share_directory('ddl_ros')) / 'config' / 'stereo_depth.yaml'
 
 
+def _accounted(messages: list[BagMessage]) -> int:
+    """Stereo sets the node reports as published or dropped (superseded / bad input), from its
+    newest /diagnostics message so far."""
+    from ddl_ros.bagtools import decode
+    latest = next((m for m in reversed(messages) if m.topic == '/diagnostics'), None)
+    if latest is None:
+        return 0
+    values = {kv.key: kv.value for kv in decode(latest).status[0].values}
+    return sum(int(v) for k, v in values.items()
+               if k == 'published' or k == 'dropped_superseded' or k.startswith('dropped_error_'))
+
+
 def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, node_log: Path,
-                 extra_parameters: tuple[str, ...] = (), settle: float = 12.0) -> dict[str, int]:
+                 extra_parameters: tuple[str, ...] = (), settle: float = 30.0) -> dict[str, int]:
     """Node process + replay + record. Returns counts (published input frames, recorded depth)."""
     from ddl_ros.bagtools import read_messages
     from ddl_ros.graph import Recorder, replay
     frames = sum(1 for m in read_messages(bag, topics=['/left/image_rect']))
     command = [sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args', '--params-file', str(_config_file()),
-               '-p', f'checkpoint:={checkpoint}', *[a for p in extra_parameters for a in ('-p', p)]]
+               '-p', f'checkpoint:={checkpoint}',
+               # A bag has nothing to lose: reliable inputs, so every replayed set reaches the node
+               # (best effort may drop a large image under load, and the node cannot count what
+               # never arrived; a deep queue rides out a stalled callback thread). Newest-wins
+               # processing still prevents any backlog.
+               '-p', 'qos_reliability:=reliable', '-p', 'qos_depth:=100', *[a for p in extra_parameters for a in ('-p', p)]]
     node_log.parent.mkdir(parents=True, exist_ok=True)
     with node_log.open('w') as log:
         node = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED='1'))
@@ -82,19 +100,15 @@ def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, no
         thread.start()
         recorder.spin(stop=done)
         thread.join()
-        # Let the last frame through inference and one more diagnostics message arrive.
-        depth_count = lambda: sum(1 for m in recorder.messages if m.topic == '/depth')  # noqa: E731
+        # Wait until the node has accounted for every frame (published or counted as dropped), by
+        # its own diagnostics, or until `settle` seconds pass.
         settle_end = time.monotonic() + settle
-        last = depth_count()
-        while time.monotonic() < settle_end:
-            recorder.spin(duration=3.0)           # longer than one inference
-            if depth_count() == last and depth_count() > 0:
-                break
-            last = depth_count()
+        while time.monotonic() < settle_end and _accounted(recorder.messages) < frames:
+            recorder.spin(duration=0.5)
         recorder.spin(duration=1.2)
         recorder.save(recorded)
         return {'frames': frames, 'messages_published': published[0] if published else 0,
-                'depth_recorded': depth_count()}
+                'depth_recorded': sum(1 for m in recorder.messages if m.topic == '/depth')}
     finally:
         if recorder is not None:
             recorder.close()
@@ -147,9 +161,9 @@ def main(argv: list[str] | None = None) -> int:
         run_pipeline(bag, recorded, checkpoint=args.checkpoint, rate=args.rate,
                               node_log=args.out / 'node.log')
         result = evaluate_bags(recorded, bag, args.out / 'eval')
+        reasons = ', '.join(f'{k} {v}' for k, v in sorted(result.node_dropped.items()) if v)
         print(f'frames: {result.frames} replayed, {result.received} got a depth image, {result.missing} '
-              f'dropped' + (' (node: ' + ', '.join(f'{k} {v}' for k, v in sorted(result.node_dropped.items()) if v)
-                            + ')' if result.node_dropped else ''))
+              f'dropped' + (f' (node: {reasons})' if reasons else ''))
         print(result.table)
         print(f'recorded outputs: {recorded}; node log: {args.out / "node.log"}')
         for path in result.paths:
