@@ -1,10 +1,12 @@
 """Speed and peak memory of DepthEstimator.predict per preset vs OpenCV SGBM, on one rendered pair.
 
-    python bench/bench_inference.py [--runs 5] [--presets fast paper] [--size 881x400]
+    python bench/bench_inference.py [--runs 5] [--presets fast paper] [--size 881x400] [--threads 2 1]
 
 Every measurement runs in its own fresh process (so peak RSS is that method's alone), on the same
 rendered DrivingStereo-size pair, in this one invocation; ratios are to SGBM with 128 disparities.
 Weights do not change the speed; the shipped checkpoint is used for `fast` when present.
+With several ``--threads`` values, one table per thread count (OpenCV's and PyTorch's threads both
+set), each with its own SGBM reference.
 """
 from __future__ import annotations
 
@@ -28,7 +30,10 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
     from ddl_core.inference import DepthEstimator
     from ddl_core.model import DDLNet
 
+    import cv2
+
     torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)
     camera = DRIVINGSTEREO_HALF.resized(*size)
     sample = render_random_pair(1000, camera)
     baseline_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -49,7 +54,8 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
 
             from ddl_core.export import export_onnx
             path = Path(tempfile.mkdtemp()) / 'model.onnx'
-            pad = lambda v: -(-v // 16) * 16  # noqa: E731
+            multiple = model.config.size_multiple
+            pad = lambda v: -(-v // multiple) * multiple  # noqa: E731
             export_onnx(model, path, height=pad(camera.height), width=pad(camera.width))
             estimator = DepthEstimator.from_onnx(path, num_threads=threads)
         else:
@@ -75,19 +81,25 @@ def main() -> int:
     parser.add_argument('--presets', nargs='+', default=['fast', 'fast:onnx', 'fast:half', 'paper'],
                         help='PRESET[:onnx|:half|:compile] (half = input_scale 0.5)')
     parser.add_argument('--size', default='881x400', help='WIDTHxHEIGHT')
-    parser.add_argument('--threads', type=int, default=2)
+    parser.add_argument('--threads', type=int, nargs='+', default=[2])
     parser.add_argument('--worker', help=argparse.SUPPRESS)
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.lower().split('x'))
     if args.worker:
-        print(json.dumps(_worker(args.worker, args.runs, (width, height), args.threads)))
+        print(json.dumps(_worker(args.worker, args.runs, (width, height), args.threads[0])))
         return 0
+    for threads in args.threads:
+        _table(args, width, height, threads)
+    return 0
+
+
+def _table(args: argparse.Namespace, width: int, height: int, threads: int) -> None:
     methods = ['sgbm-128', 'sgbm-1m', *args.presets]
     results: dict[str, dict[str, float]] = {}
     for method in methods:
         runs = args.runs if not method.startswith('paper') else max(1, min(args.runs, 2))
         command = [sys.executable, str(Path(__file__).resolve()), '--worker', method,
-                   '--runs', str(runs), '--size', args.size, '--threads', str(args.threads)]
+                   '--runs', str(runs), '--size', args.size, '--threads', str(threads)]
         done = subprocess.run(command, capture_output=True, text=True, check=False)
         if done.returncode != 0:
             print(f'{method}: failed\n{done.stderr}', file=sys.stderr)
@@ -98,7 +110,7 @@ def main() -> int:
     reach = disparities_to_reach(DRIVINGSTEREO_HALF.resized(width, height), 1.0)
     names = {'sgbm-128': 'OpenCV SGBM 3-way, 128 disp.', 'sgbm-1m': f'OpenCV SGBM 3-way, {reach} disp. (reaches 1 m)'}
     reference = results.get('sgbm-128', {}).get('ms')
-    print(f'{width}x{height}, {args.threads} threads, median of {args.runs} runs (paper: <= 2)')
+    print(f'{width}x{height}, {threads} threads, median of {args.runs} runs (paper: <= 2)')
     print('| method | ms/frame | x SGBM-128 | peak RSS MiB |')
     print('|---|---|---|---|')
     for method, value in results.items():
@@ -107,7 +119,7 @@ def main() -> int:
         how = {'onnx': 'onnxruntime', 'half': 'input_scale 0.5', 'compile': 'torch.compile'}.get(variant, 'PyTorch')
         label = names.get(method, f'DDL-Net `{preset_name}`, {how} (DepthEstimator.predict)')
         print(f'| {label} | {value["ms"]:.0f} | {ratio} | {value["peak_mib"]:.0f} |')
-    return 0
+    print()
 
 
 if __name__ == '__main__':

@@ -33,16 +33,18 @@ class DDLConfig:
     # Feature extraction (PSMNet-style ResNet).
     first_conv_channels: int = 32
     first_conv_layers: int = 3
+    first_conv_stride: int = 1             # 2: nothing runs at full resolution; f_c at 1/8
     layer_channels: tuple[int, int, int, int] = (32, 64, 128, 128)
     layer_blocks: tuple[int, int, int, int] = (3, 16, 3, 3)
-    coarse_feature_channels: int = 32      # f_c, 1/4 resolution
-    fine_feature_channels: int = 32        # f_o, full resolution (C of the similarity volume)
+    coarse_feature_channels: int = 32      # f_c, at 1/cost_volume_stride resolution
+    fine_feature_channels: int = 32        # f_o, at 1/refinement_stride (C of the similarity volume)
     # Coarse depth estimation.
     aggregation_channels: int = 32
+    aggregation_blocks: int = 1            # residual 3-D conv pairs before the hourglasses
     hourglasses: int = 3
     # Adaptive-grained depth refinement.
     uncertainty_channels: int = 32         # width of the SU and FU layers (3 2D convs each)
-    refinement_stride: int = 1             # AGDR at full (1, the paper) or half (2) resolution
+    refinement_stride: int = 1             # AGDR at full (1, the paper), 1/2 or 1/4 resolution
     fixed_scale_uncertainty: float = 5.0   # SU when not learned: metres (depth) or px (disparity)
     # Cost volume defaults (runtime inputs, not weights).
     min_depth: float = 1.0
@@ -65,7 +67,7 @@ class DDLConfig:
                         or not all(isinstance(v, int) and v > 0 for v in value)):
                     raise ConfigError(f'{item.name} must be 4 positive integers, got {value!r}')
             elif item.type == 'int':
-                lowest = 0 if item.name == 'hourglasses' else 1
+                lowest = 0 if item.name in ('hourglasses', 'aggregation_blocks') else 1
                 if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
                     raise ConfigError(f'{item.name} must be an integer >= {lowest}, got {value!r}')
         choices = {'plane_sampling': ('depth', 'disparity'), 'refinement': ('gu', 'fixed-su', 'none'),
@@ -73,8 +75,11 @@ class DDLConfig:
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
                 raise ConfigError(f'{key} must be one of {allowed}, got {getattr(self, key)!r}')
-        if self.refinement_stride not in (1, 2):
-            raise ConfigError(f'refinement_stride must be 1 or 2, got {self.refinement_stride}')
+        if self.first_conv_stride not in (1, 2):
+            raise ConfigError(f'first_conv_stride must be 1 or 2, got {self.first_conv_stride}')
+        if self.refinement_stride not in (1, 2, 4) or self.refinement_stride < self.first_conv_stride:
+            raise ConfigError(f'refinement_stride must be 1, 2 or 4 and >= first_conv_stride '
+                              f'({self.first_conv_stride}), got {self.refinement_stride}')
         if self.first_conv_layers < 1:
             raise ConfigError('first_conv_layers must be >= 1')
         if not (0 < self.min_depth < self.max_depth):
@@ -84,6 +89,16 @@ class DDLConfig:
             raise ConfigError(f'num_planes must be >= 2, got {self.num_planes}')
         if not self.fixed_scale_uncertainty > 0:
             raise ConfigError(f'fixed_scale_uncertainty must be > 0, got {self.fixed_scale_uncertainty}')
+
+    @property
+    def cost_volume_stride(self) -> int:
+        """Input pixels per f_c pixel (the cost volume's resolution): 4, or 8 with a strided first conv."""
+        return 4 * self.first_conv_stride
+
+    @property
+    def size_multiple(self) -> int:
+        """Network inputs must be a multiple of this (f_c stride times the hourglass's two 2x levels)."""
+        return 4 * self.cost_volume_stride
 
     # --- (de)serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -121,12 +136,14 @@ class DDLConfig:
 PRESETS: dict[str, DDLConfig] = {
     # The paper's widths (PSMNet backbone, 32-channel f_c / f_o, three hourglasses).
     'paper': DDLConfig(name='paper'),
-    # Small enough for a 2-core CPU: narrow widths, one hourglass, AGDR at half resolution.
+    # Small enough for a 2-core CPU (~4x OpenCV SGBM-128 at 881x400): narrow widths, a strided
+    # first conv (cost volume at 1/8), one hourglass and no residual pair, 24 planes, AGDR at 1/4.
     'fast': DDLConfig(
-        name='fast', first_conv_channels=8, first_conv_layers=2,
+        name='fast', first_conv_channels=8, first_conv_layers=2, first_conv_stride=2,
         layer_channels=(16, 24, 32, 32), layer_blocks=(1, 2, 1, 1),
         coarse_feature_channels=8, fine_feature_channels=8, aggregation_channels=8,
-        hourglasses=1, uncertainty_channels=8, refinement_stride=2, num_planes=32),
+        aggregation_blocks=0, hourglasses=1, uncertainty_channels=8, refinement_stride=4,
+        num_planes=24),
 }
 
 

@@ -82,20 +82,23 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='ddl-export', description='Export a DDL-Net checkpoint to ONNX.')
     parser.add_argument('--checkpoint', type=Path, required=True)
     parser.add_argument('--out', type=Path, required=True)
-    parser.add_argument('--width', type=int, default=896, help='input width (a multiple of 16)')
-    parser.add_argument('--height', type=int, default=400, help='input height (a multiple of 16)')
+    parser.add_argument('--width', type=int, default=881,
+                        help='image width; rounded up to the model\'s size multiple (16 or 32)')
+    parser.add_argument('--height', type=int, default=400, help='image height; rounded up likewise')
     parser.add_argument('--opset', type=int, default=17)
     parser.add_argument('--check', action='store_true', help='compare onnxruntime with PyTorch')
     args = parser.parse_args(argv)
     try:
         from ddl_core.checkpoint import load_checkpoint
-        if args.width % 16 or args.height % 16:
-            raise DDLError('--width and --height must be multiples of 16')
+        if args.width < 1 or args.height < 1:
+            raise DDLError('--width and --height must be positive')
         model, _ = load_checkpoint(args.checkpoint)
-        export_onnx(model, args.out, height=args.height, width=args.width, opset=args.opset)
-        print(f'wrote {args.out}')
+        multiple = model.config.size_multiple
+        height, width = -(-args.height // multiple) * multiple, -(-args.width // multiple) * multiple
+        export_onnx(model, args.out, height=height, width=width, opset=args.opset)
+        print(f'wrote {args.out} ({width}x{height} input)')
         if args.check:
-            report = compare(model, args.out, height=args.height, width=args.width)
+            report = compare(model, args.out, height=height, width=width)
             print('max |onnxruntime - pytorch|: ' + ', '.join(f'{k} {v:.2e}' for k, v in report.items()))
         return 0
     except (DDLError, OSError, ValueError, ImportError) as error:

@@ -18,10 +18,7 @@ from ddl_core.model import DDLNet
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
 
-__all__ = ['SIZE_MULTIPLE', 'DepthEstimator', 'DepthResult']
-
-#: Inputs are padded to a multiple of this (1/4-res features, two 2x levels in the hourglass).
-SIZE_MULTIPLE = 16
+__all__ = ['DepthEstimator', 'DepthResult']
 
 FloatMap = npt.NDArray[np.float32]
 
@@ -116,8 +113,9 @@ class DepthEstimator:
         """The camera of the images the network sees (after ``input_scale``)."""
         if self.input_scale == 1.0:
             return camera
-        width = max(SIZE_MULTIPLE, int(round(camera.width * self.input_scale)))
-        height = max(SIZE_MULTIPLE, int(round(camera.height * self.input_scale)))
+        multiple = self.model.config.size_multiple
+        width = max(multiple, int(round(camera.width * self.input_scale)))
+        height = max(multiple, int(round(camera.height * self.input_scale)))
         return camera.resized(width, height)
 
     def predict(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
@@ -143,7 +141,8 @@ class DepthEstimator:
         batch = torch.stack(images).to(self.device)                # (2, 3, h, w)
         height, width = batch.shape[-2:]
         if self.fixed_input_size is None:
-            pad_h, pad_w = (-height) % SIZE_MULTIPLE, (-width) % SIZE_MULTIPLE
+            multiple = self.model.config.size_multiple   # inputs padded to it (right/bottom)
+            pad_h, pad_w = (-height) % multiple, (-width) % multiple
         else:
             pad_h, pad_w = self.fixed_input_size[0] - height, self.fixed_input_size[1] - width
             if pad_h < 0 or pad_w < 0:
@@ -151,6 +150,7 @@ class DepthEstimator:
                                  f'{self.fixed_input_size[1]}x{self.fixed_input_size[0]}')
         # Pad right/bottom only, so pixel coordinates (and cx, cy) are unchanged.
         batch = F.pad(batch, (0, pad_w, 0, pad_h), mode='replicate')
+        batch = batch.contiguous(memory_format=torch.channels_last)
         focal_baseline = torch.tensor([net_camera.focal_baseline], dtype=torch.float32, device=self.device)
         cx_offset = torch.tensor([net_camera.cx_offset], dtype=torch.float32, device=self.device)
         planes = make_depth_planes(self.min_depth, self.max_depth, self.num_planes,

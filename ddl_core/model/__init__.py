@@ -1,6 +1,6 @@
 """DDL-Net, one small module per concept of the paper (Sec. 3)."""
 from __future__ import annotations
 
-from ddl_core.model.ddlnet import FEATURE_STRIDE, DDLNet, DDLOutput
+from ddl_core.model.ddlnet import DDLNet, DDLOutput
 
-__all__ = ['FEATURE_STRIDE', 'DDLNet', 'DDLOutput']
+__all__ = ['DDLNet', 'DDLOutput']

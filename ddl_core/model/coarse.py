@@ -1,7 +1,7 @@
 """Coarse Depth Estimation (paper Sec. 3.2): depth-plane cost volume, 3-D aggregation, soft-argmax."""
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import torch
 import torch.nn.functional as F
@@ -11,25 +11,40 @@ from ddl_core.config import DDLConfig
 from ddl_core.model.layers import Conv3d, conv3d_bn
 from ddl_core.model.warping import candidate_columns, sample_columns
 
-__all__ = ['Aggregation', 'CoarseDepthEstimation', 'CoarseOutput', 'Hourglass', 'build_cost_volume']
+__all__ = ['Aggregation', 'CoarseDepthEstimation', 'CoarseOutput', 'Hourglass', 'build_cost_volume',
+           'warp_right_features']
+
+
+def warp_right_features(right: Tensor, plane_disparity: Tensor) -> Tensor:
+    """The right half of the concatenation cost volume (eq. 2): right features at every plane.
+
+    right: (B, C, h, w); plane_disparity: (B, D) column shift of each plane *at the features'
+    resolution* (fB / d_i + cx offset, divided by the feature stride). Returns (B, C, D, h, w);
+    right features that fall outside the image are zero.
+    """
+    batch, _, _, width = right.shape
+    planes = plane_disparity.shape[1]
+    columns = candidate_columns(plane_disparity.reshape(batch, planes, 1, 1), width)
+    return sample_columns(right, columns)
 
 
 def build_cost_volume(left: Tensor, right: Tensor, plane_disparity: Tensor) -> Tensor:
-    """Concatenation cost volume (eq. 2).
+    """Concatenation cost volume (eq. 2): (B, 2C, D, h, w) = [left at every plane, warped right].
 
-    left, right: (B, C, h, w) features; plane_disparity: (B, D) column shift of each plane *at the
-    features' resolution* (fB / d_i + cx offset, divided by the feature stride). Returns
-    (B, 2C, D, h, w); right features that fall outside the image are zero.
+    The network never materialises it (``Aggregation`` takes the two halves); kept as the
+    reference definition.
     """
-    batch, channels, height, width = left.shape
-    planes = plane_disparity.shape[1]
-    columns = candidate_columns(plane_disparity.reshape(batch, planes, 1, 1), width)
-    warped = sample_columns(right, columns)                     # (B, C, D, h, w)
-    return torch.cat((left.unsqueeze(2).expand(batch, channels, planes, height, width), warped), 1)
+    warped = warp_right_features(right, plane_disparity)
+    return torch.cat((left.unsqueeze(2).expand_as(warped), warped), 1)
 
 
 class Hourglass(nn.Module):
-    """3-D encoder-decoder (PSMNet style); upsampling by interpolation so any D, h, w works."""
+    """3-D encoder-decoder (PSMNet style) with skip connections.
+
+    Each decoder step convolves at the coarser level and then upsamples (trilinear, so any D, h, w
+    works), like PSMNet's transposed convolutions: the decoder's convs run on 1/8 and 1/64 of the
+    voxels instead of the full volume.
+    """
 
     def __init__(self, channels: int):
         super().__init__()
@@ -42,27 +57,36 @@ class Hourglass(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         half = self.down1(x)
         quarter = self.down2(half)
-        half_up = F.relu(self.up1(F.interpolate(quarter, size=half.shape[2:], mode='trilinear',
-                                                align_corners=False)) + half)
-        return F.relu(self.up2(F.interpolate(half_up, size=x.shape[2:], mode='trilinear',
-                                             align_corners=False)) + x)
+        half_up = F.relu(F.interpolate(self.up1(quarter), size=half.shape[2:], mode='trilinear',
+                                       align_corners=False) + half)
+        return F.relu(F.interpolate(self.up2(half_up), size=x.shape[2:], mode='trilinear',
+                                    align_corners=False) + x)
 
 
 class Aggregation(nn.Module):
-    """Cost aggregation: (B, 2C, D, h, w) -> matching scores (B, D, h, w)."""
+    """Cost aggregation: concatenation volume [left, warped right] -> matching scores (B, D, h, w).
 
-    def __init__(self, in_channels: int, channels: int, hourglasses: int):
+    Two entry convs, ``blocks`` residual pairs (PSMNet: 1), the hourglasses, a two-conv classifier.
+    The first conv takes the volume's two halves (``Conv3d.forward_concat``, the same function).
+    """
+
+    def __init__(self, in_channels: int, channels: int, hourglasses: int, *, blocks: int = 1):
         super().__init__()
         self.entry = nn.Sequential(conv3d_bn(in_channels, channels), conv3d_bn(channels, channels))
-        self.residual = nn.Sequential(conv3d_bn(channels, channels),
-                                      conv3d_bn(channels, channels, relu=False))
+        self.residuals = nn.ModuleList(
+            nn.Sequential(conv3d_bn(channels, channels), conv3d_bn(channels, channels, relu=False))
+            for _ in range(blocks))
         self.hourglasses = nn.ModuleList(Hourglass(channels) for _ in range(hourglasses))
         self.classifier = nn.Sequential(conv3d_bn(channels, channels),
                                         Conv3d(channels, 1, 3, padding=1, bias=False))
 
-    def forward(self, volume: Tensor) -> Tensor:
-        x = self.entry(volume)
-        x = F.relu(self.residual(x) + x)
+    def forward(self, left: Tensor, warped_right: Tensor) -> Tensor:
+        """left (B, C, h, w), warped_right (B, C, D, h, w) -> scores (B, D, h, w)."""
+        first = cast(nn.Sequential, self.entry[0])                       # conv -> BN -> ReLU
+        x = first[1:](cast(Conv3d, first[0]).forward_concat(left, warped_right))
+        x = self.entry[1](x)
+        for residual in self.residuals:
+            x = F.relu(residual(x) + x)
         for hourglass in self.hourglasses:
             x = hourglass(x)
         return self.classifier(x).squeeze(1)
@@ -80,12 +104,13 @@ class CoarseDepthEstimation(nn.Module):
     def __init__(self, config: DDLConfig):
         super().__init__()
         self.aggregation = Aggregation(2 * config.coarse_feature_channels,
-                                       config.aggregation_channels, config.hourglasses)
+                                       config.aggregation_channels, config.hourglasses,
+                                       blocks=config.aggregation_blocks)
 
     def forward(self, left: Tensor, right: Tensor, plane_disparity: Tensor, plane_values: Tensor,
                 output_size: tuple[int, int]) -> CoarseOutput:
-        """plane_disparity at 1/4 resolution (B, D); plane_values (B, D) in the regression space."""
-        scores = self.aggregation(build_cost_volume(left, right, plane_disparity))
+        """plane_disparity at the resolution of f_c (B, D); plane_values (B, D) in the regression space."""
+        scores = self.aggregation(left, warp_right_features(right, plane_disparity))
         # Upsample the score volume spatially (planes stay exact), then normalise over planes.
         scores = F.interpolate(scores, size=output_size, mode='bilinear', align_corners=False)
         probability = torch.softmax(scores, dim=1)

@@ -13,10 +13,7 @@ from ddl_core.model.features import FeatureExtraction
 from ddl_core.model.planes import depth_to_value, make_depth_planes, value_to_depth
 from ddl_core.model.refinement import AdaptiveGrainedRefinement
 
-__all__ = ['DDLNet', 'DDLOutput', 'FEATURE_STRIDE']
-
-#: Resolution ratio of the cost volume's features (f_c) to the input.
-FEATURE_STRIDE = 4
+__all__ = ['DDLNet', 'DDLOutput']
 
 
 class DDLOutput(NamedTuple):
@@ -74,15 +71,16 @@ class DDLNet(nn.Module):
         left_coarse, right_coarse = coarse_features[:batch], coarse_features[batch:]
         left_fine, right_fine = fine_features[:batch], fine_features[batch:]
 
-        # Refinement (and the coarse output it starts from) run at the resolution of f_o; with
-        # refinement_stride 2 that is half size, where disparities (and fB, cx offset) scale by
+        # Refinement (and the coarse output it starts from) run at the resolution of f_o; below
+        # full size (refinement_stride > 1) disparities (and fB, cx offset) scale by
         # the width ratio exactly (pixel-centre convention), and the maps are upsampled at the end.
         fine_size = (left_fine.shape[-2], left_fine.shape[-1])
         ratio = fine_size[1] / width
         fb = focal_baseline.view(batch, 1) * ratio
         plane_values = depth_to_value(depth_planes, fb, space)
+        coarse_ratio = left_coarse.shape[-1] / width          # 1 / cost_volume_stride
         plane_disparity = (focal_baseline.view(batch, 1) / depth_planes
-                           + cx_offset.view(batch, 1)) / FEATURE_STRIDE
+                           + cx_offset.view(batch, 1)) * coarse_ratio
         coarse = self.coarse(left_coarse, right_coarse, plane_disparity, plane_values, fine_size)
         value_range = torch.stack((plane_values.amin(1), plane_values.amax(1)), 1)
         fb_map = fb.view(batch, 1, 1, 1)

@@ -25,10 +25,12 @@ __all__ = ['AdaptiveGrainedRefinement', 'FeatureUncertainty', 'RefinementOutput'
 #: Candidate offsets in units of SU (eq. 5).
 CANDIDATE_STEPS = (-2.0, -1.0, 0.0, 1.0, 2.0)
 _LN2 = math.log(2.0)
+#: |log FU| bound: FU in [e^-8, e^8].
+_LOG_PRECISION_LIMIT = 8.0
 
 
 def _positive_unit(x: Tensor) -> Tensor:
-    """softplus(x) / ln 2: positive, equal to 1 at x = 0 (so a near-zero init starts at the fixed value)."""
+    """softplus(x) / ln 2: positive, equal to 1 at x = 0 (so a near-zero init starts at the fixed SU)."""
     return F.softplus(x) / _LN2
 
 
@@ -54,7 +56,12 @@ class ScaleUncertainty(nn.Module):
 
 
 class FeatureUncertainty(nn.Module):
-    """FU layer: [f_u, SU / value scale] -> FU > 0 of shape (B, 3C, 5, H, W)."""
+    """FU layer: [f_u, SU / value scale] -> FU > 0 of shape (B, 3C, 5, H, W).
+
+    FU is a precision 1 / sigma^2 (eq. 7), predicted as its logarithm (clamped for stability):
+    exp(0) = 1 is the phase-1 value, and exp is several times cheaper than softplus on this
+    3C * 5-channel map (the largest the refinement computes).
+    """
 
     def __init__(self, feature_channels: int, channels: int):
         super().__init__()
@@ -65,8 +72,8 @@ class FeatureUncertainty(nn.Module):
     def forward(self, uncertainty_feature: Tensor, normalised_scale: Tensor) -> Tensor:
         x = self.layers(torch.cat((uncertainty_feature, normalised_scale), 1))
         batch, _, height, width = x.shape
-        return _positive_unit(x).view(batch, 3 * self.feature_channels, len(CANDIDATE_STEPS),
-                                      height, width)
+        precision = torch.exp(x.clamp(-_LOG_PRECISION_LIMIT, _LOG_PRECISION_LIMIT))
+        return precision.view(batch, 3 * self.feature_channels, len(CANDIDATE_STEPS), height, width)
 
 
 class SimilarityEstimation(nn.Module):

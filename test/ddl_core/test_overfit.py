@@ -1,4 +1,4 @@
-"""The whole path learns: the fast preset overfits one small rendered pair."""
+"""The whole path learns: the fast preset overfits one small rendered pair (256x128)."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,7 +12,7 @@ from ddl_core.model import DDLNet
 
 def test_fast_preset_overfits_one_pair() -> None:
     torch.manual_seed(0)
-    camera = DRIVINGSTEREO_HALF.resized(128, 64)
+    camera = DRIVINGSTEREO_HALF.resized(256, 128)     # the cost volume is at 1/8: 32x16
     sample = render_random_pair(3, camera)
     left = torch.from_numpy(sample.left).permute(2, 0, 1)[None].float() / 255
     right = torch.from_numpy(sample.right).permute(2, 0, 1)[None].float() / 255

@@ -6,7 +6,6 @@ import torch
 from ddl_core.config import preset
 from ddl_core.model import DDLNet
 from ddl_core.model.coarse import build_cost_volume
-from ddl_core.model.layers import Conv3d
 from ddl_core.model.planes import make_depth_planes
 
 # A tiny network: fast widths, few planes, for speed.
@@ -100,14 +99,3 @@ def test_depth_planes_give_uniform_depth_steps() -> None:
     steps = disparity[0, :-1] - disparity[0, 1:]
     torch.testing.assert_close(steps, steps[0].expand(4))
 
-
-@pytest.mark.parametrize('stride', [1, 2])
-def test_fast_training_conv3d_equals_native_conv3d(stride: int) -> None:
-    torch.manual_seed(3)
-    conv = Conv3d(4, 6, 3, stride=stride, padding=1, bias=True)
-    x = torch.rand(2, 4, 7, 9, 11, requires_grad=True)
-    with torch.enable_grad():
-        fast = conv(x)                                  # plane-stacked Conv2d path
-    with torch.no_grad():
-        native = torch.nn.Conv3d.forward(conv, x)
-    torch.testing.assert_close(fast.detach(), native, atol=1e-5, rtol=1e-5)

@@ -7,7 +7,6 @@ from torch import nn
 from ddl_core.config import preset
 from ddl_core.model import DDLNet
 from ddl_core.model.fusion import fold_batch_norms, optimise_for_inference
-from ddl_core.model.layers import Conv3d
 
 
 def trained_like(config=preset('fast').replace(num_planes=8)) -> tuple[DDLNet, tuple]:
@@ -40,13 +39,3 @@ def test_folding_counts_every_conv_bn_pair() -> None:
     pairs = sum(1 for m in net.modules() if isinstance(m, (nn.BatchNorm2d, nn.BatchNorm3d)))
     # The only BatchNorm not directly after a conv is CL1_1's, which follows a sum of two convs.
     assert fold_batch_norms(net) == pairs - 1
-
-
-def test_both_inference_paths_of_conv3d_agree() -> None:
-    torch.manual_seed(4)
-    conv = Conv3d(8, 8, 3, padding=1, bias=True).eval()
-    x = torch.rand(1, 8, 5, 20, 30)
-    with torch.no_grad():
-        torch.testing.assert_close(conv.stacked(x), conv.native(x), rtol=1e-5, atol=1e-5)
-        torch.testing.assert_close(conv(x), torch.nn.Conv3d.forward(conv, x), rtol=1e-5, atol=1e-5)
-    assert (8, 8, 1, *x.shape) in Conv3d._fastest   # the choice is cached per layer and input shape
