@@ -11,7 +11,7 @@ stereo_depth_node:
     # Cost volume (changeable at run time; accuracy is best near the trained range)
     min_depth: 1.0              # metres, nearest plane
     max_depth: 80.0             # metres, farthest plane
-    num_planes: 0               # depth planes; 0 = the checkpoint's (fast: 32)
+    num_planes: 0               # depth planes; 0 = the checkpoint's (fast: 24)
     # Outputs (changeable at run time)
     output_resolution: input    # input: the camera's resolution; network: after input_scale
     depth_encoding: 32FC1       # 32FC1 metres with NaN = no estimate (REP 118), or 16UC1 millimetres, 0 = none

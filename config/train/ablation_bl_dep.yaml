@@ -7,13 +7,13 @@ model:
   supervision: depth
 data:
   cache_dir: out/cache/synthetic_drivingstereo_half
-  train_count: 600
+  train_count: 1200
   val_first_seed: 1000000
   val_count: 12
   crop: [256, 512]
 schedule:
   phases: [20, 5, 15]
-  steps_per_epoch: 28
+  steps_per_epoch: 50            # 40 epochs x 50 steps x batch 2: ~18 min each on 2 cores
   batch_size: 2
 optimizer:
   name: adam
@@ -21,5 +21,5 @@ optimizer:
 run:
   seed: 0
   threads: 2
-  max_minutes: 85
+  max_minutes: 30
   val_every_epochs: 5
