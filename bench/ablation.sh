@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The paper's Table 1 on our synthetic driving data: Baseline, BL+Dep, DDL-Net, same budget each,
 # evaluated on the same held-out rendered frames with OpenCV SGBM beside them.
-#   bash bench/ablation.sh            (about 3 x 18 min on 2 CPU cores; far less on a GPU)
+#   bash bench/ablation.sh            (about 3 x 20 min on 2 CPU cores; far less on a GPU)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
