@@ -72,7 +72,7 @@ class OnnxDDLNet:
         if tuple(left.shape[-2:]) != self.input_size:
             raise DDLError(f'this ONNX model takes {self.input_size[1]}x{self.input_size[0]} inputs, '
                            f'got {left.shape[-1]}x{left.shape[-2]}')
-        feeds = {name: tensor.detach().cpu().numpy().astype(np.float32)
+        feeds = {name: np.ascontiguousarray(tensor.detach().cpu().numpy(), dtype=np.float32)
                  for name, tensor in zip(INPUT_NAMES, (left, right, focal_baseline, cx_offset, depth_planes))}
         outputs = self.session.run(list(OUTPUT_NAMES), feeds)
         return DDLOutput(*(torch.from_numpy(o) for o in outputs))
