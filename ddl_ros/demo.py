@@ -89,7 +89,13 @@ def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, no
             if node.poll() is not None or time.monotonic() > deadline:
                 raise DDLRosError(f'stereo_depth_node did not start; see {node_log}')
             recorder.spin(duration=0.2)
-        recorder.spin(duration=1.0)          # let the node's publishers match the recorder
+        # Matched (not just discovered) with the node's outputs before the first frame: a reliable
+        # publisher drops what it sends before it has matched a subscriber.
+        while not all(recorder.matched(topic) for topic in ('/depth', '/diagnostics')):
+            if node.poll() is not None or time.monotonic() > deadline:
+                raise DDLRosError(f'stereo_depth_node outputs never matched the recorder; see {node_log}')
+            recorder.spin(duration=0.2)
+        recorder.spin(duration=0.5)
         done = threading.Event()
         published: list[int] = []
         def play() -> None:

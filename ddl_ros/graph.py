@@ -10,6 +10,9 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.publisher import Publisher
+from rclpy.subscription import Subscription
 
 from ddl_ros.bagtools import BagMessage, message_class, read_messages, write_raw_bag
 from ddl_ros.errors import DDLRosError
@@ -35,11 +38,11 @@ def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: I
         rclpy.init(context=context)
     node = rclpy.create_node('ddl_bag_replay', context=context)
     published = 0
+    publishers: dict[str, Publisher] = {}
     try:
         first = list(read_messages(path, topics=topics))
         if not first:
             raise DDLRosError(f'{path} has no messages to replay')
-        publishers = {}
         for message in first:
             if message.topic not in publishers:
                 publishers[message.topic] = node.create_publisher(message_class(message.msgtype), message.topic, _QOS)
@@ -60,6 +63,10 @@ def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: I
             if not loop:
                 return published
     finally:
+        # A reliable writer destroyed with unacknowledged samples discards them: without this
+        # wait the bag's last messages could be lost.
+        for publisher in publishers.values():
+            publisher.wait_for_all_acked(Duration(seconds=5))
         node.destroy_node()
         if own_context:
             rclpy.try_shutdown(context=context)
@@ -83,6 +90,7 @@ class Recorder:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._subscribed: set[str] = set()
+        self._subscriptions: dict[str, Subscription] = {}
         self._subscribe_known()
 
     def _subscribe_known(self) -> None:
@@ -94,7 +102,8 @@ class Recorder:
             if msgtype is None:
                 continue
             self._types[topic] = msgtype
-            self.node.create_subscription(message_class(msgtype), topic, self._store(topic, msgtype), _QOS, raw=True)
+            self._subscriptions[topic] = self.node.create_subscription(
+                message_class(msgtype), topic, self._store(topic, msgtype), _QOS, raw=True)
             self._subscribed.add(topic)
 
     def _store(self, topic: str, msgtype: str):
@@ -114,6 +123,11 @@ class Recorder:
     @property
     def ready(self) -> bool:
         return len(self._subscribed) == len(self.topics)
+
+    def matched(self, topic: str) -> int:
+        """Publishers this recorder's subscription to ``topic`` is matched with (0 if not subscribed)."""
+        subscription = self._subscriptions.get(topic)
+        return 0 if subscription is None else int(subscription.get_publisher_count())
 
     def save(self, path: str | Path, *, storage: str = 'sqlite3') -> int:
         with self._lock:
