@@ -42,7 +42,7 @@ def fold_batch_norms(module: nn.Module) -> int:
 def optimise_for_inference(model: DDLNet) -> DDLNet:
     """A copy of ``model`` in eval mode with BatchNorm folded into the convolutions.
 
-    2-D conv weights are made channels-last, so oneDNN runs the 2-D layers in NHWC (~25 % faster
+    2-D conv weights are made channels-last, so oneDNN runs the 2-D layers in NHWC (faster
     here; the 3-D layers are channels-last already). Same function, to float tolerance.
     """
     optimised = copy.deepcopy(model).eval()

@@ -9,7 +9,7 @@ __all__ = ['BasicBlock', 'Conv3d', 'conv2d_bn', 'conv3d_bn']
 
 
 class Conv3d(nn.Conv3d):
-    """A 3x3x3 Conv3d computed as one Conv2d per volume on CPU ("plane-split"), 2-3x faster here.
+    """A 3x3x3 Conv3d computed as one Conv2d per volume on CPU ("plane-split").
 
     PyTorch's CPU conv3d is slow for the small channel counts of the cost volumes (a reference
     kernel for many shapes, a slow im2col one under autograd). The same convolution is
