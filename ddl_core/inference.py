@@ -11,6 +11,7 @@ import numpy.typing as npt
 import torch
 import torch.nn.functional as F
 
+from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
 if TYPE_CHECKING:
     from ddl_core.export import OnnxDDLNet
@@ -32,6 +33,9 @@ class DepthResult:
     confidence: FloatMap         # coarse-stage peak probability mass in [0, 1]
     coarse_depth: FloatMap       # metres
     camera: StereoCamera         # the camera of these maps
+    #: With ``fill_holes``: True where ``depth`` was filled in (no estimate of the network's own;
+    #: their scale_uncertainty is +inf). Otherwise None.
+    filled: npt.NDArray[np.bool_] | None = None
 
 
 def _as_rgb_float(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
@@ -55,6 +59,8 @@ class DepthEstimator:
     at the input resolution (``output_resolution='input'``, nearest-neighbour so no depth is mixed
     across edges) or at the network's. ``min_depth``/``max_depth``/``num_planes`` override the
     checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
+    ``fill_holes=True`` gives a dense map: pixels without an estimate take the KITTI background
+    fill (``ddl_core.fill``), are marked in ``DepthResult.filled`` and get an infinite SU.
     """
 
     def __init__(self, model: DDLNet | OnnxDDLNet, *, device: str | torch.device = 'cpu',
@@ -62,7 +68,8 @@ class DepthEstimator:
                  min_depth: float | None = None, max_depth: float | None = None,
                  num_planes: int | None = None,
                  output_resolution: Literal['input', 'network'] = 'input',
-                 max_scale_uncertainty: float | None = None, compile: bool = False):
+                 max_scale_uncertainty: float | None = None, compile: bool = False,
+                 fill_holes: bool = False):
         config = model.config
         self.min_depth = float(config.min_depth if min_depth is None else min_depth)
         self.max_depth = float(config.max_depth if max_depth is None else max_depth)
@@ -94,6 +101,7 @@ class DepthEstimator:
         self.input_scale = float(input_scale)
         self.output_resolution = output_resolution
         self.max_scale_uncertainty = max_scale_uncertainty
+        self.fill_holes = fill_holes
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, device: str | torch.device = 'cpu',
@@ -172,13 +180,19 @@ class DepthEstimator:
         if self.max_scale_uncertainty is not None:
             invalid |= scale > self.max_scale_uncertainty
         depth = np.where(invalid, np.float32(np.nan), depth).astype(np.float32)
+        filled: npt.NDArray[np.bool_] | None = None
+        if self.fill_holes:
+            depth, filled = background_fill(depth)
+            scale = np.where(filled, np.float32(np.inf), scale)
         out_camera = net_camera
         if self.output_resolution == 'input' and net_camera is not camera:
             out_size = (camera.width, camera.height)
             depth, scale, confidence, coarse = (
                 cv2.resize(m, out_size, interpolation=cv2.INTER_NEAREST)
                 for m in (depth, scale, confidence, coarse))
+            if filled is not None:
+                filled = cv2.resize(filled.astype(np.uint8), out_size, interpolation=cv2.INTER_NEAREST) > 0
             out_camera = camera
         return DepthResult(depth=depth.astype(np.float32), scale_uncertainty=scale.astype(np.float32),
                            confidence=confidence.astype(np.float32),
-                           coarse_depth=coarse.astype(np.float32), camera=out_camera)
+                           coarse_depth=coarse.astype(np.float32), camera=out_camera, filled=filled)

@@ -9,35 +9,48 @@ from ddl_core.model.ddlnet import DDLOutput
 __all__ = ['masked_l1', 'stage_losses', 'valid_depth_mask']
 
 
-def valid_depth_mask(depth: Tensor, *, min_depth: float | None = None,
-                     max_depth: float | None = None) -> Tensor:
-    """True where ground truth is a finite positive depth (0, NaN, +-inf never count), optionally in range."""
+def valid_depth_mask(depth: Tensor, *, min_depth: float | Tensor | None = None,
+                     max_depth: float | Tensor | None = None) -> Tensor:
+    """True where ground truth is a finite positive depth (0, NaN, +-inf never count), optionally in range.
+
+    depth: (B, H, W); a range is one number or (B,) tensors, one per sample.
+    """
     mask = torch.isfinite(depth) & (depth > 0)
     if min_depth is not None:
-        mask &= depth >= min_depth
+        mask &= depth >= _per_sample(min_depth, depth)
     if max_depth is not None:
-        mask &= depth <= max_depth
+        mask &= depth <= _per_sample(max_depth, depth)
     return mask
 
 
-def masked_l1(prediction: Tensor, target: Tensor, mask: Tensor) -> Tensor:
-    """Mean |prediction - target| over ``mask``; 0 (with gradient) when the mask is empty."""
+def _per_sample(bound: float | Tensor, depth: Tensor) -> float | Tensor:
+    return bound.view(-1, 1, 1) if isinstance(bound, Tensor) else bound
+
+
+def masked_l1(prediction: Tensor, target: Tensor, mask: Tensor, *,
+              sample_weight: Tensor | None = None) -> Tensor:
+    """Mean |prediction - target| over ``mask`` (B, H, W), each sample's errors times its
+    ``sample_weight`` (B,) if given; 0 (with gradient) when the mask is empty."""
     count = mask.sum()
     safe_target = torch.where(mask, target, torch.zeros_like(target))
-    total = (torch.abs(prediction - safe_target) * mask).sum()
-    return total / count.clamp(min=1)
+    error = torch.abs(prediction - safe_target) * mask
+    if sample_weight is not None:
+        error = error * sample_weight.view(-1, 1, 1)
+    return error.sum() / count.clamp(min=1)
 
 
 def stage_losses(output: DDLOutput, depth_gt: Tensor, *, supervision: str,
-                 focal_baseline: Tensor, min_depth: float | None = None,
-                 max_depth: float | None = None) -> tuple[Tensor, Tensor]:
+                 focal_baseline: Tensor, min_depth: float | Tensor | None = None,
+                 max_depth: float | Tensor | None = None,
+                 sample_weight: Tensor | None = None) -> tuple[Tensor, Tensor]:
     """(final-stage, coarse-stage) L1 losses, in metres (depth) or pixels (disparity supervision).
 
-    depth_gt: (B, H, W) metres; focal_baseline: (B,) px*m.
+    depth_gt: (B, H, W) metres; focal_baseline: (B,) px*m; sample_weight: (B,) (depth only).
     """
     mask = valid_depth_mask(depth_gt, min_depth=min_depth, max_depth=max_depth)
     if supervision == 'depth':
-        return (masked_l1(output.depth, depth_gt, mask), masked_l1(output.coarse_depth, depth_gt, mask))
+        return (masked_l1(output.depth, depth_gt, mask, sample_weight=sample_weight),
+                masked_l1(output.coarse_depth, depth_gt, mask, sample_weight=sample_weight))
     if supervision != 'disparity':
         raise ValueError(f"supervision must be 'depth' or 'disparity', got {supervision!r}")
     fb = focal_baseline.view(-1, 1, 1)

@@ -65,6 +65,8 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres (0 = none)", False, {}),
     'uncertainty_threshold': (0.0, 'mask depth whose scale uncertainty (m) exceeds this; 0 = off', False,
                               {'floating_point_range': _float_range(0.0, 1000.0)}),
+    'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
+                   'their uncertainty is +inf', False, {}),
     'approximate_sync': (False, 'pair topics by nearest stamp within sync_tolerance_sec (else exact stamps)', True, {}),
     'sync_tolerance_sec': (0.01, 'largest stamp difference paired by approximate_sync (s)', True,
                            {'floating_point_range': _float_range(0.0, 1.0)}),
@@ -116,7 +118,7 @@ class StereoDepthNode(Node):
         checkpoint = Path(p['checkpoint']) if p['checkpoint'] else DEFAULT_CHECKPOINT
         options = dict(input_scale=p['input_scale'], min_depth=p['min_depth'], max_depth=p['max_depth'],
                        num_planes=p['num_planes'] or None, output_resolution=p['output_resolution'],
-                       max_scale_uncertainty=p['uncertainty_threshold'] or None)
+                       max_scale_uncertainty=p['uncertainty_threshold'] or None, fill_holes=p['fill_holes'])
         if p['onnx_model']:
             checkpoint = Path(p['onnx_model'])
             self.estimator = DepthEstimator.from_onnx(checkpoint, num_threads=p['num_threads'] or None,
@@ -183,6 +185,7 @@ class StereoDepthNode(Node):
             estimator.num_planes = int(proposed['num_planes'])
         estimator.output_resolution = proposed['output_resolution']
         estimator.max_scale_uncertainty = proposed['uncertainty_threshold'] or None
+        estimator.fill_holes = bool(proposed['fill_holes'])
         self._params = proposed
         return SetParametersResult(successful=True)
 

@@ -9,10 +9,17 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from ddl_core.data.cache import load_cached
+import cv2
+
+from ddl_core.data.cache import load_cached, load_cached_range
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['CachedFrames', 'CroppedPairs', 'StereoFrames', 'to_sample']
+__all__ = ['AUGMENTATIONS', 'CachedFrames', 'CroppedPairs', 'StereoFrames', 'per_view_photometric', 'to_sample']
+
+#: ``basic``: brightness/contrast shared, small per-view gain (the first recipe). ``strong``: per-view
+#: colour, gamma, brightness, contrast, blur, sensor noise and JPEG (plus grey pairs now and then),
+#: so the features cannot key on one renderer's or one camera's colours.
+AUGMENTATIONS = ('none', 'basic', 'strong')
 
 
 class StereoFrames(Protocol):
@@ -34,6 +41,34 @@ class CachedFrames:
 
     def read(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, StereoCamera]:
         return load_cached(self.paths[index])
+
+    def depth_range_of(self, index: int) -> tuple[float, float] | None:
+        return load_cached_range(self.paths[index])
+
+
+def per_view_photometric(left: np.ndarray, right: np.ndarray,
+                         rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """uint8 RGB pair -> the pair as two slightly different real cameras might have taken it."""
+    grey = rng.random() < 0.1
+    views = []
+    for image in (left, right):
+        x = image.astype(np.float32) / 255.0
+        if grey:
+            x = np.repeat(x.mean(axis=2, keepdims=True), 3, axis=2)
+        x = np.power(x, rng.uniform(0.7, 1.4)) if rng.random() < 0.5 else x
+        x = x * rng.uniform(0.85, 1.15, 3).astype(np.float32)
+        mean = x.mean()
+        x = (x - mean) * rng.uniform(0.7, 1.3) + mean + rng.uniform(-0.1, 0.1)
+        if rng.random() < 0.3:
+            x = cv2.GaussianBlur(x, (0, 0), rng.uniform(0.3, 1.0))
+        x = x + rng.normal(0.0, rng.uniform(0.0, 4.0 / 255.0), x.shape).astype(np.float32)
+        out = np.clip(x * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        if rng.random() < 0.3:
+            ok, encoded = cv2.imencode('.jpg', out, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(40, 96))])
+            if ok:
+                out = cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED)
+        views.append(out)
+    return views[0], views[1]
 
 
 def to_sample(left: np.ndarray, right: np.ndarray, depth: np.ndarray,
@@ -58,10 +93,14 @@ class CroppedPairs(Dataset[dict[str, torch.Tensor]]):
     """
 
     def __init__(self, frames: StereoFrames, *, crop: tuple[int, int] | None = (256, 512),
-                 jitter: bool = True, seed: int = 0):
+                 jitter: bool = True, seed: int = 0, augmentation: str | None = None,
+                 depth_range: tuple[float, float] = (1.0, 80.0)):
         self.frames = frames
         self.crop = crop
-        self.jitter = jitter
+        self.augmentation = augmentation if augmentation is not None else ('basic' if jitter else 'none')
+        if self.augmentation not in AUGMENTATIONS:
+            raise ValueError(f'augmentation must be one of {AUGMENTATIONS}, got {self.augmentation!r}')
+        self.depth_range = depth_range
         self.seed = seed
         self.epoch = 0
 
@@ -86,8 +125,13 @@ class CroppedPairs(Dataset[dict[str, torch.Tensor]]):
             left_edge = int(rng.integers(0, width - crop_w + 1))
             window = (slice(top, top + crop_h), slice(left_edge, left_edge + crop_w))
             left, right, depth = left[window], right[window], depth[window]
+        if self.augmentation == 'strong' and left.dtype == np.uint8 and left.ndim == 3:
+            left, right = per_view_photometric(left, right, rng)
         sample = to_sample(left, right, depth, camera)
-        if self.jitter:
+        ranged = getattr(self.frames, 'depth_range_of', None)
+        depth_range = (ranged(index) if ranged is not None else None) or self.depth_range
+        sample['depth_range'] = torch.tensor(depth_range, dtype=torch.float32)
+        if self.augmentation == 'basic':
             brightness, contrast = rng.uniform(-0.1, 0.1), rng.uniform(0.8, 1.2)
             for key in ('left', 'right'):
                 gain = rng.uniform(0.95, 1.05, 3).astype(np.float32)

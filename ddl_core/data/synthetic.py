@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.data.photos import PhotoLibrary
 from ddl_core.geometry import StereoCamera
 
 Array = npt.NDArray[Any]
@@ -43,8 +44,9 @@ SCENEFLOW = StereoCamera(
     fx=1050.0, fy=1050.0, cx_left=479.5, cx_right=479.5, cy=269.5, baseline=0.27,
     width=960, height=540)
 
-# Material kinds.
-NOISE, ROAD, FACADE, VEHICLE, PATCHES = range(5)
+# Material kinds. PHOTO: a photograph from a PhotoLibrary (the rectangle's ``photo`` index), ``scale``
+# metres per texel, tinted by ``colour``.
+NOISE, ROAD, FACADE, VEHICLE, PATCHES, PHOTO = range(6)
 
 _NEAR = 0.05  # metres: nothing closer than this to a camera is rendered
 _LIGHT = np.array([-0.35, -0.8, -0.45]) / np.linalg.norm([-0.35, -0.8, -0.45])
@@ -64,6 +66,7 @@ class Scene:
     colours: list[Array] = field(default_factory=list)
     scales: list[float] = field(default_factory=list)
     seeds: list[int] = field(default_factory=list)
+    photos: list[int] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.origins)
@@ -71,7 +74,7 @@ class Scene:
     def add_rect(
         self, origin: npt.ArrayLike, u_axis: npt.ArrayLike, v_axis: npt.ArrayLike,
         extent: tuple[float, float, float, float], *, kind: int, colour: npt.ArrayLike,
-        scale: float, seed: int, two_sided: bool = True,
+        scale: float, seed: int, two_sided: bool = True, photo: int = -1,
     ) -> None:
         u = np.asarray(u_axis, dtype=np.float64)
         v = np.asarray(v_axis, dtype=np.float64)
@@ -84,10 +87,11 @@ class Scene:
         self.colours.append(np.asarray(colour, dtype=np.float64))
         self.scales.append(float(scale))
         self.seeds.append(int(seed))
+        self.photos.append(int(photo))
 
     def add_box(
         self, lower: npt.ArrayLike, upper: npt.ArrayLike, *, kind: int, colour: npt.ArrayLike,
-        scale: float, seed: int,
+        scale: float, seed: int, photo: int = -1,
     ) -> None:
         """An axis-aligned box as six one-sided faces with outward normals (u x v)."""
         (x0, y0, z0), (x1, y1, z1) = np.asarray(lower, float), np.asarray(upper, float)
@@ -102,7 +106,7 @@ class Scene:
         ]
         for index, (origin, u, v, extent) in enumerate(faces):
             self.add_rect(origin, u, v, extent, kind=kind, colour=colour, scale=scale,
-                          seed=seed * 8 + index, two_sided=False)
+                          seed=seed * 8 + index, two_sided=False, photo=photo)
 
 
 @dataclass(frozen=True)
@@ -223,7 +227,8 @@ def _clip_polygon_near(points: Array, near_z: float) -> Array:
 
 
 def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
-                 noise_std: float, rng: np.random.Generator) -> tuple[Array, Array]:
+                 noise_std: float, rng: np.random.Generator,
+                 photos: PhotoLibrary | None = None) -> tuple[Array, Array]:
     """Render one view: camera at ``eye`` (world), axes aligned with the world, principal point cx."""
     width, height = camera.width, camera.height
     dir_x = ((np.arange(width) - cx) / camera.fx).astype(np.float32)
@@ -287,8 +292,14 @@ def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
         cos_view = np.maximum(cos_view / ray_norm[members], 0.05)
         # Pixel footprint on the surface (m): distance / focal, stretched by the viewing angle.
         footprint = (flat_depth[members] * ray_norm[members] / camera.fx / cos_view).astype(np.float32)
-        rgb = _material(scene.kinds[index], flat_a[members], flat_b[members], footprint,
-                        scene.colours[index], scene.scales[index], scene.seeds[index])
+        if scene.kinds[index] == PHOTO:
+            if photos is None:
+                raise ValueError('the scene has photo textures: render it with a PhotoLibrary')
+            rgb = photos.sample(scene.photos[index], flat_a[members], flat_b[members], footprint,
+                                texel=scene.scales[index]) * scene.colours[index].astype(np.float32)
+        else:
+            rgb = _material(scene.kinds[index], flat_a[members], flat_b[members], footprint,
+                            scene.colours[index], scene.scales[index], scene.seeds[index])
         light = float(normal @ _LIGHT)
         light = abs(light) if scene.two_sided[index] else max(light, 0.0)
         colours[members] = rgb * (0.45 + 0.55 * light)
@@ -301,22 +312,29 @@ def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
 
 
 def render_pair(scene: Scene, camera: StereoCamera, *, position: npt.ArrayLike = (0.0, 0.0, 0.0),
-                noise_std: float = 0.0, seed: int = 0) -> StereoSample:
+                noise_std: float = 0.0, seed: int = 0, photos: PhotoLibrary | None = None) -> StereoSample:
     """Render the left and right views with the left camera at ``position`` (world, metres)."""
     eye = np.asarray(position, dtype=np.float64)
     rng = np.random.default_rng(seed)
-    left, depth = _render_view(scene, camera, eye, camera.cx_left, noise_std, rng)
+    left, depth = _render_view(scene, camera, eye, camera.cx_left, noise_std, rng, photos)
     right_eye = eye + np.array([camera.baseline, 0.0, 0.0])
-    right, right_depth = _render_view(scene, camera, right_eye, camera.cx_right, noise_std, rng)
+    right, right_depth = _render_view(scene, camera, right_eye, camera.cx_right, noise_std, rng, photos)
     return StereoSample(left=left, right=right, depth=depth, right_depth=right_depth, camera=camera)
 
 
 # --- scene generation ------------------------------------------------------------------------
 
-def random_street_scene(seed: int, *, length: float = 160.0) -> Scene:
-    """A random driving-like street in world coordinates (camera 0 at the origin, road at y = 1.6)."""
+def random_street_scene(seed: int, *, length: float = 160.0, photo_count: int = 0,
+                        photo_share: float = 0.5) -> Scene:
+    """A random driving-like street in world coordinates (camera 0 at the origin, road at y = 1.6).
+
+    With ``photo_count`` > 0, each building, vehicle, board and the backdrop is textured with one of
+    that many photos (render with the PhotoLibrary) with probability ``photo_share``; the procedural
+    scene of a seed is the same either way (the photo choices draw from their own generator).
+    """
     rng = np.random.default_rng(seed)
-    scene = Scene()
+    photo_rng = np.random.default_rng([seed, 7177])
+    scene = _PhotoScene(photo_rng, photo_count, photo_share)
     h = _CAMERA_HEIGHT
     next_seed = iter(range(seed * 1000 + 1, seed * 1000 + 100000))
 
@@ -376,7 +394,44 @@ def random_street_scene(seed: int, *, length: float = 160.0) -> Scene:
         scene.add_rect((x, y, z), u_axis, v_axis, (-size_u / 2, size_u / 2, -size_v / 2, size_v / 2),
                        kind=rng.choice([NOISE, PATCHES]), colour=colour(0.15, 1.0),
                        scale=rng.uniform(0.15, 0.6) * max(size_u, size_v), seed=next(next_seed))
-    return scene
+    return scene.plain()
+
+
+class _PhotoScene(Scene):
+    """A Scene that swaps a procedural material for a random photo, now and then."""
+
+    def __init__(self, rng: np.random.Generator, photo_count: int, share: float):
+        super().__init__()
+        self._rng, self._count, self._share = rng, photo_count, share
+
+    def add_rect(self, origin: npt.ArrayLike, u_axis: npt.ArrayLike, v_axis: npt.ArrayLike,
+                 extent: tuple[float, float, float, float], *, kind: int, colour: npt.ArrayLike,
+                 scale: float, seed: int, two_sided: bool = True, photo: int = -1) -> None:
+        if photo < 0 and self._count and kind != ROAD and self._rng.random() < self._share:
+            kind, photo = PHOTO, int(self._rng.integers(self._count))
+            colour = self._rng.uniform(0.75, 1.15, 3)
+            scale = float(self._rng.uniform(0.004, 0.03))   # metres per texel: a 1024-px photo spans 4-30 m
+        super().add_rect(origin, u_axis, v_axis, extent, kind=kind, colour=colour, scale=scale, seed=seed,
+                         two_sided=two_sided, photo=photo)
+
+    def add_box(self, lower: npt.ArrayLike, upper: npt.ArrayLike, *, kind: int, colour: npt.ArrayLike,
+                scale: float, seed: int, photo: int = -1) -> None:
+        # One decision per box, so its faces share the texture.
+        if photo < 0 and self._count and self._rng.random() < self._share:
+            photo = int(self._rng.integers(self._count))
+        count, self._count = self._count, 0     # the faces follow the box's decision
+        try:
+            if photo >= 0:
+                kind, colour = PHOTO, self._rng.uniform(0.75, 1.15, 3)
+                scale = float(self._rng.uniform(0.004, 0.03))
+            super().add_box(lower, upper, kind=kind, colour=colour, scale=scale, seed=seed, photo=photo)
+        finally:
+            self._count = count
+
+    def plain(self) -> Scene:
+        """The same rectangles as a plain Scene (picklable, no generator attached)."""
+        return Scene(self.origins, self.u_axes, self.v_axes, self.extents, self.two_sided, self.kinds,
+                     self.colours, self.scales, self.seeds, self.photos)
 
 
 def render_random_pair(seed: int, camera: StereoCamera = DRIVINGSTEREO_HALF, *,

@@ -1,6 +1,8 @@
 """Feature extraction (paper Sec. 3.1): PSMNet-style ResNet giving f_c (cost volume) and f_o (AGDR)."""
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -56,6 +58,7 @@ class FeatureExtraction(nn.Module):
         self.project_first = nn.Conv2d(c0, fine, 1, bias=False)
         self.compress_fine = nn.Sequential(
             nn.BatchNorm2d(fine), nn.ReLU(inplace=True), nn.Conv2d(fine, fine, 1))
+        self.normalise = config.feature_normalisation == 'l2'
 
     def forward(self, image: Tensor) -> tuple[Tensor, Tensor]:
         """image (B, 3, H, W), normalised -> (f_c, f_o)."""
@@ -68,4 +71,12 @@ class FeatureExtraction(nn.Module):
         projected = F.interpolate(self.project_quarter(torch.cat((quarter4, quarter2), 1)),
                                   size=first.shape[-2:], mode='bilinear', align_corners=False)
         fine = self.compress_fine(projected + self.project_first(first))
+        if self.normalise:
+            coarse = _unit_rms(coarse)
+            fine = _unit_rms(fine)
         return coarse, fine
+
+
+def _unit_rms(features: Tensor) -> Tensor:
+    """Each pixel's feature vector scaled to unit RMS over channels (L2 norm sqrt(C))."""
+    return F.normalize(features, dim=1, eps=1e-6) * math.sqrt(features.shape[1])

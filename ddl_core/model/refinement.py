@@ -114,6 +114,10 @@ class AdaptiveGrainedRefinement(nn.Module):
         channels = config.fine_feature_channels
         self.space = config.supervision
         self.fixed_scale_uncertainty = config.fixed_scale_uncertainty
+        # Depth supervision: SU is in metres, so it scales with the depth range the planes cover
+        # (1 at the config's range; 5 m over 1-80 m is 0.28 m over 1.5-6 m), which keeps the
+        # refinement's reach the same fraction of the range whatever range a user sets.
+        self.reference_span = (config.max_depth - config.min_depth) if self.space == 'depth' else None
         self.scale_layer: ScaleUncertainty | None = None
         self.feature_layer: FeatureUncertainty | None = None
         if config.refinement == 'gu':
@@ -134,6 +138,7 @@ class AdaptiveGrainedRefinement(nn.Module):
         fb = focal_baseline.view(-1, 1, 1, 1)
         offset = cx_offset.view(-1, 1, 1, 1)
         low, high = value_range[:, 0].view(-1, 1, 1, 1), value_range[:, 1].view(-1, 1, 1, 1)
+        span_ratio = (high - low) / self.reference_span if self.reference_span is not None else 1.0
 
         def columns(values: Tensor) -> Tensor:
             return candidate_columns(value_to_disparity(values, fb, self.space) + offset, width)
@@ -141,9 +146,9 @@ class AdaptiveGrainedRefinement(nn.Module):
         warped = sample_columns(right, columns(coarse_value))[:, :, 0]
         uncertainty_feature = left - warped                                   # f_u
         if self.scale_layer is not None and self.learn_scale_uncertainty:
-            scale = self.scale_layer(uncertainty_feature, coarse_value / high)
+            scale = self.scale_layer(uncertainty_feature, coarse_value / high) * span_ratio
         else:
-            scale = torch.full_like(coarse_value, self.fixed_scale_uncertainty)
+            scale = torch.full_like(coarse_value, self.fixed_scale_uncertainty) * span_ratio
         # Candidates stay inside the value range (both ends are planes), so every column is
         # well defined and the output never leaves the configured range.
         candidates = torch.minimum(torch.maximum(coarse_value + self.steps * scale, low), high)

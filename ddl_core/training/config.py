@@ -24,6 +24,14 @@ class DataConfig:
     train_count: int = 800
     val_first_seed: int = 1_000_000          # never overlaps training seeds
     val_count: int = 16                      # real data: the last val_count frames are held out
+    # synthetic, domain randomisation: photo textures from photo_dir (a folder of JPEG/PNG/WebP,
+    # e.g. /usr/share/wallpapers from Debian's plasma-workspace-wallpapers), on photo_street_count
+    # streets (seeds from train_first_seed) and object_count FlyingThings-style scenes, each with
+    # its own random camera and depth range (ddl_core.data.objects).
+    photo_dir: str = ''
+    photo_street_count: int = 0
+    object_count: int = 0
+    augmentation: str = 'basic'              # none | basic | strong (per-view photometric)
     # drivingstereo / sceneflow / folder: explicit folders
     left_dir: str = ''
     right_dir: str = ''
@@ -48,8 +56,14 @@ class DataConfig:
         object.__setattr__(self, 'crop', tuple(self.crop))
         if len(self.crop) != 2 or min(self.crop) <= 0:
             raise ConfigError(f'data.crop must be [height, width] > 0, got {self.crop}')
-        if self.train_count <= 0 or self.val_count < 0:
-            raise ConfigError('data.train_count must be > 0 and data.val_count >= 0')
+        if self.train_count < 0 or self.val_count < 0 or self.photo_street_count < 0 or self.object_count < 0:
+            raise ConfigError('data.train_count, photo_street_count, object_count and val_count must be >= 0')
+        if self.kind == 'synthetic' and self.train_count + self.photo_street_count + self.object_count == 0:
+            raise ConfigError('data: no training pairs (train_count + photo_street_count + object_count = 0)')
+        if self.photo_street_count and not self.photo_dir:
+            raise ConfigError('data.photo_street_count needs data.photo_dir (a folder of photos)')
+        if self.augmentation not in ('none', 'basic', 'strong'):
+            raise ConfigError(f'data.augmentation must be none, basic or strong, got {self.augmentation!r}')
         if self.val_first_seed < self.train_first_seed + self.train_count and \
                 self.val_first_seed + self.val_count > self.train_first_seed:
             raise ConfigError('data: validation seeds overlap training seeds')
@@ -93,6 +107,7 @@ class RunConfig:
     max_minutes: float = 0.0       # 0: no limit; else stop (and save) after this wall time
     val_every_epochs: int = 5
     log_every_steps: int = 20
+    init_checkpoint: str = ''      # start from these weights (fine-tuning); the architecture must match
 
     def __post_init__(self) -> None:
         if self.max_minutes < 0 or self.val_every_epochs <= 0 or self.log_every_steps <= 0:

@@ -20,7 +20,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
-from ddl_core.checkpoint import save_checkpoint
+from ddl_core.checkpoint import load_checkpoint, save_checkpoint
 from ddl_core.errors import CheckpointError
 from ddl_core.data.cache import cache_path, render_cache
 from ddl_core.data.datasets import CachedFrames, CroppedPairs, StereoFrames
@@ -32,6 +32,7 @@ from ddl_core.inference import DepthEstimator
 from ddl_core.losses import stage_losses
 from ddl_core.metrics import DepthErrorAccumulator, DepthMetrics
 from ddl_core.model import DDLNet
+from ddl_core.model.planes import make_depth_planes
 from ddl_core.training.config import DataConfig, TrainConfig
 
 __all__ = ['PHASES', 'Trainer', 'build_frames', 'evaluate', 'set_phase']
@@ -99,10 +100,19 @@ def build_frames(data: DataConfig) -> tuple[StereoFrames, StereoFrames]:
         train_seeds = range(data.train_first_seed, data.train_first_seed + data.train_count)
         val_seeds = range(data.val_first_seed, data.val_first_seed + data.val_count)
         started = time.perf_counter()
-        render_cache(cache, [*train_seeds, *val_seeds], camera=CAMERAS[data.camera], workers=data.render_workers)
-        print(f'render cache ready in {time.perf_counter() - started:.0f} s: {cache}', flush=True)
-        return (CachedFrames([cache_path(cache, s) for s in train_seeds]),
-                CachedFrames([cache_path(cache, s) for s in val_seeds]))
+        camera, workers, photos = CAMERAS[data.camera], data.render_workers, data.photo_dir or None
+        paths = render_cache(cache, [*train_seeds, *val_seeds], camera=camera, workers=workers)
+        train_paths, val_paths = paths[:len(train_seeds)], paths[len(train_seeds):]
+        first = data.train_first_seed
+        if data.photo_street_count:
+            train_paths += render_cache(cache, range(first, first + data.photo_street_count), camera=camera,
+                                        workers=workers, kind='street_photo', photo_dir=photos)
+        if data.object_count:
+            train_paths += render_cache(cache, range(first, first + data.object_count), workers=workers,
+                                        kind='objects', photo_dir=photos)
+        print(f'render cache ready in {time.perf_counter() - started:.0f} s: {cache} '
+              f'({len(train_paths)} training pairs)', flush=True)
+        return CachedFrames(train_paths), CachedFrames(val_paths)
     source: StereoFrames
     if data.kind == 'drivingstereo':
         source = DrivingStereoFrames(left_dir=data.left_dir, right_dir=data.right_dir,
@@ -150,12 +160,21 @@ class Trainer:
             device = f'cuda:{int(os.environ.get("LOCAL_RANK", "0"))}'
         self.device = torch.device(device)
         self.model = DDLNet(config.model).to(self.device)
+        if run.init_checkpoint:
+            initial, _ = load_checkpoint(run.init_checkpoint)
+            try:
+                self.model.load_state_dict(initial.state_dict())
+            except RuntimeError as error:
+                raise CheckpointError(f'run.init_checkpoint {run.init_checkpoint} does not fit the model: '
+                                      f'{str(error).splitlines()[0]}') from error
         if self.world_size > 1 and self.is_main:
             build_frames(config.data)          # rank 0 renders the cache, the others wait
         if self.world_size > 1:
             dist.barrier()
         train_frames, self.val_frames = build_frames(config.data)
-        self.dataset = CroppedPairs(train_frames, crop=config.data.crop, seed=run.seed)
+        self.dataset = CroppedPairs(train_frames, crop=config.data.crop, seed=run.seed,
+                                    augmentation=config.data.augmentation,
+                                    depth_range=(config.model.min_depth, config.model.max_depth))
         opt = config.optimizer
         if opt.name == 'sgd':
             self.optimiser: torch.optim.Optimizer = torch.optim.SGD(
@@ -295,10 +314,18 @@ class Trainer:
         batches = self._batches(epoch)
         for _ in range(self.steps_per_epoch):
             batch = {k: v.to(self.device) for k, v in next(batches).items()}
-            out = network(batch['left'], batch['right'], batch['focal_baseline'], batch['cx_offset'])
+            low, high = batch['depth_range'][:, 0], batch['depth_range'][:, 1]
+            planes = make_depth_planes(low, high, config.model.num_planes, sampling=config.model.plane_sampling,
+                                       focal_baseline=batch['focal_baseline'])
+            out = network(batch['left'], batch['right'], batch['focal_baseline'], batch['cx_offset'], planes)
+            # L1 in metres: a 0.5-5 m sample would weigh ~1/20 of a 1-80 m one, so each sample's
+            # errors are weighed by the config's span over its own (1 for the config's range).
+            weight = None
+            if config.model.supervision == 'depth':
+                weight = ((config.model.max_depth - config.model.min_depth) / (high - low)).clamp(max=50.0)
             final, coarse = stage_losses(out, batch['depth'], supervision=config.model.supervision,
-                                         focal_baseline=batch['focal_baseline'],
-                                         min_depth=config.model.min_depth, max_depth=config.model.max_depth)
+                                         focal_baseline=batch['focal_baseline'], min_depth=low, max_depth=high,
+                                         sample_weight=weight)
             self.optimiser.zero_grad(set_to_none=True)
             (final + coarse).backward()
             self.optimiser.step()

@@ -99,3 +99,15 @@ def test_from_checkpoint(model: DDLNet, sample, tmp_path: Path) -> None:
     # Separate instances may pick different (equal) conv kernels: equal to float tolerance.
     np.testing.assert_allclose(again.coarse_depth, direct.coarse_depth, rtol=1e-4)
     np.testing.assert_allclose(again.scale_uncertainty, direct.scale_uncertainty, rtol=1e-4, atol=1e-5)
+
+
+def test_fill_holes_gives_a_dense_map_and_flags_the_filled_pixels(model: DDLNet, sample) -> None:
+    sparse = DepthEstimator(model).predict(sample.left, sample.right, CAMERA)
+    dense = DepthEstimator(model, fill_holes=True).predict(sample.left, sample.right, CAMERA)
+    holes = ~np.isfinite(sparse.depth)
+    assert holes.any() and sparse.filled is None
+    assert np.isfinite(dense.depth).all()
+    np.testing.assert_array_equal(dense.filled, holes)
+    np.testing.assert_array_equal(dense.depth[~holes], sparse.depth[~holes])
+    assert np.isinf(dense.scale_uncertainty[holes]).all()
+    assert np.isfinite(dense.scale_uncertainty[~holes]).all()

@@ -99,3 +99,38 @@ def test_depth_planes_give_uniform_depth_steps() -> None:
     steps = disparity[0, :-1] - disparity[0, 1:]
     torch.testing.assert_close(steps, steps[0].expand(4))
 
+
+
+def test_per_sample_ranges_equal_one_range_per_call() -> None:
+    fb = torch.tensor([100.0, 100.0])
+    planes = make_depth_planes(torch.tensor([1.0, 2.0]), torch.tensor([5.0, 10.0]), 5, sampling='depth',
+                               focal_baseline=fb)
+    torch.testing.assert_close(planes[1], make_depth_planes(2.0, 10.0, 5, sampling='depth',
+                                                            focal_baseline=fb[:1])[0])
+    disparity = make_depth_planes(torch.tensor([1.0, 2.0]), torch.tensor([5.0, 10.0]), 5, sampling='disparity',
+                                  focal_baseline=fb)
+    torch.testing.assert_close(disparity[1], make_depth_planes(2.0, 10.0, 5, sampling='disparity',
+                                                               focal_baseline=fb[:1])[0])
+
+
+def test_fixed_scale_uncertainty_scales_with_the_depth_range() -> None:
+    net = DDLNet(TINY.replace(refinement='fixed-su')).eval()
+    left, right, fb, offset = inputs()
+    with torch.no_grad():
+        default = net(left, right, fb, offset)
+        narrow = net(left, right, fb, offset, make_depth_planes(2.0, 2.0 + 38.0 / 10, 8, sampling='depth',
+                                                                 focal_baseline=fb))
+    torch.testing.assert_close(default.scale_uncertainty, torch.full_like(default.scale_uncertainty, 5.0))
+    torch.testing.assert_close(narrow.scale_uncertainty, torch.full_like(narrow.scale_uncertainty, 0.5))
+
+
+def test_l2_feature_normalisation_gives_unit_rms_features() -> None:
+    torch.manual_seed(0)
+    net = DDLNet(TINY.replace(feature_normalisation='l2')).eval()
+    left, *_ = inputs()
+    with torch.no_grad():
+        coarse, fine = net.features(left)
+    for features in (coarse, fine):
+        torch.testing.assert_close(features.pow(2).mean(1), torch.ones_like(features[:, 0]), rtol=1e-4, atol=1e-4)
+    plain = DDLNet(TINY)
+    assert set(plain.state_dict()) == set(net.state_dict())     # parameter-free: same weights fit

@@ -1,0 +1,179 @@
+"""Accuracy on data the project did not render: the network against SGBM and SGBM + hole fill.
+
+Scene sets (ground truth for every one; none comes from ``ddl_core.data.synthetic``):
+
+* ``motorcycle``: the real Middlebury 2014 Motorcycle pair at 1/4 size that scikit-image ships
+  (``skimage.data.stereo_motorcycle()``; a benchmark extra: ``pip install scikit-image``).
+  Calibration from Middlebury's calib.txt (full size: f 3979.911 px, B 193.001 mm, doffs 124.343 px,
+  cx 1244.772, cy 1019.507), divided by 4; Z = f B / (d + doffs).
+* ``road``: road scenes from ``bench/outside_scenes.py`` (photographs warped onto planes with
+  OpenCV, DrivingStereo half-size camera), photos from a folder the training never reads.
+
+Methods: each checkpoint as published (NaN where it has no estimate) and densified with the KITTI
+background fill (``ddl_core.fill``), OpenCV SGBM (3-way, block 5, reaching the range's near end) and
+SGBM + the same fill. Columns (metres):
+
+* ``dense``: MAE over every ground-truth pixel in [1, 80) m after the fill (a hole costs what the
+  fill guesses there); the number a user of a dense map sees.
+* ``own valid`` (``density``): MAE over the method's own estimates, and their share of the GT.
+* ``both answer``: MAE over the pixels where this method *and* SGBM give an estimate.
+* road only: the same over ground truth >= 40 m (pixel-weighted over the bins [40, 80)).
+
+    python bench/accuracy.py --checkpoint ddl_core/weights/ddlnet_fast.pt [more.pt ...] --road 3
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
+
+from ddl_core.baselines import disparities_to_reach, sgbm_depth   # noqa: E402
+from ddl_core.fill import background_fill                          # noqa: E402
+from ddl_core.geometry import StereoCamera                         # noqa: E402
+from ddl_core.inference import DepthEstimator                      # noqa: E402
+from outside_scenes import DEFAULT_PHOTOS, outside_road_frames     # noqa: E402
+
+Frame = tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]
+RANGE = (1.0, 80.0)
+
+
+def motorcycle_frames() -> list[Frame]:
+    try:
+        from skimage.data import stereo_motorcycle
+    except ImportError:
+        raise SystemExit('bench/accuracy.py: the motorcycle set needs scikit-image (pip install scikit-image)')
+    left, right, disparity = stereo_motorcycle()
+    f, cx, cy, doffs, baseline = 3979.911 / 4, 1244.772 / 4, 1019.507 / 4, 124.343 / 4, 0.193001
+    camera = StereoCamera(fx=f, fy=f, cx_left=cx, cx_right=cx + doffs, cy=cy, baseline=baseline,
+                          width=left.shape[1], height=left.shape[0])
+    with np.errstate(invalid='ignore', divide='ignore'):
+        depth = np.where(np.isfinite(disparity), f * baseline / (disparity + doffs), np.nan).astype(np.float32)
+    return [(left, right, depth, camera)]
+
+
+class Scores:
+    """Pixel-weighted absolute-error sums of one method over frames."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, list[float]] = {}
+
+    def add(self, key: str, error: np.ndarray, mask: np.ndarray) -> None:
+        total = self.sums.setdefault(key, [0.0, 0.0])
+        total[0] += float(error[mask].sum())
+        total[1] += float(mask.sum())
+
+    def mean(self, key: str) -> float:
+        total, count = self.sums.get(key, (0.0, 0.0))
+        return total / count if count else float('nan')
+
+
+def score_frames(frames: list[Frame], methods: dict[str, Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]],
+                 *, reference: str) -> tuple[dict[str, Scores], dict[str, float]]:
+    scores = {name: Scores() for name in methods}
+    seconds = dict.fromkeys(methods, 0.0)
+    for left, right, gt, camera in frames:
+        has_gt = np.isfinite(gt) & (gt >= RANGE[0]) & (gt < RANGE[1])
+        far = has_gt & (gt >= 40.0)
+        outputs = {}
+        for name, predict in methods.items():
+            started = time.perf_counter()
+            outputs[name] = predict(left, right, camera)
+            seconds[name] += time.perf_counter() - started
+        ref_valid = np.isfinite(outputs[reference])
+        for name, depth in outputs.items():
+            valid = np.isfinite(depth) & (depth > 0)
+            filled, _ = background_fill(depth)
+            error = np.abs(np.where(valid, depth, 0) - np.nan_to_num(gt))
+            dense_error = np.abs(np.nan_to_num(filled, nan=0.0) - np.nan_to_num(gt))
+            s = scores[name]
+            s.add('dense', dense_error, has_gt)
+            s.add('own', error, has_gt & valid)
+            s.add('density', np.ones_like(gt), has_gt & valid)
+            s.add('gt', np.ones_like(gt), has_gt)
+            s.add('both', error, has_gt & valid & ref_valid)
+            s.add('far_dense', dense_error, far)
+            s.add('far_own', error, far & valid)
+            s.add('far_density', np.ones_like(gt), far & valid)
+            s.add('far_gt', np.ones_like(gt), far)
+    return scores, seconds
+
+
+def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], count: int, *, far: bool) -> str:
+    head = '| method | dense | own valid (density) | both answer |'
+    rule = '|---|---|---|---|'
+    if far:
+        head += ' >= 40 m dense | >= 40 m own valid (density) |'
+        rule += '---|---|'
+    lines = [f'{title}', '', head + ' ms/frame |', rule + '---|']
+    for name, s in scores.items():
+        density = s.sums.get('density', [0, 0])[1] / max(s.sums['gt'][1], 1)
+        row = f'| {name} | {s.mean("dense"):.3f} | {s.mean("own"):.3f} ({density:.2f}) | {s.mean("both"):.3f} |'
+        if far:
+            far_density = s.sums.get('far_density', [0, 0])[1] / max(s.sums['far_gt'][1], 1)
+            row += f' {s.mean("far_dense"):.2f} | {s.mean("far_own"):.2f} ({far_density:.2f}) |'
+        lines.append(row + f' {1000 * seconds[name] / count:.0f} |')
+    return '\n'.join(lines)
+
+
+def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, threads: int | None
+                ) -> dict[str, Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]]:
+    methods: dict[str, Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]] = {}
+
+    def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
+        return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
+    methods['SGBM'] = sgbm
+    for path in checkpoints:
+        estimator = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
+                                                   max_depth=max_depth)
+        label = path.stem if path.parent.name == 'weights' else f'{path.parent.name}/{path.stem}'
+
+        def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
+                    estimator: DepthEstimator = estimator) -> np.ndarray:
+            return estimator.predict(left, right, camera).depth
+        methods[label] = predict
+    return methods
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--checkpoint', type=Path, nargs='+', default=[Path('ddl_core/weights/ddlnet_fast.pt')])
+    parser.add_argument('--road', type=int, default=3, help='number of outside road scenes (0: none)')
+    parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS, help='photos for the road scenes')
+    parser.add_argument('--no-motorcycle', action='store_true')
+    parser.add_argument('--motorcycle-range', type=float, nargs=2, default=(1.5, 6.0),
+                        help='network depth range for the motorcycle pair (its GT spans 2.1-5.0 m)')
+    parser.add_argument('--threads', type=int, default=None)
+    parser.add_argument('--out', type=Path, default=None, help='also write the tables to this Markdown file')
+    args = parser.parse_args()
+    reports = []
+    if not args.no_motorcycle:
+        low, high = args.motorcycle_range
+        frames = motorcycle_frames()
+        scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=low, max_depth=high,
+                                                           threads=args.threads), reference='SGBM')
+        reports.append(table(f'Middlebury 2014 Motorcycle (scikit-image, 1/4 size), network range '
+                             f'{low:g}-{high:g} m; MAE in metres; "dense" = after the background fill '
+                             f'(SGBM dense = SGBM + fill)', scores, seconds, len(frames), far=False))
+    if args.road:
+        frames = outside_road_frames(args.road, photos=args.photos)
+        scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=1.0, max_depth=80.0,
+                                                           threads=args.threads), reference='SGBM')
+        reports.append(table(f'{args.road} outside road scenes (bench/outside_scenes.py, photos from '
+                             f'{args.photos}), network range 1-80 m; MAE in metres', scores, seconds,
+                             len(frames), far=True))
+    text = '\n\n'.join(reports)
+    print(text)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
