@@ -32,6 +32,7 @@ setup(
             'ddl-eval = ddl_core.evaluation:main',
             'stereo_depth_node = ddl_ros.stereo_depth_node:main',
             'ddl-bag = ddl_ros.bag_cli:main',
+            'ddl-adapt = ddl_ros.adapt_cli:main',
             'ddl-demo-bag = ddl_ros.demo:main',
         ],
     },

@@ -17,7 +17,9 @@ SGBM + the same fill. Columns (metres):
   fill guesses there); the number a user of a dense map sees.
 * ``own valid`` (``density``): MAE over the method's own estimates, and their share of the GT.
 * ``both answer``: MAE over the pixels where this method *and* SGBM give an estimate.
-* road only: the same over ground truth >= 40 m (pixel-weighted over the bins [40, 80)).
+* road only: the same over ground truth >= 40 m (pixel-weighted over the bins [40, 80)), and
+  ``sky < 40 m``: the share of sky pixels (no ground truth at all there) published as depth nearer
+  than half the range: phantom obstacles.
 
     python bench/accuracy.py --checkpoint ddl_core/weights/ddlnet_fast.pt [more.pt ...] --road 3
 """
@@ -79,6 +81,7 @@ def score_frames(frames: list[Frame], methods: dict[str, Callable[[np.ndarray, n
     seconds = dict.fromkeys(methods, 0.0)
     for left, right, gt, camera in frames:
         has_gt = np.isfinite(gt) & (gt >= RANGE[0]) & (gt < RANGE[1])
+        sky = ~np.isfinite(gt)
         far = has_gt & (gt >= 40.0)
         outputs = {}
         for name, predict in methods.items():
@@ -101,6 +104,8 @@ def score_frames(frames: list[Frame], methods: dict[str, Callable[[np.ndarray, n
             s.add('far_own', error, far & valid)
             s.add('far_density', np.ones_like(gt), far & valid)
             s.add('far_gt', np.ones_like(gt), far)
+            s.add('sky_near', np.ones_like(gt), sky & valid & (depth < RANGE[1] / 2))
+            s.add('sky', np.ones_like(gt), sky)
     return scores, seconds
 
 
@@ -108,15 +113,16 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
     head = '| method | dense | own valid (density) | both answer |'
     rule = '|---|---|---|---|'
     if far:
-        head += ' >= 40 m dense | >= 40 m own valid (density) |'
-        rule += '---|---|'
+        head += ' >= 40 m dense | >= 40 m own valid (density) | sky < 40 m |'
+        rule += '---|---|---|'
     lines = [f'{title}', '', head + ' ms/frame |', rule + '---|']
     for name, s in scores.items():
         density = s.sums.get('density', [0, 0])[1] / max(s.sums['gt'][1], 1)
         row = f'| {name} | {s.mean("dense"):.3f} | {s.mean("own"):.3f} ({density:.2f}) | {s.mean("both"):.3f} |'
         if far:
             far_density = s.sums.get('far_density', [0, 0])[1] / max(s.sums['far_gt'][1], 1)
-            row += f' {s.mean("far_dense"):.2f} | {s.mean("far_own"):.2f} ({far_density:.2f}) |'
+            sky_near = s.sums.get('sky_near', [0, 0])[1] / max(s.sums.get('sky', [0, 0])[1], 1)
+            row += f' {s.mean("far_dense"):.2f} | {s.mean("far_own"):.2f} ({far_density:.2f}) | {sky_near:.0%} |'
         lines.append(row + f' {1000 * seconds[name] / count:.0f} |')
     return '\n'.join(lines)
 

@@ -117,6 +117,13 @@ class DepthEstimator:
         from ddl_core.export import OnnxDDLNet
         return cls(OnnxDDLNet(path, num_threads=num_threads), **options)  # type: ignore[arg-type]
 
+    def load_weights(self, model: DDLNet) -> None:
+        """Run ``model``'s current weights from the next ``predict`` on (e.g. after adapting it);
+        the swap is one assignment, so a predict in flight finishes with the old weights."""
+        if not isinstance(self.model, DDLNet):
+            raise ValueError('load_weights needs a PyTorch estimator, not an ONNX one')
+        self.model = optimise_for_inference(model).to(self.device)
+
     def network_camera(self, camera: StereoCamera) -> StereoCamera:
         """The camera of the images the network sees (after ``input_scale``)."""
         if self.input_scale == 1.0:

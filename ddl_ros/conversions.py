@@ -27,6 +27,7 @@ __all__ = [
     'depth_image_to_array',
     'depth_to_pointcloud',
     'image_to_array',
+    'to_rgb8',
 ]
 
 # encoding -> (channels, dtype, channel order of the returned RGB: indices into the source)
@@ -87,6 +88,15 @@ def image_to_array(msg: Image) -> npt.NDArray[np.generic]:
     if order is None:
         return np.ascontiguousarray(pixels[:, :, 0])
     return np.ascontiguousarray(pixels[:, :, list(order)])
+
+
+def to_rgb8(image: npt.NDArray[np.generic]) -> npt.NDArray[np.uint8]:
+    """(H, W, 3) uint8 RGB of an ``image_to_array`` result: mono repeated, 16-bit reduced to 8."""
+    if image.dtype == np.uint16:
+        image = (image >> 8).astype(np.uint8)
+    if image.ndim == 2:
+        image = np.repeat(image[:, :, None], 3, axis=2)
+    return np.ascontiguousarray(image, dtype=np.uint8)
 
 
 def array_to_image(array: npt.NDArray[np.generic], encoding: str, header: Header) -> Image:

@@ -28,12 +28,14 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from stereo_msgs.msg import DisparityImage
 
-from ddl_core.checkpoint import DEFAULT_CHECKPOINT
+from ddl_core.adaptation import AdaptConfig
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.errors import DDLError
 from ddl_core.inference import DepthEstimator
 from ddl_ros.conversions import (camera_from_infos, camera_info_from_camera, depth_to_disparity_image,
-                                 depth_to_image, depth_to_pointcloud, image_to_array)
+                                 depth_to_image, depth_to_pointcloud, image_to_array, to_rgb8)
 from ddl_ros.errors import DDLRosError
+from ddl_ros.live_adaptation import LiveAdaptation
 from ddl_ros.sync import StereoSet, StereoSynchronizer
 
 __all__ = ['StereoDepthNode', 'main']
@@ -67,6 +69,18 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                               {'floating_point_range': _float_range(0.0, 1000.0)}),
     'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
                    'their uncertainty is +inf', False, {}),
+    'adaptation.enabled': (False, 'adapt the network to this camera while running (SGBM proxy labels); '
+                           'not with onnx_model', True, {}),
+    'adaptation.every_n_sets': (10, 'offer every n-th set to the adaptation thread', True,
+                                {'integer_range': _int_range(1, 10000)}),
+    'adaptation.learning_rate': (1e-4, 'Adam learning rate of live adaptation', True,
+                                 {'floating_point_range': _float_range(1e-7, 1e-2)}),
+    'adaptation.crop_height': (192, 'crop of each adaptation step (px)', True, {'integer_range': _int_range(32, 4096)}),
+    'adaptation.crop_width': (384, 'crop of each adaptation step (px)', True, {'integer_range': _int_range(32, 8192)}),
+    'adaptation.save_path': ('', "where adapted weights are saved (periodically and on shutdown); '' = not saved",
+                             True, {}),
+    'adaptation.save_period_sec': (60.0, 'seconds between saves of the adapted weights', True,
+                                   {'floating_point_range': _float_range(1.0, 86400.0)}),
     'approximate_sync': (False, 'pair topics by nearest stamp within sync_tolerance_sec (else exact stamps)', True, {}),
     'sync_tolerance_sec': (0.01, 'largest stamp difference paired by approximate_sync (s)', True,
                            {'floating_point_range': _float_range(0.0, 1.0)}),
@@ -127,6 +141,18 @@ class StereoDepthNode(Node):
             self.estimator = DepthEstimator.from_checkpoint(
                 checkpoint, device=p['device'], num_threads=p['num_threads'] or None, **options)
         self._params = p
+        self.adaptation: LiveAdaptation | None = None
+        if p['adaptation.enabled']:
+            if p['onnx_model']:
+                raise ValueError('adaptation.enabled needs a PyTorch checkpoint, not onnx_model')
+            trainable, metadata = load_checkpoint(checkpoint, device=p['device'])
+            config = AdaptConfig(lr=p['adaptation.learning_rate'], min_depth=p['min_depth'], max_depth=p['max_depth'],
+                                 crop=(p['adaptation.crop_height'], p['adaptation.crop_width']))
+            self.adaptation = LiveAdaptation(
+                trainable, config, on_weights=self.estimator.load_weights,
+                save_path=p['adaptation.save_path'] or None, save_period_sec=p['adaptation.save_period_sec'],
+                metadata={'adapted_from': str(checkpoint), 'base_metadata': metadata, 'source': 'live'},
+                on_error=lambda error: self._error_throttled(f'adaptation step failed: {error}', key='adaptation'))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.sync = StereoSynchronizer(queue_size=p['queue_size'], approximate=p['approximate_sync'],
@@ -222,6 +248,8 @@ class StereoDepthNode(Node):
         camera = camera_from_infos(stereo_set.left_info, stereo_set.right_info,
                                    image_size=(left.shape[1], left.shape[0]))
         result = self.estimator.predict(left, right, camera)
+        if self.adaptation is not None and self._counts['published'] % self._params['adaptation.every_n_sets'] == 0:
+            self.adaptation.offer(to_rgb8(left), to_rgb8(right), camera)
         header = left_msg.header
         p = self._params
         self.depth_pub.publish(depth_to_image(result.depth, header, encoding=p['depth_encoding']))
@@ -273,6 +301,11 @@ class StereoDepthNode(Node):
                   KeyValue(key='inference_ms_p95', value=f'{p95:.1f}'),
                   KeyValue(key='published', value=str(self._counts['published']))]
         values += [KeyValue(key=f'dropped_{reason}', value=str(count)) for reason, count in sorted(dropped.items())]
+        if self.adaptation is not None:
+            values += [KeyValue(key='adaptation_steps', value=str(self.adaptation.steps)),
+                       KeyValue(key='adaptation_loss', value=f'{self.adaptation.last_loss:.4f}'),
+                       KeyValue(key='adaptation_rollbacks', value=str(self.adaptation.rollbacks)),
+                       KeyValue(key='adaptation_saves', value=str(self.adaptation.saves))]
         level = DiagnosticStatus.WARN if self.errors else DiagnosticStatus.OK
         status = DiagnosticStatus(level=level, name=f'{self.get_name()}: stereo depth',
                                   message='frames skipped on bad input' if self.errors else 'ok',
@@ -284,6 +317,8 @@ class StereoDepthNode(Node):
     def shutdown(self) -> None:
         self._stop.set()
         self._worker.join(timeout=5.0)
+        if self.adaptation is not None:
+            self.adaptation.stop()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,87 @@
+"""Test-time adaptation on unlabeled pairs, scored with ground truth it never sees.
+
+Adapts a checkpoint with ``ddl_core.adaptation`` (SGBM proxy labels, optionally photometric and
+smoothness terms) on the frames themselves, for a CPU-time budget, then scores before / after
+against SGBM and SGBM + fill (``bench/accuracy.py``'s columns):
+
+* ``motorcycle``: the real Middlebury Motorcycle pair (scikit-image), adapted on itself;
+* ``road``: outside-rendered road scenes (``bench/outside_scenes.py``), adapted on their pairs.
+
+    python bench/adapt.py --minutes 5 --set motorcycle
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
+
+from accuracy import motorcycle_frames, score_frames, table                # noqa: E402
+from ddl_core.adaptation import AdaptConfig, Adapter, sgbm_proxy           # noqa: E402
+from ddl_core.baselines import disparities_to_reach, sgbm_depth            # noqa: E402
+from ddl_core.checkpoint import load_checkpoint                            # noqa: E402
+from ddl_core.inference import DepthEstimator                              # noqa: E402
+from outside_scenes import outside_road_frames                             # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--checkpoint', type=Path, default=Path('ddl_core/weights/ddlnet_fast.pt'))
+    parser.add_argument('--set', choices=('motorcycle', 'road'), default='motorcycle')
+    parser.add_argument('--road', type=int, default=3, help='road scenes (set road)')
+    parser.add_argument('--minutes', type=float, default=5.0)
+    parser.add_argument('--max-steps', type=int, default=0)
+    parser.add_argument('--threads', type=int, default=2)
+    parser.add_argument('--proxy', type=float, default=1.0)
+    parser.add_argument('--photometric', type=float, default=0.0)
+    parser.add_argument('--smoothness', type=float, default=0.0)
+    parser.add_argument('--lr', type=float, default=2e-4)
+    parser.add_argument('--crop', type=int, nargs=2, default=(256, 512))
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    if args.set == 'motorcycle':
+        frames, (low, high) = motorcycle_frames(), (1.5, 6.0)
+    else:
+        frames, (low, high) = outside_road_frames(args.road), (1.0, 80.0)
+    model, _ = load_checkpoint(args.checkpoint)
+    before = DepthEstimator(model, min_depth=low, max_depth=high)
+    config = AdaptConfig(proxy_weight=args.proxy, photometric_weight=args.photometric,
+                         smoothness_weight=args.smoothness, lr=args.lr, crop=tuple(args.crop),
+                         min_depth=low, max_depth=high)
+    adapter = Adapter(model, config)
+    proxies = [sgbm_proxy(left, right, camera, min_depth=low, max_depth=high) if args.proxy > 0 else None
+               for left, right, _, camera in frames]
+    started = time.process_time()
+    wall = time.perf_counter()
+    while time.process_time() - started < args.minutes * 60 * args.threads and (
+            not args.max_steps or adapter.steps < args.max_steps):
+        index = adapter.steps % len(frames)
+        left, right, _, camera = frames[index]
+        losses = adapter.step(left, right, camera, proxies[index])
+        if adapter.steps % 25 == 0:
+            print(f'step {adapter.steps}: loss {losses.total:.4f} (proxy {losses.proxy:.4f}, photometric '
+                  f'{losses.photometric:.4f}, smoothness {losses.smoothness:.4f})', flush=True)
+    cpu_minutes = (time.process_time() - started) / 60
+    after = DepthEstimator(model, min_depth=low, max_depth=high)
+
+    def sgbm(left: np.ndarray, right: np.ndarray, camera) -> np.ndarray:  # type: ignore[no-untyped-def]
+        return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, low))
+    methods = {'SGBM': sgbm,
+               'before adaptation': lambda l, r, c: before.predict(l, r, c).depth,
+               f'after {adapter.steps} steps': lambda l, r, c: after.predict(l, r, c).depth}
+    scores, seconds = score_frames(frames, methods, reference='SGBM')
+    print(table(f'{args.set}: adapted on its own unlabeled frames, {adapter.steps} steps, {cpu_minutes:.1f} CPU '
+                f'min ({(time.perf_counter() - wall) / 60:.1f} min wall, {args.threads} threads); losses: proxy '
+                f'{args.proxy:g}, photometric {args.photometric:g}, smoothness {args.smoothness:g}; lr {args.lr:g}; '
+                f'rollbacks {adapter.rollbacks}', scores, seconds, len(frames), far=args.set == 'road'))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,135 @@
+"""Offline adaptation over a source of unlabeled frames, with a before/after report on held-out ones."""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ddl_core.adaptation.adapter import AdaptConfig, Adapter
+from ddl_core.adaptation.losses import photometric_loss
+from ddl_core.adaptation.proxy import sgbm_proxy
+from ddl_core.data.datasets import StereoFrames
+from ddl_core.errors import DDLError
+from ddl_core.fill import background_fill
+from ddl_core.inference import DepthEstimator
+from ddl_core.model import DDLNet
+
+__all__ = ['AdaptationReport', 'FrameScores', 'adapt_on_frames', 'score_frames', 'split_held_out']
+
+
+@dataclass(frozen=True)
+class FrameScores:
+    """Mean over held-out frames. ``gt_*`` are NaN without ground truth."""
+
+    photometric: float          # SSIM + L1 reconstruction error of the right view warped by the depth
+    proxy_agreement: float      # m: MAE against SGBM's confident pixels
+    gt_dense: float             # m: MAE over all ground truth, holes background-filled
+    gt_valid: float             # m: MAE over the estimates
+    density: float              # share of the ground truth with an estimate
+
+
+@dataclass
+class AdaptationReport:
+    steps: int
+    seconds: float
+    rollbacks: int
+    before: FrameScores
+    after: FrameScores
+    losses: list[float] = field(default_factory=list)
+
+    def table(self) -> str:
+        rows = [('photometric error (SSIM+L1)', 'photometric', '{:.4f}'),
+                ('agreement with confident SGBM (m)', 'proxy_agreement', '{:.3f}'),
+                ('ground truth, dense MAE (m)', 'gt_dense', '{:.3f}'),
+                ('ground truth, MAE of estimates (m)', 'gt_valid', '{:.3f}'),
+                ('ground truth, density', 'density', '{:.3f}')]
+        lines = ['| held-out frames | before | after |', '|---|---|---|']
+        for label, key, fmt in rows:
+            a, b = getattr(self.before, key), getattr(self.after, key)
+            if np.isnan(a) and np.isnan(b):
+                continue
+            lines.append(f'| {label} | {fmt.format(a)} | {fmt.format(b)} |')
+        return '\n'.join(lines)
+
+
+def split_held_out(count: int, held_out: int) -> tuple[list[int], list[int]]:
+    """(adaptation indices, held-out indices): every k-th frame is held out, k = count / held_out."""
+    if count < 1:
+        raise DDLError('no stereo pairs to adapt on')
+    if held_out <= 0 or count == 1:
+        return list(range(count)), list(range(count))     # one pair: adapt and score on it (test time)
+    stride = max(2, count // held_out)
+    held = list(range(stride - 1, count, stride))[:held_out]
+    return [i for i in range(count) if i not in set(held)], held
+
+
+def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config: AdaptConfig) -> FrameScores:
+    estimator = DepthEstimator(model, min_depth=config.min_depth, max_depth=config.max_depth,
+                               num_planes=config.num_planes or None)
+    sums = dict.fromkeys(('photometric', 'proxy', 'gt_dense', 'gt_valid'), 0.0)
+    counts = dict.fromkeys(sums, 0)
+    gt_pixels = valid_pixels = 0
+    for index in indices:
+        left, right, gt, camera = frames.read(index)
+        depth = estimator.predict(left, right, camera).depth
+        filled, _ = background_fill(depth)
+        with torch.no_grad():
+            images = [torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1)[None].float() / 255.0
+                      for x in (left, right)]
+            photometric, _ = photometric_loss(images[0], images[1], torch.from_numpy(np.nan_to_num(filled, nan=1e3))[None],
+                                              torch.tensor([camera.focal_baseline]), torch.tensor([camera.cx_offset]))
+        sums['photometric'] += float(photometric)
+        counts['photometric'] += 1
+        proxy, confidence = sgbm_proxy(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
+        agree = (confidence > 0) & np.isfinite(depth)
+        sums['proxy'] += float(np.abs(depth - proxy)[agree].sum())
+        counts['proxy'] += int(agree.sum())
+        if gt is not None:
+            has_gt = np.isfinite(gt) & (gt > 0)
+            valid = has_gt & np.isfinite(depth)
+            sums['gt_dense'] += float(np.abs(np.nan_to_num(filled) - gt)[has_gt].sum())
+            counts['gt_dense'] += int(has_gt.sum())
+            sums['gt_valid'] += float(np.abs(depth - gt)[valid].sum())
+            counts['gt_valid'] += int(valid.sum())
+            gt_pixels += int(has_gt.sum())
+            valid_pixels += int(valid.sum())
+
+    def mean(key: str) -> float:
+        return sums[key] / counts[key] if counts[key] else float('nan')
+    return FrameScores(photometric=mean('photometric'), proxy_agreement=mean('proxy'), gt_dense=mean('gt_dense'),
+                       gt_valid=mean('gt_valid'), density=valid_pixels / gt_pixels if gt_pixels else float('nan'))
+
+
+def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *, minutes: float = 0.0,
+                    steps: int = 0, held_out: int = 2, seed: int = 0,
+                    on_step: Callable[[int, float], None] | None = None) -> AdaptationReport:
+    """Adapt ``model`` in place on the frames not held out, for ``minutes`` and/or ``steps``."""
+    if minutes <= 0 and steps <= 0:
+        raise DDLError('give a time budget (minutes) or a number of steps')
+    train, held = split_held_out(len(frames), held_out)
+    before = score_frames(model, frames, held, config)
+    adapter = Adapter(model, config, seed=seed)
+    proxies: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    started = time.perf_counter()
+    deadline = started + minutes * 60 if minutes > 0 else float('inf')
+    rng = np.random.default_rng(seed)
+    losses: list[float] = []
+    attempts = 0
+    # Rolled-back steps do not count; a run that keeps diverging still ends (attempts).
+    while (not steps or (adapter.steps < steps and attempts < 2 * steps + 10)) and time.perf_counter() < deadline:
+        attempts += 1
+        index = train[int(rng.integers(len(train)))]
+        left, right, _, camera = frames.read(index)
+        if config.proxy_weight > 0 and index not in proxies:
+            proxies[index] = sgbm_proxy(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
+        result = adapter.step(left, right, camera, proxies.get(index))
+        losses.append(result.total)
+        if on_step is not None:
+            on_step(adapter.steps, result.total)
+    seconds = time.perf_counter() - started
+    after = score_frames(model, frames, held, config)
+    return AdaptationReport(steps=adapter.steps, seconds=seconds, rollbacks=adapter.rollbacks, before=before,
+                            after=after, losses=losses)

@@ -1,0 +1,119 @@
+"""ddl-adapt: fine-tune a checkpoint on a user's own unlabeled stereo (a bag or a folder of pairs).
+
+    ddl-adapt --bag my_bag --out out/adapted.pt --minutes 10 --min-depth 0.5 --max-depth 20
+    ddl-adapt --left-dir L --right-dir R --camera-file cam.yaml --out out/adapted.pt --steps 300
+
+Losses (weights in --config YAML, keys of ddl_core.adaptation.AdaptConfig, or flags): SGBM proxy
+labels on confident pixels (default), photometric reconstruction, edge-aware smoothness. Every k-th
+pair is held out and scored before and after. The output checkpoint loads in the node
+(``checkpoint:``) and records where it came from.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+
+from ddl_core.adaptation import AdaptConfig
+from ddl_core.adaptation.offline import adapt_on_frames
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, save_checkpoint
+from ddl_core.data.datasets import StereoFrames
+from ddl_core.data.folder import FolderFrames
+from ddl_core.errors import DDLError
+from ddl_ros.errors import DDLRosError
+
+__all__ = ['main']
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='ddl-adapt', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--checkpoint', type=Path, default=DEFAULT_CHECKPOINT, help='checkpoint to start from')
+    parser.add_argument('--out', type=Path, required=True, help='adapted checkpoint to write')
+    source = parser.add_argument_group('source (a bag, or folders of pairs with a camera YAML)')
+    source.add_argument('--bag', type=Path, help='rosbag2 with the node\'s input topics')
+    source.add_argument('--left-dir', type=Path)
+    source.add_argument('--right-dir', type=Path)
+    source.add_argument('--camera-file', type=Path, help='fx, fy, cx_left, cx_right, cy, baseline, width, height')
+    source.add_argument('--depth-dir', type=Path, help='optional ground truth, only for the report')
+    source.add_argument('--every', type=int, default=1, help='use every n-th pair of the bag')
+    source.add_argument('--limit', type=int, default=None, help='at most this many pairs')
+    parser.add_argument('--config', type=Path, help='YAML of AdaptConfig keys (loss weights, lr, crop, range)')
+    parser.add_argument('--minutes', type=float, default=0.0, help='wall-time budget')
+    parser.add_argument('--steps', type=int, default=0, help='step budget')
+    parser.add_argument('--held-out', type=int, default=2, help='pairs held out for the report')
+    parser.add_argument('--min-depth', type=float)
+    parser.add_argument('--max-depth', type=float)
+    parser.add_argument('--crop', type=int, nargs=2, metavar=('HEIGHT', 'WIDTH'))
+    parser.add_argument('--threads', type=int, default=None)
+    parser.add_argument('--seed', type=int, default=0)
+    return parser
+
+
+def _frames(args: argparse.Namespace) -> StereoFrames:
+    if args.bag is not None:
+        from ddl_ros.bag_frames import BagFrames
+        return BagFrames(args.bag, every=args.every, limit=args.limit)
+    if not (args.left_dir and args.right_dir and args.camera_file):
+        raise DDLError('give --bag, or --left-dir, --right-dir and --camera-file')
+    return FolderFrames(left_dir=args.left_dir, right_dir=args.right_dir, camera=args.camera_file,
+                        depth_dir=args.depth_dir)
+
+
+def _config(args: argparse.Namespace) -> AdaptConfig:
+    values: dict[str, Any] = {}
+    if args.config is not None:
+        try:
+            values = yaml.safe_load(args.config.read_text()) or {}
+        except (OSError, yaml.YAMLError) as error:
+            raise DDLError(f'cannot read {args.config}: {error}') from error
+    for key, flag in (('min_depth', args.min_depth), ('max_depth', args.max_depth), ('crop', args.crop)):
+        if flag is not None:
+            values[key] = flag
+    return AdaptConfig.from_dict(values)
+
+
+def _progress(total_steps: int, minutes: float):  # type: ignore[no-untyped-def]
+    def show(step: int, loss: float) -> None:
+        goal = f'/{total_steps}' if total_steps else f' ({minutes:g} min budget)'
+        sys.stderr.write(f'\radapting: step {step}{goal}, loss {loss:.4f}   ')
+        sys.stderr.flush()
+    return show
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.minutes <= 0 and args.steps <= 0:
+            raise DDLError('give --minutes and/or --steps')
+        if args.threads:
+            torch.set_num_threads(args.threads)
+        config = _config(args)
+        frames = _frames(args)
+        model, metadata = load_checkpoint(args.checkpoint)
+        report = adapt_on_frames(model, frames, config, minutes=args.minutes, steps=args.steps,
+                                 held_out=args.held_out, seed=args.seed, on_step=_progress(args.steps, args.minutes))
+        sys.stderr.write('\n')
+        source = str(args.bag) if args.bag is not None else f'{args.left_dir} + {args.right_dir}'
+        provenance = {'adapted_from': str(args.checkpoint), 'base_metadata': metadata, 'source': source,
+                      'pairs': len(frames), 'steps': report.steps, 'seconds': round(report.seconds, 1),
+                      'rollbacks': report.rollbacks, 'adaptation': {
+                          key: list(value) if isinstance(value, tuple) else value
+                          for key, value in config.__dict__.items()}}
+        save_checkpoint(args.out, model, metadata=provenance)
+        print(f'{report.steps} steps in {report.seconds / 60:.1f} min on {len(frames)} pairs '
+              f'({report.rollbacks} rolled back)')
+        print(report.table())
+        print(f'wrote {args.out}')
+        return 0
+    except (DDLError, DDLRosError, OSError, ValueError) as error:
+        print(f'ddl-adapt: {error}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

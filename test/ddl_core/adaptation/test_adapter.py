@@ -1,0 +1,71 @@
+"""Adaptation lowers the error on a domain the network was not trained on; divergence rolls back."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ddl_core.adaptation import AdaptConfig, Adapter
+from ddl_core.adaptation.offline import adapt_on_frames, split_held_out
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
+from ddl_core.data.objects import random_object_scene
+from ddl_core.data.synthetic import render_pair
+from ddl_core.errors import ConfigError, DDLError
+
+
+class Frames:
+    """A tiny domain-shift fixture: other cameras (f*B, cx offset) and close ranges, procedural textures."""
+
+    def __init__(self, seeds: list[int]):
+        self.items = []
+        for seed in seeds:
+            made = random_object_scene(seed, width=320, height=192)
+            sample = render_pair(made.scene, made.camera, noise_std=1.0, seed=seed)
+            self.items.append((sample.left, sample.right, sample.depth, sample.camera, made.depth_range))
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def read(self, index: int):  # type: ignore[no-untyped-def]
+        return self.items[index][:4]
+
+
+def test_proxy_adaptation_lowers_the_error_within_a_few_steps() -> None:
+    torch.manual_seed(0)
+    frames = Frames([21])
+    low, high = frames.items[0][4]
+    model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    config = AdaptConfig(lr=5e-4, crop=(192, 320), min_depth=low, max_depth=high)
+    report = adapt_on_frames(model, frames, config, steps=12, held_out=0)
+    assert report.steps == 12
+    assert report.after.proxy_agreement < 0.8 * report.before.proxy_agreement
+    assert report.after.gt_valid < 0.9 * report.before.gt_valid
+    assert 'ground truth, dense MAE' in report.table()
+
+
+def test_a_diverging_step_rolls_back_to_the_last_good_weights() -> None:
+    frames = Frames([22])
+    left, right, depth, camera, (low, high) = frames.items[0]
+    model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    adapter = Adapter(model, AdaptConfig(lr=1e-4, crop=(96, 160), min_depth=low, max_depth=high))
+    proxy = (np.where(np.isfinite(depth), depth, np.nan).astype(np.float32), np.ones_like(depth))
+    for _ in range(10):
+        assert not adapter.step(left, right, camera, proxy).rolled_back
+    good = {k: v.clone() for k, v in adapter._good_state.items()}
+    wild = (np.full_like(depth, high * 50), np.ones_like(depth))     # labels far beyond anything seen
+    result = adapter.step(left, right, camera, wild)
+    assert result.rolled_back and adapter.rollbacks == 1
+    for key, value in model.state_dict().items():
+        torch.testing.assert_close(value, good[key])
+
+
+def test_config_and_split_validation() -> None:
+    with pytest.raises(ConfigError):
+        AdaptConfig(proxy_weight=0.0)
+    with pytest.raises(ConfigError, match='unknown'):
+        AdaptConfig.from_dict({'proxy_wieght': 1.0})
+    with pytest.raises(DDLError):
+        split_held_out(0, 2)
+    train, held = split_held_out(10, 2)
+    assert held == [4, 9] and sorted(train + held) == list(range(10))
+    assert split_held_out(1, 2) == ([0], [0])        # one pair: test-time adaptation on itself
