@@ -127,8 +127,8 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
     return '\n'.join(lines)
 
 
-def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, threads: int | None
-                ) -> dict[str, Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]]:
+def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, threads: int | None,
+                min_texture: float = 0.0) -> dict[str, Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]]:
     methods: dict[str, Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]] = {}
 
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
@@ -143,6 +143,14 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
                     estimator: DepthEstimator = estimator) -> np.ndarray:
             return estimator.predict(left, right, camera).depth
         methods[label] = predict
+        if min_texture:
+            masked = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
+                                                    max_depth=max_depth, min_texture=min_texture)
+
+            def predict_masked(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
+                               estimator: DepthEstimator = masked) -> np.ndarray:
+                return estimator.predict(left, right, camera).depth
+            methods[f'{label} + texture test {min_texture:g}'] = predict_masked
     return methods
 
 
@@ -155,6 +163,8 @@ def main() -> int:
     parser.add_argument('--motorcycle-range', type=float, nargs=2, default=(1.5, 6.0),
                         help='network depth range for the motorcycle pair (its GT spans 2.1-5.0 m)')
     parser.add_argument('--threads', type=int, default=None)
+    parser.add_argument('--min-texture', type=float, default=0.0,
+                        help='also score each checkpoint with this texture test (grey levels)')
     parser.add_argument('--out', type=Path, default=None, help='also write the tables to this Markdown file')
     args = parser.parse_args()
     reports = []
@@ -162,14 +172,16 @@ def main() -> int:
         low, high = args.motorcycle_range
         frames = motorcycle_frames()
         scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=low, max_depth=high,
-                                                           threads=args.threads), reference='SGBM')
+                                                           threads=args.threads, min_texture=args.min_texture),
+                                       reference='SGBM')
         reports.append(table(f'Middlebury 2014 Motorcycle (scikit-image, 1/4 size), network range '
                              f'{low:g}-{high:g} m; MAE in metres; "dense" = after the background fill '
                              f'(SGBM dense = SGBM + fill)', scores, seconds, len(frames), far=False))
     if args.road:
         frames = outside_road_frames(args.road, photos=args.photos)
         scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=1.0, max_depth=80.0,
-                                                           threads=args.threads), reference='SGBM')
+                                                           threads=args.threads, min_texture=args.min_texture),
+                                       reference='SGBM')
         reports.append(table(f'{args.road} outside road scenes (bench/outside_scenes.py, photos from '
                              f'{args.photos}), network range 1-80 m; MAE in metres', scores, seconds,
                              len(frames), far=True))

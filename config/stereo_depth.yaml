@@ -16,6 +16,7 @@ stereo_depth_node:
     output_resolution: input    # input: the camera's resolution; network: after input_scale
     depth_encoding: 32FC1       # 32FC1 metres with NaN = no estimate (REP 118), or 16UC1 millimetres, 0 = none
     uncertainty_threshold: 0.0  # metres; depth whose scale uncertainty exceeds this becomes NaN; 0 = off
+    min_texture: 0.0            # grey levels; no depth where the image has less horizontal detail (sky); 0 = off
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
     point_cloud.use_color: true # packed rgb from the left image
     point_cloud.stride: 1       # keep every stride-th row and column

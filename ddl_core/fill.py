@@ -45,7 +45,7 @@ def background_fill(depth: npt.ArrayLike) -> tuple[npt.NDArray[np.float32], npt.
     if valid.all() or not valid.any():
         return values.copy(), hole
     filled = _fill_rows(values, valid)
-    row_has = valid.any(axis=1)
+    row_has: npt.NDArray[np.bool_] = np.asarray(valid.any(axis=1))
     if not row_has.all():
         filled = _fill_rows(filled.T.copy(), np.broadcast_to(row_has[None, :], filled.T.shape)).T
     return np.ascontiguousarray(filled, dtype=np.float32), hole

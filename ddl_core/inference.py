@@ -13,6 +13,7 @@ import torch.nn.functional as F
 
 from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
+from ddl_core.texture import textureless_mask
 if TYPE_CHECKING:
     from ddl_core.export import OnnxDDLNet
 from ddl_core.model import DDLNet
@@ -61,6 +62,8 @@ class DepthEstimator:
     checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
     ``fill_holes=True`` gives a dense map: pixels without an estimate take the KITTI background
     fill (``ddl_core.fill``), are marked in ``DepthResult.filled`` and get an infinite SU.
+    ``min_texture`` (grey levels, see ``ddl_core.texture``) leaves no estimate where the left image
+    has almost no horizontal detail (plain sky, blank walls), with an infinite SU.
     """
 
     def __init__(self, model: DDLNet | OnnxDDLNet, *, device: str | torch.device = 'cpu',
@@ -69,7 +72,7 @@ class DepthEstimator:
                  num_planes: int | None = None,
                  output_resolution: Literal['input', 'network'] = 'input',
                  max_scale_uncertainty: float | None = None, compile: bool = False,
-                 fill_holes: bool = False):
+                 fill_holes: bool = False, min_texture: float | None = None):
         config = model.config
         self.min_depth = float(config.min_depth if min_depth is None else min_depth)
         self.max_depth = float(config.max_depth if max_depth is None else max_depth)
@@ -102,6 +105,7 @@ class DepthEstimator:
         self.output_resolution = output_resolution
         self.max_scale_uncertainty = max_scale_uncertainty
         self.fill_holes = fill_holes
+        self.min_texture = min_texture
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, device: str | torch.device = 'cpu',
@@ -186,6 +190,11 @@ class DepthEstimator:
         invalid |= (depth <= self.min_depth + 1e-4 * span) | (depth >= self.max_depth - 1e-4 * span)
         if self.max_scale_uncertainty is not None:
             invalid |= scale > self.max_scale_uncertainty
+        if self.min_texture:
+            # On the network's input (after input_scale), cropped like the maps.
+            flat = textureless_mask(images[0].permute(1, 2, 0).numpy(), min_texture=self.min_texture)
+            invalid |= flat
+            scale = np.where(flat, np.float32(np.inf), scale)
         depth = np.where(invalid, np.float32(np.nan), depth).astype(np.float32)
         filled: npt.NDArray[np.bool_] | None = None
         if self.fill_holes:

@@ -93,7 +93,7 @@ def image_to_array(msg: Image) -> npt.NDArray[np.generic]:
 def to_rgb8(image: npt.NDArray[np.generic]) -> npt.NDArray[np.uint8]:
     """(H, W, 3) uint8 RGB of an ``image_to_array`` result: mono repeated, 16-bit reduced to 8."""
     if image.dtype == np.uint16:
-        image = (image >> 8).astype(np.uint8)
+        image = (image.astype(np.uint16) // 256).astype(np.uint8)
     if image.ndim == 2:
         image = np.repeat(image[:, :, None], 3, axis=2)
     return np.ascontiguousarray(image, dtype=np.uint8)

@@ -67,6 +67,9 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres (0 = none)", False, {}),
     'uncertainty_threshold': (0.0, 'mask depth whose scale uncertainty (m) exceeds this; 0 = off', False,
                               {'floating_point_range': _float_range(0.0, 1000.0)}),
+    'min_texture': (0.0, 'no depth where the left image has less horizontal detail than this (RMS gradient, '
+                    'grey levels; plain sky, blank walls); 0 = off', False,
+                    {'floating_point_range': _float_range(0.0, 50.0)}),
     'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
                    'their uncertainty is +inf', False, {}),
     'adaptation.enabled': (False, 'adapt the network to this camera while running (SGBM proxy labels); '
@@ -132,7 +135,8 @@ class StereoDepthNode(Node):
         checkpoint = Path(p['checkpoint']) if p['checkpoint'] else DEFAULT_CHECKPOINT
         options = dict(input_scale=p['input_scale'], min_depth=p['min_depth'], max_depth=p['max_depth'],
                        num_planes=p['num_planes'] or None, output_resolution=p['output_resolution'],
-                       max_scale_uncertainty=p['uncertainty_threshold'] or None, fill_holes=p['fill_holes'])
+                       max_scale_uncertainty=p['uncertainty_threshold'] or None, fill_holes=p['fill_holes'],
+                       min_texture=p['min_texture'] or None)
         if p['onnx_model']:
             checkpoint = Path(p['onnx_model'])
             self.estimator = DepthEstimator.from_onnx(checkpoint, num_threads=p['num_threads'] or None,
@@ -212,6 +216,7 @@ class StereoDepthNode(Node):
         estimator.output_resolution = proposed['output_resolution']
         estimator.max_scale_uncertainty = proposed['uncertainty_threshold'] or None
         estimator.fill_holes = bool(proposed['fill_holes'])
+        estimator.min_texture = proposed['min_texture'] or None
         self._params = proposed
         return SetParametersResult(successful=True)
 

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -57,9 +58,11 @@ def _render_one(folder: Path, seed: int, camera: StereoCamera, kind: str = 'stre
     else:
         raise ValueError(f'unknown kind of pair {kind!r}; choose from {", ".join(KINDS)}')
     tmp = path.with_name(path.stem + '.tmp.npz')
-    extra = {} if depth_range is None else {'depth_range': np.array(depth_range, np.float64)}
-    np.savez(tmp, left=sample.left, right=sample.right, depth=sample.depth,
-             camera=json.dumps(asdict(sample.camera)), **extra)
+    arrays: dict[str, Any] = {'left': sample.left, 'right': sample.right, 'depth': sample.depth,
+                              'camera': json.dumps(asdict(sample.camera))}
+    if depth_range is not None:
+        arrays['depth_range'] = np.array(depth_range, np.float64)
+    np.savez(tmp, **arrays)
     tmp.replace(path)
     return path
 

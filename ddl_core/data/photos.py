@@ -41,7 +41,7 @@ class PhotoLibrary:
             scale = max_side / max(image.shape[:2])
             if scale < 1:
                 image = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-            level = cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0
+            level: Array = cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0
             pyramid = [level]
             while min(level.shape[:2]) >= 8:
                 level = cv2.pyrDown(level)

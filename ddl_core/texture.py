@@ -1,0 +1,31 @@
+"""A cheap texture test: where an image has no horizontal detail, stereo cannot know the depth.
+
+Matching needs intensity changes along the epipolar line (the row). Over a plain sky, an
+over-exposed patch or a blank wall every candidate disparity fits equally well, and a learned
+matcher returns a confident guess (a phantom obstacle). This test marks pixels whose neighbourhood
+has almost no horizontal gradient energy, after a small blur that removes sensor noise: there the
+estimator publishes no depth (REP 117 NaN) and an infinite uncertainty.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ['horizontal_texture', 'textureless_mask']
+
+
+def horizontal_texture(image: npt.NDArray[np.generic], *, window: int = 15) -> npt.NDArray[np.float32]:
+    """RMS horizontal gradient (grey levels of 0-255 per pixel) over a ``window`` square, per pixel."""
+    grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
+    scale = 255.0 / 65535.0 if grey.dtype == np.uint16 else (255.0 if np.issubdtype(grey.dtype, np.floating) else 1.0)
+    grey = cv2.GaussianBlur(grey.astype(np.float32) * np.float32(scale), (0, 0), 1.0)
+    gradient = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3) * np.float32(1 / 8)   # Sobel's weights sum to 8
+    energy = cv2.boxFilter(np.square(gradient).astype(np.float32), -1, (window, window))
+    return np.sqrt(np.maximum(energy, 0.0)).astype(np.float32)
+
+
+def textureless_mask(image: npt.NDArray[np.generic], *, min_texture: float,
+                     window: int = 15) -> npt.NDArray[np.bool_]:
+    """True where the RMS horizontal gradient over the window is below ``min_texture`` grey levels."""
+    return horizontal_texture(image, window=window) < min_texture

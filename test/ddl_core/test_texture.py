@@ -1,0 +1,38 @@
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ddl_core.config import preset
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+from ddl_core.inference import DepthEstimator
+from ddl_core.model import DDLNet
+from ddl_core.texture import horizontal_texture, textureless_mask
+
+
+def test_flat_and_gradient_regions_are_textureless_and_detail_is_not() -> None:
+    rng = np.random.default_rng(0)
+    image = np.zeros((60, 120), np.uint8)
+    image[:, :40] = 120                                                        # flat
+    image[:, 40:80] = np.linspace(60, 200, 60, dtype=np.uint8)[:, None]        # vertical gradient: no row detail
+    image[:, 80:] = rng.integers(0, 256, (60, 40), dtype=np.uint8)             # texture
+    image[:, :80] = np.clip(image[:, :80] + rng.normal(0, 1.0, (60, 80)), 0, 255).astype(np.uint8)  # sensor noise
+    mask = textureless_mask(image, min_texture=0.5)
+    assert mask[:, :28].all() and mask[:, 52:68].all()
+    assert not mask[:, 88:].any()
+    assert horizontal_texture(image)[:, 90:].min() > 5
+
+
+def test_estimator_publishes_nothing_on_a_blank_sky_and_keeps_textured_surfaces() -> None:
+    camera = DRIVINGSTEREO_HALF.resized(220, 100)
+    sample = render_random_pair(3, camera)
+    left, right = sample.left.copy(), sample.right.copy()
+    left[:25], right[:25] = (150, 180, 230), (150, 180, 230)                  # a plain sky band in both views
+    torch.manual_seed(0)
+    model = DDLNet(preset('fast').replace(num_planes=8))
+    plain = DepthEstimator(model).predict(left, right, camera)
+    safe = DepthEstimator(model, min_texture=0.5).predict(left, right, camera)
+    assert np.isfinite(plain.depth[:12]).mean() > 0.5                        # the raw network guesses
+    assert not np.isfinite(safe.depth[:12]).any() and np.isinf(safe.scale_uncertainty[:12]).all()
+    textured = np.isfinite(plain.depth[40:])
+    assert np.isfinite(safe.depth[40:])[textured].mean() > 0.9
