@@ -20,6 +20,8 @@ SGBM + the same fill. Columns (metres):
 * road only: the same over ground truth >= 40 m (pixel-weighted over the bins [40, 80)), and
   ``sky < 40 m``: the share of sky pixels (no ground truth at all there) published as depth nearer
   than half the range: phantom obstacles.
+* ``error > 2 SU``: the share of the network's estimates whose error exceeds twice its scale
+  uncertainty (calibration; a Laplace or Gaussian error would give ~14 % / 5 %).
 
     python bench/accuracy.py --checkpoint ddl_core/weights/ddlnet_fast.pt [more.pt ...] --road 3
 """
@@ -30,6 +32,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +45,8 @@ from ddl_core.inference import DepthEstimator                      # noqa: E402
 from outside_scenes import DEFAULT_PHOTOS, outside_road_frames     # noqa: E402
 
 Frame = tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]
+#: depth, or (depth, scale uncertainty) for the network
+Predictor = Callable[[np.ndarray, np.ndarray, StereoCamera], Any]
 RANGE = (1.0, 80.0)
 
 
@@ -75,18 +80,21 @@ class Scores:
         return total / count if count else float('nan')
 
 
-def score_frames(frames: list[Frame], methods: dict[str, Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]],
-                 *, reference: str) -> tuple[dict[str, Scores], dict[str, float]]:
+def score_frames(frames: list[Frame], methods: dict[str, Predictor],
+                 *, reference: str, gt_range: tuple[float, float] = RANGE) -> tuple[dict[str, Scores], dict[str, float]]:
     scores = {name: Scores() for name in methods}
     seconds = dict.fromkeys(methods, 0.0)
     for left, right, gt, camera in frames:
-        has_gt = np.isfinite(gt) & (gt >= RANGE[0]) & (gt < RANGE[1])
+        has_gt = np.isfinite(gt) & (gt >= gt_range[0]) & (gt < gt_range[1])
         sky = ~np.isfinite(gt)
         far = has_gt & (gt >= 40.0)
-        outputs = {}
+        outputs: dict[str, np.ndarray] = {}
+        uncertainties: dict[str, np.ndarray | None] = {}
         for name, predict in methods.items():
             started = time.perf_counter()
-            outputs[name] = predict(left, right, camera)
+            output = predict(left, right, camera)
+            # A network returns (depth, scale uncertainty); SGBM depth alone.
+            outputs[name], uncertainties[name] = output if isinstance(output, tuple) else (output, None)
             seconds[name] += time.perf_counter() - started
         ref_valid = np.isfinite(outputs[reference])
         for name, depth in outputs.items():
@@ -104,8 +112,12 @@ def score_frames(frames: list[Frame], methods: dict[str, Callable[[np.ndarray, n
             s.add('far_own', error, far & valid)
             s.add('far_density', np.ones_like(gt), far & valid)
             s.add('far_gt', np.ones_like(gt), far)
-            s.add('sky_near', np.ones_like(gt), sky & valid & (depth < RANGE[1] / 2))
+            s.add('sky_near', np.ones_like(gt), sky & valid & (depth < gt_range[1] / 2))
             s.add('sky', np.ones_like(gt), sky)
+            if uncertainties[name] is not None:
+                # Calibration: how often the error exceeds twice the scale uncertainty.
+                s.add('beyond_2su', np.ones_like(gt), has_gt & valid & (error > 2 * uncertainties[name]))
+                s.add('su_count', np.ones_like(gt), has_gt & valid)
     return scores, seconds
 
 
@@ -115,7 +127,7 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
     if far:
         head += ' >= 40 m dense | >= 40 m own valid (density) | sky < 40 m |'
         rule += '---|---|---|'
-    lines = [f'{title}', '', head + ' ms/frame |', rule + '---|']
+    lines = [f'{title}', '', head + ' error > 2 SU | ms/frame |', rule + '---|---|']
     for name, s in scores.items():
         density = s.sums.get('density', [0, 0])[1] / max(s.sums['gt'][1], 1)
         row = f'| {name} | {s.mean("dense"):.3f} | {s.mean("own"):.3f} ({density:.2f}) | {s.mean("both"):.3f} |'
@@ -123,13 +135,15 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
             far_density = s.sums.get('far_density', [0, 0])[1] / max(s.sums['far_gt'][1], 1)
             sky_near = s.sums.get('sky_near', [0, 0])[1] / max(s.sums.get('sky', [0, 0])[1], 1)
             row += f' {s.mean("far_dense"):.2f} | {s.mean("far_own"):.2f} ({far_density:.2f}) | {sky_near:.0%} |'
+        calibration = (s.sums['beyond_2su'][1] / max(s.sums['su_count'][1], 1)) if 'su_count' in s.sums else None
+        row += f' {calibration:.0%} |' if calibration is not None else ' |'
         lines.append(row + f' {1000 * seconds[name] / count:.0f} |')
     return '\n'.join(lines)
 
 
 def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, threads: int | None,
-                min_texture: float = 0.0) -> dict[str, Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]]:
-    methods: dict[str, Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]] = {}
+                min_texture: float = 0.0) -> dict[str, Predictor]:
+    methods: dict[str, Predictor] = {}
 
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
@@ -141,7 +155,8 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
 
         def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
                     estimator: DepthEstimator = estimator) -> np.ndarray:
-            return estimator.predict(left, right, camera).depth
+            result = estimator.predict(left, right, camera)
+            return result.depth, result.scale_uncertainty
         methods[label] = predict
         if min_texture:
             masked = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
@@ -149,7 +164,8 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
 
             def predict_masked(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
                                estimator: DepthEstimator = masked) -> np.ndarray:
-                return estimator.predict(left, right, camera).depth
+                result = estimator.predict(left, right, camera)
+                return result.depth, result.scale_uncertainty
             methods[f'{label} + texture test {min_texture:g}'] = predict_masked
     return methods
 

@@ -5,7 +5,9 @@ smoothness terms) on the frames themselves, for a CPU-time budget, then scores b
 against SGBM and SGBM + fill (``bench/accuracy.py``'s columns):
 
 * ``motorcycle``: the real Middlebury Motorcycle pair (scikit-image), adapted on itself;
-* ``road``: outside-rendered road scenes (``bench/outside_scenes.py``), adapted on their pairs.
+* ``road``: outside-rendered road scenes (``bench/outside_scenes.py``) seen by another camera than
+  the training's (672x376, f 500 px, B 12 cm: a compact stereo camera; range 1-40 m), adapted on
+  their pairs.
 
     python bench/adapt.py --minutes 5 --set motorcycle
 """
@@ -25,6 +27,7 @@ from accuracy import motorcycle_frames, score_frames, table                # noq
 from ddl_core.adaptation import AdaptConfig, Adapter, sgbm_proxy           # noqa: E402
 from ddl_core.baselines import disparities_to_reach, sgbm_depth            # noqa: E402
 from ddl_core.checkpoint import load_checkpoint                            # noqa: E402
+from ddl_core.geometry import StereoCamera                                 # noqa: E402
 from ddl_core.inference import DepthEstimator                              # noqa: E402
 from outside_scenes import outside_road_frames                             # noqa: E402
 
@@ -48,7 +51,9 @@ def main() -> int:
     if args.set == 'motorcycle':
         frames, (low, high) = motorcycle_frames(), (1.5, 6.0)
     else:
-        frames, (low, high) = outside_road_frames(args.road), (1.0, 80.0)
+        compact = StereoCamera(fx=500.0, fy=500.0, cx_left=335.5, cx_right=335.5, cy=187.5, baseline=0.12,
+                               width=672, height=376)
+        frames, (low, high) = outside_road_frames(args.road, camera=compact), (1.0, 40.0)
     model, _ = load_checkpoint(args.checkpoint)
     before = DepthEstimator(model, min_depth=low, max_depth=high)
     config = AdaptConfig(proxy_weight=args.proxy, photometric_weight=args.photometric,
@@ -75,11 +80,11 @@ def main() -> int:
     methods = {'SGBM': sgbm,
                'before adaptation': lambda l, r, c: before.predict(l, r, c).depth,
                f'after {adapter.steps} steps': lambda l, r, c: after.predict(l, r, c).depth}
-    scores, seconds = score_frames(frames, methods, reference='SGBM')
+    scores, seconds = score_frames(frames, methods, reference='SGBM', gt_range=(max(low, 1.0), high))
     print(table(f'{args.set}: adapted on its own unlabeled frames, {adapter.steps} steps, {cpu_minutes:.1f} CPU '
                 f'min ({(time.perf_counter() - wall) / 60:.1f} min wall, {args.threads} threads); losses: proxy '
                 f'{args.proxy:g}, photometric {args.photometric:g}, smoothness {args.smoothness:g}; lr {args.lr:g}; '
-                f'rollbacks {adapter.rollbacks}', scores, seconds, len(frames), far=args.set == 'road'))
+                f'rollbacks {adapter.rollbacks}', scores, seconds, len(frames), far=False))
     return 0
 
 

@@ -59,3 +59,14 @@ def test_training_config_validation(tmp_path: Path) -> None:
         TrainConfig.from_dict({'optimizer': {'nam': 'sgd'}})
     with pytest.raises(ConfigError, match='overlap'):
         TrainConfig.from_dict({'data': {'train_count': 10, 'val_first_seed': 5}})
+
+
+def test_randomised_data_options_are_validated() -> None:
+    with pytest.raises(ConfigError, match='photo_dir'):
+        TrainConfig.from_dict({'data': {'photo_street_count': 10}})
+    with pytest.raises(ConfigError, match='augmentation'):
+        TrainConfig.from_dict({'data': {'augmentation': 'heavy'}})
+    with pytest.raises(ConfigError, match='no training pairs'):
+        TrainConfig.from_dict({'data': {'train_count': 0}})
+    config = TrainConfig.from_dict({'data': {'train_count': 0, 'object_count': 5}, 'run': {'init_checkpoint': 'x.pt'}})
+    assert config.data.object_count == 5 and config.run.init_checkpoint == 'x.pt'

@@ -82,3 +82,40 @@ def test_two_process_ddp_keeps_parameters_identical(cache: Path, tmp_path: Path)
         torch.testing.assert_close(zero[name], one[name], rtol=0, atol=1e-6, msg=name)
         changed += not torch.equal(zero[name], initial[name])
     assert changed > 0                              # it did train
+
+
+def test_fine_tunes_from_a_checkpoint_on_randomised_scenes(cache: Path, tmp_path: Path) -> None:
+    import cv2
+    import numpy as np
+
+    from ddl_core.checkpoint import save_checkpoint
+    from ddl_core.config import preset
+    from ddl_core.model import DDLNet
+
+    photos = tmp_path / 'photos'
+    photos.mkdir()
+    rng = np.random.default_rng(1)
+    cv2.imwrite(str(photos / 'a.png'), cv2.resize(rng.integers(0, 256, (8, 8, 3), dtype=np.uint8), (128, 128)))
+    torch.manual_seed(3)
+    start = save_checkpoint(tmp_path / 'start.pt', DDLNet(preset('fast').replace(num_planes=8)))
+    config = TrainConfig.from_dict({
+        'model': {'preset': 'fast', 'num_planes': 8},
+        'data': {'cache_dir': str(cache), 'train_count': 0, 'photo_dir': str(photos), 'photo_street_count': 1,
+                 'object_count': 2, 'val_count': 0, 'crop': [48, 96], 'render_workers': 1,
+                 'augmentation': 'strong'},
+        'schedule': {'phases': [0, 0, 1], 'steps_per_epoch': 2, 'batch_size': 2},
+        'optimizer': {'name': 'adam', 'lr': 1e-4},
+        'run': {'log_every_steps': 100, 'init_checkpoint': str(start)},
+    })
+    trainer = Trainer(config, tmp_path / 'run')
+    initial = torch.load(start, weights_only=True)['state_dict']
+    for key, value in trainer.model.state_dict().items():
+        torch.testing.assert_close(value, initial[key])            # starts from the given weights
+    assert len(trainer.dataset) == 3
+    ranges = {tuple(trainer.dataset[i]['depth_range'].tolist()) for i in range(3)}
+    assert (1.0, 80.0) in ranges and len(ranges) == 3               # the streets' range and two of their own
+    trainer.run()
+    assert trainer.progress.step == 2
+    changed = any(not torch.equal(value, initial[key]) for key, value in trainer.model.state_dict().items()
+                  if value.is_floating_point())
+    assert changed
