@@ -1,6 +1,6 @@
 # Parameters of ddl_ros stereo_depth_node. Every parameter is listed with its default.
 # ros2 run ddl_ros stereo_depth_node --ros-args --params-file <share>/ddl_ros/config/stereo_depth.yaml
-stereo_depth_node:
+/**:                          # any node name and namespace (ros2 run ... -r __ns:=/cam1)
   ros__parameters:
     # Model (read-only: restart to change)
     checkpoint: ""              # DDL-Net checkpoint path; "" = the shipped ddl_core/weights/ddlnet_fast.pt

@@ -202,12 +202,13 @@ def depth_to_pointcloud(depth: npt.NDArray[np.float32], camera: StereoCamera, he
 
 def depth_to_disparity_image(depth: npt.NDArray[np.float32], camera: StereoCamera, header: Header, *,
                              min_depth: float, max_depth: float) -> DisparityImage:
-    """stereo_msgs/DisparityImage: d = x_left - x_right (cx offset included, as image_geometry's
-    StereoCameraModel expects); invalid pixels are min_disparity - 1 (below the valid range)."""
-    min_disparity = float(camera.depth_to_disparity(max_depth))
-    max_disparity = float(camera.depth_to_disparity(min_depth))
+    """stereo_msgs/DisparityImage: the message defines Z = f T / d, so d = f B / Z, which is
+    x_left - x_right - (cx_left - cx_right) (stereo_image_proc subtracts the principal-point offset
+    the same way); invalid pixels are min_disparity - 1 (below the valid range)."""
+    min_disparity = float(camera.focal_baseline / max_depth)
+    max_disparity = float(camera.focal_baseline / min_depth)
     with np.errstate(divide='ignore', invalid='ignore'):
-        disparity = camera.focal_baseline / depth.astype(np.float64) + camera.cx_offset
+        disparity = camera.focal_baseline / depth.astype(np.float64)
     disparity = np.where(np.isfinite(disparity), disparity, min_disparity - 1.0).astype(np.float32)
     msg = DisparityImage(header=header, f=float(camera.fx), t=float(camera.baseline),
                          min_disparity=min_disparity, max_disparity=max_disparity, delta_d=1.0 / 16.0)

@@ -145,6 +145,7 @@ class StereoDepthNode(Node):
             self.estimator = DepthEstimator.from_checkpoint(
                 checkpoint, device=p['device'], num_threads=p['num_threads'] or None, **options)
         self._params = p
+        self._default_planes = self.estimator.model.config.num_planes
         self.adaptation: LiveAdaptation | None = None
         if p['adaptation.enabled']:
             if p['onnx_model']:
@@ -184,6 +185,7 @@ class StereoDepthNode(Node):
         self._latest = _Latest()
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
+        self._worker_restarts = 0
         self._worker.start()
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
@@ -211,8 +213,8 @@ class StereoDepthNode(Node):
             return SetParametersResult(successful=False, reason=problem)
         estimator = self.estimator
         estimator.min_depth, estimator.max_depth = float(proposed['min_depth']), float(proposed['max_depth'])
-        if proposed['num_planes']:
-            estimator.num_planes = int(proposed['num_planes'])
+        # 0 restores the checkpoint's plane count.
+        estimator.num_planes = int(proposed['num_planes']) or self._default_planes
         estimator.output_resolution = proposed['output_resolution']
         estimator.max_scale_uncertainty = proposed['uncertainty_threshold'] or None
         estimator.fill_holes = bool(proposed['fill_holes'])
@@ -224,7 +226,12 @@ class StereoDepthNode(Node):
     def _receiver(self, slot: str):
         def receive(msg: Image | CameraInfo) -> None:
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            jumps = self.sync.time_jumps
             stereo_set = self.sync.add(slot, stamp, msg)
+            if self.sync.time_jumps != jumps:
+                self.get_logger().warning(
+                    f'{slot} stamp {stamp * 1e-9:.3f} s is more than 1 s before the last set: time went back '
+                    '(bag replayed or looped, camera restarted, clock reset); pairing restarts')
             if stereo_set is not None:
                 self._counts['sets_in'] += 1
                 self._latest.put(stereo_set)
@@ -238,9 +245,9 @@ class StereoDepthNode(Node):
                 continue
             try:
                 self._process(stereo_set)
-            except (DDLRosError, DDLError, ValueError) as error:
+            except Exception as error:    # noqa: BLE001 - one bad frame (even out of memory) never ends the worker
                 self.errors[type(error).__name__] += 1
-                self._error_throttled(f'frame {stereo_set.stamp} skipped: {error}',
+                self._error_throttled(f'frame {stereo_set.stamp} skipped: {type(error).__name__}: {error}',
                                       key=f'{type(error).__name__}:{str(error)[:32]}')
 
     def _process(self, stereo_set: StereoSet) -> None:
@@ -306,14 +313,25 @@ class StereoDepthNode(Node):
                   KeyValue(key='inference_ms_p95', value=f'{p95:.1f}'),
                   KeyValue(key='published', value=str(self._counts['published']))]
         values += [KeyValue(key=f'dropped_{reason}', value=str(count)) for reason, count in sorted(dropped.items())]
+        values.append(KeyValue(key='time_jumps', value=str(self.sync.time_jumps)))
         if self.adaptation is not None:
             values += [KeyValue(key='adaptation_steps', value=str(self.adaptation.steps)),
                        KeyValue(key='adaptation_loss', value=f'{self.adaptation.last_loss:.4f}'),
                        KeyValue(key='adaptation_rollbacks', value=str(self.adaptation.rollbacks)),
                        KeyValue(key='adaptation_saves', value=str(self.adaptation.saves))]
-        level = DiagnosticStatus.WARN if self.errors else DiagnosticStatus.OK
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: stereo depth',
-                                  message='frames skipped on bad input' if self.errors else 'ok',
+        level, message = (DiagnosticStatus.WARN, 'frames skipped on bad input') if self.errors else \
+            (DiagnosticStatus.OK, 'ok')
+        if not self._worker.is_alive() and not self._stop.is_set():
+            # Cannot happen through a frame (every exception is caught per frame); if it does, say
+            # so and start a new worker rather than run on without publishing.
+            level, message = DiagnosticStatus.ERROR, 'inference worker had stopped: restarted'
+            self.get_logger().error(message)
+            self._worker_restarts += 1
+            self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
+            self._worker.start()
+        values.append(KeyValue(key='worker_restarts', value=str(self._worker_restarts)))
+        status = DiagnosticStatus(level=level, name=f'{self.get_fully_qualified_name()}: stereo depth',
+                                  message=message,
                                   hardware_id='ddl_ros', values=values)
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()

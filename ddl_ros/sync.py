@@ -35,9 +35,14 @@ class StereoSynchronizer:
     ``unmatched`` (older than a set that was emitted, so never pairable), ``stale`` (arrived with a
     stamp at or before the last emitted set), ``duplicate_stamp`` (a second message with a stamp
     already queued on that topic; the newer one is kept).
+
+    Time jumps: a stamp more than ``jump_tolerance_sec`` older than the last emitted set (a bag
+    replayed again or looped, a restarted camera, a reset sim clock) is not stale but a new
+    timeline: the queues are cleared, ``time_jumps`` counts it, and pairing starts afresh.
     """
 
-    def __init__(self, *, queue_size: int = 5, approximate: bool = False, tolerance_sec: float = 0.01):
+    def __init__(self, *, queue_size: int = 5, approximate: bool = False, tolerance_sec: float = 0.01,
+                 jump_tolerance_sec: float = 1.0):
         if queue_size < 1:
             raise ValueError(f'queue_size must be >= 1, got {queue_size}')
         if tolerance_sec < 0:
@@ -45,6 +50,10 @@ class StereoSynchronizer:
         self.queue_size = queue_size
         self.approximate = approximate
         self.tolerance_ns = int(round(tolerance_sec * 1e9))
+        if jump_tolerance_sec <= 0:
+            raise ValueError(f'jump tolerance must be > 0, got {jump_tolerance_sec}')
+        self.jump_tolerance_ns = int(round(jump_tolerance_sec * 1e9))
+        self.time_jumps = 0
         self._queues: dict[str, dict[int, Any]] = {slot: {} for slot in SLOTS}
         self._last_emitted: int | None = None
         self._lock = threading.Lock()
@@ -56,8 +65,14 @@ class StereoSynchronizer:
             raise ValueError(f'unknown slot {slot!r}; expected one of {SLOTS}')
         with self._lock:
             if self._last_emitted is not None and stamp_ns <= self._last_emitted:
-                self.dropped['stale'] += 1
-                return None
+                if self._last_emitted - stamp_ns <= self.jump_tolerance_ns:
+                    self.dropped['stale'] += 1
+                    return None
+                self.time_jumps += 1
+                self.dropped['time_jump_reset'] += sum(len(queue) for queue in self._queues.values())
+                for queue in self._queues.values():
+                    queue.clear()
+                self._last_emitted = None
             queue = self._queues[slot]
             if stamp_ns in queue:
                 self.dropped['duplicate_stamp'] += 1

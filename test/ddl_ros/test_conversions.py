@@ -154,5 +154,7 @@ def test_disparity_image() -> None:
                                    min_depth=1.0, max_depth=50.0)
     values = np.frombuffer(bytes(msg.image.data), np.float32)
     assert msg.f == 100 and msg.t == 0.5
-    assert msg.min_disparity == pytest.approx(1.0 + 2.0) and msg.max_disparity == pytest.approx(50.0 + 2.0)
-    np.testing.assert_allclose(values, [12.0, msg.min_disparity - 1, 4.0])
+    # The message's own definition: Z = f T / d, whatever the principal points (cx_l != cx_r here).
+    assert msg.min_disparity == pytest.approx(1.0) and msg.max_disparity == pytest.approx(50.0)
+    np.testing.assert_allclose(values, [10.0, msg.min_disparity - 1, 2.0])
+    np.testing.assert_allclose(msg.f * msg.t / values[[0, 2]], [5.0, 25.0])

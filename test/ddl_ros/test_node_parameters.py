@@ -56,6 +56,49 @@ def test_runtime_changes_are_validated_and_applied(context: Context, checkpoint:
         assert node.estimator.max_scale_uncertainty == 2.5
         read_only = node.set_parameters([Parameter('input_scale', value=0.5)])[0]
         assert not read_only.successful                 # needs a restart
+        assert node.set_parameters([Parameter('num_planes', value=0)])[0].successful
+        assert node.estimator.num_planes == 8           # 0 restores the checkpoint's
+        assert node.set_parameters([Parameter('fill_holes', value=True), Parameter('min_texture', value=1.5)])[0].successful
+        assert node.estimator.fill_holes and node.estimator.min_texture == 1.5
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_the_shipped_yaml_applies_under_any_name_and_namespace(tmp_path: Path, checkpoint: Path) -> None:
+    root = Path(__file__).resolve().parents[2]
+    params = tmp_path / 'params.yaml'
+    params.write_text((root / 'config' / 'stereo_depth.yaml').read_text().replace(
+        'max_depth: 80.0', 'max_depth: 42.0').replace('checkpoint: ""', f'checkpoint: "{checkpoint}"'))
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(params), '-r', '__ns:=/cam1',
+                                  '-r', '__node:=front_depth'])
+    try:
+        node = StereoDepthNode(context=ctx)
+        try:
+            assert node.get_fully_qualified_name() == '/cam1/front_depth'
+            assert node.get_parameter('max_depth').value == 42.0 and node.estimator.max_depth == 42.0
+        finally:
+            node.shutdown()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_the_worker_survives_any_exception_in_a_frame(context: Context, checkpoint: Path) -> None:
+    import time
+
+    node = make_node(context, checkpoint)
+    try:
+        def explode(_set) -> None:  # type: ignore[no-untyped-def]
+            raise MemoryError('one 8K pair too many')
+        node._process = explode  # type: ignore[method-assign]
+        from ddl_ros.sync import StereoSet
+        node._latest.put(StereoSet(stamp=1, left=None, right=None, left_info=None, right_info=None))
+        deadline = time.monotonic() + 5
+        while not node.errors and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert node.errors['MemoryError'] == 1 and node._worker.is_alive()
     finally:
         node.shutdown()
         node.destroy_node()

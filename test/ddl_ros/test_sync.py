@@ -89,3 +89,19 @@ def test_bad_arguments() -> None:
         StereoSynchronizer(queue_size=0)
     with pytest.raises(ValueError, match='slot'):
         StereoSynchronizer().add('centre', 1, None)
+
+
+def test_time_going_back_restarts_pairing_instead_of_dropping_forever() -> None:
+    sync = StereoSynchronizer(jump_tolerance_sec=1.0)
+    for stamp in (10_000 * MS, 10_100 * MS):
+        assert feed(sync, stamp) is not None
+    # Small reordering: stale, as before.
+    assert feed(sync, 10_050 * MS) is None and sync.dropped['stale'] == 4 and sync.time_jumps == 0
+    # The bag starts again (9.9 s back): a new timeline, every set pairs again.
+    sync.add('left', 200 * MS, 'x')                      # a partial set queued before the jump arrives
+    assert feed(sync, 100 * MS) is not None
+    assert sync.time_jumps == 1
+    assert feed(sync, 200 * MS) is not None
+    assert sync.emitted == 4
+    with pytest.raises(ValueError):
+        StereoSynchronizer(jump_tolerance_sec=0.0)
