@@ -17,6 +17,7 @@ import numpy.typing as npt
 __all__ = [
     'PlaneSampling',
     'StereoCamera',
+    'range_problem',
     'backproject',
     'depth_planes',
     'disparity_to_depth',
@@ -227,3 +228,21 @@ def depth_planes(
         largest, smallest = focal_baseline / min_depth, focal_baseline / max_depth
         return focal_baseline / (largest - steps * (largest - smallest))
     raise ValueError(f"sampling must be 'depth', 'disparity' or 'inverse_depth', got {sampling!r}")
+
+
+def range_problem(camera: StereoCamera, *, min_depth: float, max_depth: float) -> str | None:
+    """Why ``camera`` cannot resolve depths in [min_depth, max_depth] (a sentence), or None.
+
+    Implausible calibration (a baseline in millimetres where metres were meant, a wrong focal length)
+    otherwise yields confident nonsense. The range must span at least one pixel of disparity, and
+    its near end must match inside the right image (disparity below the image width).
+    """
+    near, far = camera.focal_baseline / min_depth, camera.focal_baseline / max_depth
+    implied = f'f*B = {camera.fx:g} px * {camera.baseline:g} m = {camera.focal_baseline:.4g} px*m'
+    if near - far < 1.0:
+        return (f'{implied} gives {near - far:.3g} px of disparity over {min_depth:g}-{max_depth:g} m '
+                '(less than one pixel): check the baseline and focal length in CameraInfo.P')
+    if far + camera.cx_offset >= camera.width:
+        return (f'{implied} puts even {max_depth:g} m at {far + camera.cx_offset:.4g} px of disparity, beyond the '
+                f'image width {camera.width}: check the baseline and focal length in CameraInfo.P')
+    return None

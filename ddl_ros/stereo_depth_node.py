@@ -9,6 +9,7 @@ synchronised set wins, so there is never a backlog.
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from collections import Counter, deque
@@ -31,10 +32,11 @@ from stereo_msgs.msg import DisparityImage
 from ddl_core.adaptation import AdaptConfig
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.errors import DDLError
+from ddl_core.geometry import range_problem
 from ddl_core.inference import DepthEstimator
 from ddl_ros.conversions import (camera_from_infos, camera_info_from_camera, depth_to_disparity_image,
                                  depth_to_image, depth_to_pointcloud, image_to_array, to_rgb8)
-from ddl_ros.errors import DDLRosError
+from ddl_ros.errors import CalibrationError, DDLRosError
 from ddl_ros.live_adaptation import LiveAdaptation
 from ddl_ros.sync import StereoSet, StereoSynchronizer
 
@@ -70,6 +72,9 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'min_texture': (0.0, 'no depth where the left image has less horizontal detail than this (RMS gradient, '
                     'grey levels; plain sky, blank walls); 0 = off', False,
                     {'floating_point_range': _float_range(0.0, 50.0)}),
+    'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
+                         'this many pixels, before decoding them (memory)', False,
+                         {'integer_range': _int_range(1024, 100_000_000)}),
     'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
                    'their uncertainty is +inf', False, {}),
     'adaptation.enabled': (False, 'adapt the network to this camera while running (SGBM proxy labels); '
@@ -129,6 +134,13 @@ class StereoDepthNode(Node):
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=description, read_only=read_only, **extra))
         p = {name: self.get_parameter(name).value for name in _PARAMETERS}
+        # A typo in a params file (max_dpeth) would otherwise be ignored without a word.
+        self.unknown_parameters = sorted(
+            name for name in getattr(self, '_parameter_overrides', {})
+            if name not in _PARAMETERS and name != 'use_sim_time' and not name.startswith('qos_overrides.'))
+        if self.unknown_parameters:
+            self.get_logger().warning(f'unknown parameters ignored: {", ".join(self.unknown_parameters)} '
+                                      f'(known: see config/stereo_depth.yaml)')
         problem = self._check(p)
         if problem:
             raise ValueError(f'invalid parameter: {problem}')
@@ -253,12 +265,20 @@ class StereoDepthNode(Node):
     def _process(self, stereo_set: StereoSet) -> None:
         started = time.perf_counter()
         left_msg, right_msg = stereo_set.left, stereo_set.right
+        pixels = int(left_msg.width) * int(left_msg.height) * self._params['input_scale'] ** 2
+        if pixels > self._params['max_input_pixels']:
+            raise DDLRosError(f'image {left_msg.width}x{left_msg.height} is {pixels / 1e6:.1f} Mpx at input_scale '
+                              f'{self._params["input_scale"]:g}, over max_input_pixels '
+                              f'({self._params["max_input_pixels"] / 1e6:.1f} Mpx): lower input_scale')
         left, right = image_to_array(left_msg), image_to_array(right_msg)
         if left.shape != right.shape or left.dtype != right.dtype:
             raise DDLRosError(f'left image {left_msg.width}x{left_msg.height} {left_msg.encoding} and right '
                               f'{right_msg.width}x{right_msg.height} {right_msg.encoding} differ')
         camera = camera_from_infos(stereo_set.left_info, stereo_set.right_info,
                                    image_size=(left.shape[1], left.shape[0]))
+        problem = range_problem(camera, min_depth=self.estimator.min_depth, max_depth=self.estimator.max_depth)
+        if problem:
+            raise CalibrationError(problem)
         result = self.estimator.predict(left, right, camera)
         if self.adaptation is not None and self._counts['published'] % self._params['adaptation.every_n_sets'] == 0:
             self.adaptation.offer(to_rgb8(left), to_rgb8(right), camera)
@@ -345,15 +365,16 @@ class StereoDepthNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
     node: StereoDepthNode | None = None
     try:
+        rclpy.init(args=args)
         node = StereoDepthNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, DDLError, OSError) as error:
-        print(f'stereo_depth_node: {error}', flush=True)
+    except Exception as error:   # noqa: BLE001 - a startup failure is one line on stderr, exit 1
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        print(f'stereo_depth_node: {type(error).__name__}: {reason}', file=sys.stderr, flush=True)
         return 1
     finally:
         if node is not None:

@@ -100,3 +100,13 @@ def test_plane_sampling() -> None:
         depth_planes(1, 80, 8, sampling='disparity')
     with pytest.raises(ValueError, match='min_depth'):
         depth_planes(5, 1, 8)
+
+
+def test_range_problem_names_implausible_calibration() -> None:
+    from ddl_core.geometry import StereoCamera, range_problem
+    good = StereoCamera(fx=1000, fy=1000, cx_left=400, cx_right=400, cy=200, baseline=0.5, width=800, height=400)
+    assert range_problem(good, min_depth=1.0, max_depth=80.0) is None
+    tiny = StereoCamera(fx=1000, fy=1000, cx_left=400, cx_right=400, cy=200, baseline=1e-9, width=800, height=400)
+    assert 'less than one pixel' in range_problem(tiny, min_depth=1.0, max_depth=80.0)
+    huge = StereoCamera(fx=1000, fy=1000, cx_left=400, cx_right=400, cy=200, baseline=1e6, width=800, height=400)
+    assert 'beyond the image width' in range_problem(huge, min_depth=1.0, max_depth=80.0)

@@ -102,3 +102,41 @@ def test_the_worker_survives_any_exception_in_a_frame(context: Context, checkpoi
     finally:
         node.shutdown()
         node.destroy_node()
+
+
+def test_oversized_sets_are_rejected_before_decoding(context: Context, checkpoint: Path) -> None:
+    from sensor_msgs.msg import Image
+
+    from ddl_ros.errors import DDLRosError
+    from ddl_ros.sync import StereoSet
+    node = make_node(context, checkpoint, max_input_pixels=1_000_000)
+    try:
+        huge = Image(width=7680, height=4320, encoding='rgb8', step=7680 * 3)   # no data: never decoded
+        with pytest.raises(DDLRosError, match='max_input_pixels'):
+            node._process(StereoSet(stamp=1, left=huge, right=huge, left_info=None, right_info=None))
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_unknown_parameter_names_are_reported(context: Context, checkpoint: Path) -> None:
+    node = make_node(context, checkpoint, max_dpeth=50.0)
+    try:
+        assert node.unknown_parameters == ['max_dpeth']        # reported (a warning at start-up)
+        assert node.estimator.max_depth == 80.0
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_startup_errors_are_one_line_on_stderr(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parents[2]
+    for args in (['-p', 'max_depth:=80'], ['-p', 'onnx_model:=/no/such.onnx'], ['-p', 'device:=cuda:7']):
+        done = subprocess.run([sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args', *args],
+                              capture_output=True, text=True, timeout=120, cwd=root, env=dict(os.environ))
+        assert done.returncode == 1, done
+        assert done.stdout == '' and len(done.stderr.strip().splitlines()) == 1, done.stderr
+        assert done.stderr.startswith('stereo_depth_node: ')
