@@ -23,6 +23,7 @@
     point_cloud.stride: 1       # keep every stride-th row and column
     point_cloud.max_depth: 0.0  # metres; farther points become NaN; 0 = max_depth
     # Synchronisation and input QoS (read-only)
+    image_transport: raw        # raw: Image on left|right/image_rect; compressed: CompressedImage on .../compressed
     approximate_sync: false     # false: exact stamps; true: nearest within sync_tolerance_sec
     sync_tolerance_sec: 0.01
     queue_size: 5               # per topic, while waiting for a match

@@ -86,7 +86,7 @@ def convert_drivingstereo(args: argparse.Namespace) -> int:
             yield StereoFrame(stamp_ns=frame.stamp_ns, left=left, right=right, camera=camera, depth=depth,
                               disparity=disparity)
 
-    written = write_stereo_bag(args.out, stream(), storage=args.storage)
+    written = write_stereo_bag(args.out, stream(), storage=args.storage, compressed=args.compressed)
     print(f'wrote {written} frames to {args.out} (camera: fx {frames.camera.fx:.3f} px, '
           f'B {frames.camera.baseline:.4f} m, from {calibration})')
     if skipped:
@@ -109,7 +109,7 @@ def synth(args: argparse.Namespace) -> int:
             yield StereoFrame(stamp_ns=start_ns + index * period_ns, left=sample.left, right=sample.right,
                               camera=sample.camera, depth=sample.depth)
 
-    written = write_stereo_bag(args.out, stream(), storage=args.storage)
+    written = write_stereo_bag(args.out, stream(), storage=args.storage, compressed=args.compressed)
     print(f'wrote {written} synthetic frames ({camera.width}x{camera.height}, {args.rate:g} Hz) to {args.out}')
     return 0
 
@@ -162,6 +162,8 @@ def _parser() -> argparse.ArgumentParser:
     convert.add_argument('--size', choices=('half', 'full'), default='half')
     convert.add_argument('--split', choices=('train', 'test'), default='train')
     convert.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
+    convert.add_argument('--compressed', choices=('png', 'jpeg'), default=None,
+                         help='write the images as CompressedImage on <topic>/compressed')
     convert.add_argument('--limit', type=int, default=None)
     convert.add_argument('--skip-bad', action='store_true', help='skip (and count) bad frames instead of failing')
     convert.add_argument('--calibration', type=Path, default=None)
@@ -178,6 +180,8 @@ def _parser() -> argparse.ArgumentParser:
     synthetic.add_argument('--height', type=int, default=400)
     synthetic.add_argument('--rate', type=float, default=10.0, help='frames per second')
     synthetic.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
+    synthetic.add_argument('--compressed', choices=('png', 'jpeg'), default=None,
+                           help='write the images as CompressedImage on <topic>/compressed')
     synthetic.set_defaults(run=synth)
     play = verbs.add_parser('replay', help='publish a bag on the live graph')
     play.add_argument('bag', type=Path)

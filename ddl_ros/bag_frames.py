@@ -8,7 +8,8 @@ import numpy as np
 
 from ddl_core.geometry import StereoCamera
 from ddl_ros.bagtools import BagMessage, decode, read_messages
-from ddl_ros.conversions import camera_from_infos, depth_image_to_array, image_to_array, to_rgb8
+from ddl_ros.conversions import (camera_from_infos, compressed_to_array, depth_image_to_array, image_to_array,
+                                 to_rgb8)
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['BagFrames']
@@ -28,11 +29,14 @@ class BagFrames:
                  depth_gt: str = '/depth_gt', every: int = 1, limit: int | None = None):
         path = Path(path)
         images: dict[str, dict[int, BagMessage]] = {left: {}, right: {}, depth_gt: {}}
+        # image_transport's compressed topics count as the images when the raw ones are absent.
+        compressed = {f'{left}/compressed': left, f'{right}/compressed': right}
         infos: dict[str, Any] = {}
         try:
             for message in read_messages(path):
-                if message.topic in images:
-                    images[message.topic][_stamp(decode(message))] = message
+                topic = compressed.get(message.topic, message.topic)
+                if topic in images:
+                    images[topic][_stamp(decode(message))] = message
                 elif message.topic in (left_info, right_info) and message.topic not in infos:
                     infos[message.topic] = decode(message)
         except DDLRosError:
@@ -64,11 +68,16 @@ class BagFrames:
     def read(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, StereoCamera]:
         stamp = self.stamps[index]
         left_topic, right_topic, gt_topic = self._topics
-        left = to_rgb8(image_to_array(decode(self._images[left_topic][stamp])))
-        right = to_rgb8(image_to_array(decode(self._images[right_topic][stamp])))
+        left = to_rgb8(_decode_image(self._images[left_topic][stamp]))
+        right = to_rgb8(_decode_image(self._images[right_topic][stamp]))
         gt = self._images[gt_topic].get(stamp)
         depth = depth_image_to_array(decode(gt)) if gt is not None else None
         if left.shape[:2] != (self.camera.height, self.camera.width):
             raise DDLRosError(f'{self.path}: images are {left.shape[1]}x{left.shape[0]} but CameraInfo says '
                               f'{self.camera.width}x{self.camera.height}')
         return left, right, depth, self.camera
+
+
+def _decode_image(message: BagMessage) -> np.ndarray:
+    msg = decode(message)
+    return compressed_to_array(msg) if message.msgtype.endswith('CompressedImage') else image_to_array(msg)

@@ -18,7 +18,7 @@ from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import Header
 
 from ddl_core.geometry import StereoCamera
-from ddl_ros.conversions import array_to_image, camera_info_from_camera, depth_to_image
+from ddl_ros.conversions import array_to_compressed, array_to_image, camera_info_from_camera, depth_to_image
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'message_class', 'read_messages', 'write_raw_bag',
@@ -29,6 +29,8 @@ __all__ = ['STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'message_class', 'read_
 STEREO_TOPICS = {
     '/left/image_rect': 'sensor_msgs/msg/Image',
     '/right/image_rect': 'sensor_msgs/msg/Image',
+    '/left/image_rect/compressed': 'sensor_msgs/msg/CompressedImage',
+    '/right/image_rect/compressed': 'sensor_msgs/msg/CompressedImage',
     '/left/camera_info': 'sensor_msgs/msg/CameraInfo',
     '/right/camera_info': 'sensor_msgs/msg/CameraInfo',
     '/depth_gt': 'sensor_msgs/msg/Image',
@@ -74,11 +76,16 @@ def _header(stamp_ns: int, frame_id: str) -> Header:
     return header
 
 
-def _stereo_messages(frame: StereoFrame) -> Iterator[tuple[str, Any]]:
+def _stereo_messages(frame: StereoFrame, compressed: str | None = None) -> Iterator[tuple[str, Any]]:
     header = _header(frame.stamp_ns, frame.frame_id)
     camera = frame.camera
-    yield '/left/image_rect', array_to_image(frame.left, 'rgb8', header)
-    yield '/right/image_rect', array_to_image(frame.right, 'rgb8', _header(frame.stamp_ns, 'right_camera_optical_frame'))
+    right_header = _header(frame.stamp_ns, 'right_camera_optical_frame')
+    if compressed:
+        yield '/left/image_rect/compressed', array_to_compressed(frame.left, header, fmt=compressed)
+        yield '/right/image_rect/compressed', array_to_compressed(frame.right, right_header, fmt=compressed)
+    else:
+        yield '/left/image_rect', array_to_image(frame.left, 'rgb8', header)
+        yield '/right/image_rect', array_to_image(frame.right, 'rgb8', right_header)
     left_info = camera_info_from_camera(camera, header)
     right_info = camera_info_from_camera(camera, _header(frame.stamp_ns, 'right_camera_optical_frame'))
     right_info.k[2] = camera.cx_right
@@ -91,8 +98,13 @@ def _stereo_messages(frame: StereoFrame) -> Iterator[tuple[str, Any]]:
         yield '/disparity_gt', depth_to_image(frame.disparity.astype(np.float32), header)
 
 
-def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage: str = 'sqlite3') -> int:
-    """Stream frames into a new rosbag2 (one frame in memory at a time); returns the frame count."""
+def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage: str = 'sqlite3',
+                     compressed: str | None = None) -> int:
+    """Stream frames into a new rosbag2 (one frame in memory at a time); returns the frame count.
+
+    ``compressed`` ('png' or 'jpeg'): images as ``sensor_msgs/CompressedImage`` on
+    ``<topic>/compressed`` (image_transport's naming), as most recorded camera bags carry them.
+    """
     path = Path(path)
     if path.exists():
         raise DDLRosError(f'{path} already exists; rosbag2 output must be a new folder')
@@ -102,7 +114,7 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage
     with Writer(path, version=9, storage_plugin=_STORAGE[storage]) as writer:
         connections: dict[str, Any] = {}
         for frame in frames:
-            for topic, message in _stereo_messages(frame):
+            for topic, message in _stereo_messages(frame, compressed):
                 if topic not in connections:   # only topics that have messages
                     connections[topic] = writer.add_connection(topic, STEREO_TOPICS[topic], typestore=_TYPESTORE)
                 writer.write(connections[topic], frame.stamp_ns, serialize_message(message))

@@ -8,9 +8,10 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+import cv2
 import numpy as np
 import numpy.typing as npt
-from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2, PointField
 from std_msgs.msg import Header
 from stereo_msgs.msg import DisparityImage
 
@@ -26,6 +27,8 @@ __all__ = [
     'depth_to_image',
     'depth_image_to_array',
     'depth_to_pointcloud',
+    'array_to_compressed',
+    'compressed_to_array',
     'image_to_array',
     'to_rgb8',
 ]
@@ -88,6 +91,35 @@ def image_to_array(msg: Image) -> npt.NDArray[np.generic]:
     if order is None:
         return np.ascontiguousarray(pixels[:, :, 0])
     return np.ascontiguousarray(pixels[:, :, list(order)])
+
+
+def compressed_to_array(msg: CompressedImage) -> npt.NDArray[np.generic]:
+    """CompressedImage (JPEG/PNG, as image_transport's compressed plugin writes) -> (H, W, 3) RGB or
+    (H, W) mono, like ``image_to_array``. Raises ConversionError when the data does not decode."""
+    data = np.frombuffer(bytes(msg.data), np.uint8)
+    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if image is None:
+        raise ConversionError(f'compressed image ({msg.format or "no format"}, {data.size} bytes) does not decode')
+    if image.ndim == 3:
+        code = cv2.COLOR_BGRA2RGB if image.shape[2] == 4 else cv2.COLOR_BGR2RGB
+        image = cv2.cvtColor(image, code)
+    return np.ascontiguousarray(image)
+
+
+def array_to_compressed(array: npt.NDArray[np.generic], header: Header, *, fmt: str = 'png') -> CompressedImage:
+    """(H, W, 3) RGB uint8 or (H, W) mono -> CompressedImage ('png' lossless or 'jpeg')."""
+    if fmt not in ('png', 'jpeg'):
+        raise ConversionError(f"compressed format must be 'png' or 'jpeg', got {fmt!r}")
+    image: npt.NDArray[Any] = np.ascontiguousarray(array)
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    ok, encoded = cv2.imencode('.png' if fmt == 'png' else '.jpg', image)
+    if not ok:
+        raise ConversionError(f'cannot encode a {array.shape} {array.dtype} image as {fmt}')
+    encoding = 'rgb8' if array.ndim == 3 else ('mono16' if array.dtype == np.uint16 else 'mono8')
+    msg = CompressedImage(header=header, format=f'{encoding}; {fmt} compressed {"bgr8" if array.ndim == 3 else encoding}')
+    msg.data = encoded.tobytes()
+    return msg
 
 
 def to_rgb8(image: npt.NDArray[np.generic]) -> npt.NDArray[np.uint8]:

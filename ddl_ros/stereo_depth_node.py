@@ -26,7 +26,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from stereo_msgs.msg import DisparityImage
 
 from ddl_core.adaptation import AdaptConfig
@@ -35,7 +35,8 @@ from ddl_core.errors import DDLError
 from ddl_core.geometry import range_problem
 from ddl_core.inference import DepthEstimator
 from ddl_ros.conversions import (camera_from_infos, camera_info_from_camera, depth_to_disparity_image,
-                                 depth_to_image, depth_to_pointcloud, image_to_array, to_rgb8)
+                                 compressed_to_array, depth_to_image, depth_to_pointcloud, image_to_array,
+                                 to_rgb8)
 from ddl_ros.errors import CalibrationError, DDLRosError
 from ddl_ros.live_adaptation import LiveAdaptation
 from ddl_ros.sync import StereoSet, StereoSynchronizer
@@ -89,6 +90,8 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                              True, {}),
     'adaptation.save_period_sec': (60.0, 'seconds between saves of the adapted weights', True,
                                    {'floating_point_range': _float_range(1.0, 86400.0)}),
+    'image_transport': ('raw', "'raw' (sensor_msgs/Image on left|right/image_rect) or 'compressed' "
+                        "(CompressedImage JPEG/PNG on left|right/image_rect/compressed)", True, {}),
     'approximate_sync': (False, 'pair topics by nearest stamp within sync_tolerance_sec (else exact stamps)', True, {}),
     'sync_tolerance_sec': (0.01, 'largest stamp difference paired by approximate_sync (s)', True,
                            {'floating_point_range': _float_range(0.0, 1.0)}),
@@ -101,6 +104,7 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                               {'floating_point_range': _float_range(0.0, 5000.0)}),
 }
 _CHOICES = {'output_resolution': ('input', 'network'), 'depth_encoding': ('32FC1', '16UC1'),
+            'image_transport': ('raw', 'compressed'),
             'qos_reliability': ('best_effort', 'reliable')}
 
 
@@ -177,7 +181,10 @@ class StereoDepthNode(Node):
         reliability = (ReliabilityPolicy.BEST_EFFORT if p['qos_reliability'] == 'best_effort'
                        else ReliabilityPolicy.RELIABLE)
         qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=p['qos_depth'], reliability=reliability)
-        for slot, kind, topic in (('left', Image, 'left/image_rect'), ('right', Image, 'right/image_rect'),
+        image_kind: type = CompressedImage if p['image_transport'] == 'compressed' else Image
+        suffix = '/compressed' if p['image_transport'] == 'compressed' else ''
+        for slot, kind, topic in (('left', image_kind, f'left/image_rect{suffix}'),
+                                  ('right', image_kind, f'right/image_rect{suffix}'),
                                   ('left_info', CameraInfo, 'left/camera_info'),
                                   ('right_info', CameraInfo, 'right/camera_info')):
             self.create_subscription(kind, topic, self._receiver(slot), qos_in)
@@ -265,15 +272,21 @@ class StereoDepthNode(Node):
     def _process(self, stereo_set: StereoSet) -> None:
         started = time.perf_counter()
         left_msg, right_msg = stereo_set.left, stereo_set.right
-        pixels = int(left_msg.width) * int(left_msg.height) * self._params['input_scale'] ** 2
+        if isinstance(left_msg, CompressedImage):
+            left, right = compressed_to_array(left_msg), compressed_to_array(right_msg)
+            size = (left.shape[1], left.shape[0])      # known only once decoded
+        else:
+            size = (int(left_msg.width), int(left_msg.height))
+        pixels = size[0] * size[1] * self._params['input_scale'] ** 2
         if pixels > self._params['max_input_pixels']:
-            raise DDLRosError(f'image {left_msg.width}x{left_msg.height} is {pixels / 1e6:.1f} Mpx at input_scale '
+            raise DDLRosError(f'image {size[0]}x{size[1]} is {pixels / 1e6:.1f} Mpx at input_scale '
                               f'{self._params["input_scale"]:g}, over max_input_pixels '
                               f'({self._params["max_input_pixels"] / 1e6:.1f} Mpx): lower input_scale')
-        left, right = image_to_array(left_msg), image_to_array(right_msg)
+        if not isinstance(left_msg, CompressedImage):
+            left, right = image_to_array(left_msg), image_to_array(right_msg)
         if left.shape != right.shape or left.dtype != right.dtype:
-            raise DDLRosError(f'left image {left_msg.width}x{left_msg.height} {left_msg.encoding} and right '
-                              f'{right_msg.width}x{right_msg.height} {right_msg.encoding} differ')
+            raise DDLRosError(f'left image {left.shape[1]}x{left.shape[0]} {left.dtype} and right '
+                              f'{right.shape[1]}x{right.shape[0]} {right.dtype} differ')
         camera = camera_from_infos(stereo_set.left_info, stereo_set.right_info,
                                    image_size=(left.shape[1], left.shape[0]))
         problem = range_problem(camera, min_depth=self.estimator.min_depth, max_depth=self.estimator.max_depth)

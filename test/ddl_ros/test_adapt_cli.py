@@ -53,3 +53,14 @@ def test_bad_input_is_one_line_and_exit_1(bag: Path, tmp_path: Path, capsys) -> 
     assert 'CameraInfo' in error and len(error.splitlines()) == 1
     assert main(['--bag', str(bag), '--out', str(tmp_path / 'x.pt')]) == 1     # no budget
     assert not (tmp_path / 'x.pt').exists()
+
+
+def test_bag_frames_read_compressed_images(tmp_path: Path) -> None:
+    sample = next(iter(render_sequence(1, seed=4, camera=CAMERA)))
+    path = tmp_path / 'compressed'
+    write_stereo_bag(path, [StereoFrame(stamp_ns=10, left=sample.left, right=sample.right, camera=CAMERA)],
+                     compressed='png')
+    assert {m.topic for m in read_messages(path)} >= {'/left/image_rect/compressed', '/right/image_rect/compressed'}
+    left, right, depth, _ = BagFrames(path).read(0)
+    assert depth is None
+    assert (left == sample.left).all() and (right == sample.right).all()

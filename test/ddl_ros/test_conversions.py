@@ -158,3 +158,19 @@ def test_disparity_image() -> None:
     assert msg.min_disparity == pytest.approx(1.0) and msg.max_disparity == pytest.approx(50.0)
     np.testing.assert_allclose(values, [10.0, msg.min_disparity - 1, 2.0])
     np.testing.assert_allclose(msg.f * msg.t / values[[0, 2]], [5.0, 25.0])
+
+
+def test_compressed_images_round_trip() -> None:
+    from ddl_ros.conversions import array_to_compressed, compressed_to_array
+    from ddl_ros.errors import ConversionError
+    from sensor_msgs.msg import CompressedImage
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (12, 20, 3), dtype=np.uint8)
+    msg = array_to_compressed(rgb, Header(), fmt='png')
+    assert 'png' in msg.format
+    np.testing.assert_array_equal(compressed_to_array(msg), rgb)        # lossless, RGB order kept
+    smooth = np.repeat(np.linspace(0, 255, 20, dtype=np.uint8)[None, :, None], 12, 0).repeat(3, 2)
+    jpeg = compressed_to_array(array_to_compressed(smooth, Header(), fmt='jpeg'))
+    assert np.abs(jpeg.astype(int) - smooth).max() < 8
+    with pytest.raises(ConversionError, match='does not decode'):
+        compressed_to_array(CompressedImage(format='jpeg', data=b'not an image'))

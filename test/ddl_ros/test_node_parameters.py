@@ -140,3 +140,24 @@ def test_startup_errors_are_one_line_on_stderr(tmp_path: Path) -> None:
         assert done.returncode == 1, done
         assert done.stdout == '' and len(done.stderr.strip().splitlines()) == 1, done.stderr
         assert done.stderr.startswith('stereo_depth_node: ')
+
+
+def test_compressed_inputs_give_depth(context: Context, checkpoint: Path) -> None:
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+    from ddl_ros.bagtools import StereoFrame, _stereo_messages
+    from ddl_ros.sync import StereoSet
+    camera = DRIVINGSTEREO_HALF.resized(220, 100)
+    sample = render_random_pair(5, camera)
+    messages = dict(_stereo_messages(StereoFrame(stamp_ns=7, left=sample.left, right=sample.right, camera=camera),
+                                     compressed='jpeg'))
+    node = make_node(context, checkpoint, image_transport='compressed')
+    try:
+        topics = {name for name, _ in node.get_topic_names_and_types()}
+        assert any(name.endswith('left/image_rect/compressed') for name in topics)
+        node._process(StereoSet(stamp=7, left=messages['/left/image_rect/compressed'],
+                                right=messages['/right/image_rect/compressed'],
+                                left_info=messages['/left/camera_info'], right_info=messages['/right/camera_info']))
+        assert node._counts['published'] == 1
+    finally:
+        node.shutdown()
+        node.destroy_node()
