@@ -118,7 +118,7 @@ def replay_command(args: argparse.Namespace) -> int:
     from ddl_ros.graph import replay
     stop = threading.Event()
     try:
-        count = replay(args.bag, rate=args.rate, loop=args.loop, topics=args.topics, stop=stop)
+        count = replay(args.bag, rate=args.rate, loop=args.loop, topics=args.topics, stop=stop, clock=args.clock)
     except KeyboardInterrupt:
         stop.set()
         return 0
@@ -135,8 +135,11 @@ def record_command(args: argparse.Namespace) -> int:
         pass
     finally:
         count = recorder.save(args.out, storage=args.storage)
+        silent = recorder.silent_topics()
         recorder.close()
     print(f'recorded {count} messages to {args.out}')
+    if silent:
+        print(f'no messages on: {", ".join(silent)}')
     return 0
 
 
@@ -187,6 +190,7 @@ def _parser() -> argparse.ArgumentParser:
     play.add_argument('bag', type=Path)
     play.add_argument('--rate', type=float, default=1.0)
     play.add_argument('--loop', action='store_true')
+    play.add_argument('--clock', action='store_true', help='also publish /clock (bag time) for use_sim_time nodes')
     play.add_argument('--topics', nargs='+', default=None)
     play.set_defaults(run=replay_command)
     record = verbs.add_parser('record', help='write live topics into a bag')

@@ -20,15 +20,17 @@ from ddl_ros.errors import DDLRosError
 __all__ = ['Recorder', 'replay']
 
 _QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+_BEST_EFFORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: Iterable[str] | None = None,
            wait_for_subscribers: float = 10.0, stop: threading.Event | None = None,
-           context: Context | None = None) -> int:
+           context: Context | None = None, clock: bool = False) -> int:
     """Publish a bag's messages as they are (raw CDR) with their original spacing / ``rate``.
 
     Waits up to ``wait_for_subscribers`` seconds for every topic to have a subscriber first.
-    Returns the number of messages published.
+    ``clock``: also publish ``/clock`` (rosgraph_msgs/Clock, the bag time of each message) for
+    nodes running with ``use_sim_time``. Returns the number of messages published (not counting /clock).
     """
     if rate <= 0:
         raise DDLRosError(f'rate must be > 0, got {rate}')
@@ -46,6 +48,10 @@ def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: I
         for message in first:
             if message.topic not in publishers:
                 publishers[message.topic] = node.create_publisher(message_class(message.msgtype), message.topic, _QOS)
+        clock_publisher = None
+        if clock:
+            from rosgraph_msgs.msg import Clock
+            clock_publisher = node.create_publisher(Clock, '/clock', _QOS)
         deadline = time.monotonic() + wait_for_subscribers
         while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
             time.sleep(0.05)
@@ -58,6 +64,10 @@ def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: I
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
+                if clock_publisher is not None:
+                    tick = Clock()
+                    tick.clock.sec, tick.clock.nanosec = divmod(int(message.timestamp), 1_000_000_000)
+                    clock_publisher.publish(tick)
                 publishers[message.topic].publish(message.rawdata)
                 published += 1
             if not loop:
@@ -102,8 +112,12 @@ class Recorder:
             if msgtype is None:
                 continue
             self._types[topic] = msgtype
+            # As rosbag2 does: reliable only if every publisher offers it; a best-effort camera
+            # driver would never match a reliable subscription.
+            offered = [info.qos_profile.reliability for info in self.node.get_publishers_info_by_topic(topic)]
+            qos = _BEST_EFFORT_QOS if ReliabilityPolicy.BEST_EFFORT in offered else _QOS
             self._subscriptions[topic] = self.node.create_subscription(
-                message_class(msgtype), topic, self._store(topic, msgtype), _QOS, raw=True)
+                message_class(msgtype), topic, self._store(topic, msgtype), qos, raw=True)
             self._subscribed.add(topic)
 
     def _store(self, topic: str, msgtype: str):
@@ -128,6 +142,12 @@ class Recorder:
         """Publishers this recorder's subscription to ``topic`` is matched with (0 if not subscribed)."""
         subscription = self._subscriptions.get(topic)
         return 0 if subscription is None else int(subscription.get_publisher_count())
+
+    def silent_topics(self) -> list[str]:
+        """Requested topics that got no message (never published, or nothing matched)."""
+        with self._lock:
+            heard = {message.topic for message in self.messages}
+        return [topic for topic in self.topics if topic not in heard]
 
     def save(self, path: str | Path, *, storage: str = 'sqlite3') -> int:
         with self._lock:

@@ -118,3 +118,52 @@ def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, node_chec
     assert {(m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) for m in depth} <= left
     assert '| DDL-Net (recorded) |' in result.table
     assert (tmp_path / 'eval' / 'metrics.csv').is_file() and (tmp_path / 'eval' / 'points.ply').is_file()
+
+
+def test_record_matches_best_effort_publishers_and_names_silent_topics() -> None:
+    import time
+
+    from rclpy.qos import qos_profile_sensor_data
+    from std_msgs.msg import String
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        camera = rclpy.create_node('best_effort_camera', context=context)
+        publisher = camera.create_publisher(String, '/cam/status', qos_profile_sensor_data)   # a driver's QoS
+        recorder = Recorder(['/cam/status', '/never/published'], context=context)
+        deadline = time.monotonic() + 20
+        while not recorder.matched('/cam/status') and time.monotonic() < deadline:
+            recorder.spin(duration=0.1)
+        for index in range(20):
+            publisher.publish(String(data=str(index)))
+            recorder.spin(duration=0.05)
+        recorder.spin(duration=0.5)
+        assert recorder.matched('/cam/status') == 1
+        assert any(m.topic == '/cam/status' for m in recorder.messages)
+        assert recorder.silent_topics() == ['/never/published']
+        recorder.close()
+        camera.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_replay_publishes_the_bag_clock(synthetic_bag: Path) -> None:
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        recorder = Recorder(['/clock'], context=context, types={'/clock': 'rosgraph_msgs/msg/Clock'})
+        done = threading.Event()
+        thread = threading.Thread(target=lambda: (replay(synthetic_bag, rate=4.0, topics=['/left/camera_info'],
+                                                         context=context, clock=True, wait_for_subscribers=2.0),
+                                                  done.set()))
+        thread.start()
+        recorder.spin(stop=done)
+        recorder.spin(duration=0.5)
+        thread.join()
+        stamps = [m.timestamp for m in read_messages(synthetic_bag, topics=['/left/camera_info'])]
+        ticks = [decode(m) for m in recorder.messages]
+        recorder.close()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert len(ticks) >= len(stamps) - 1                          # reliable: at most a late-joiner miss
+    assert [t.clock.sec * 1_000_000_000 + t.clock.nanosec for t in ticks] == stamps[-len(ticks):]
