@@ -205,6 +205,9 @@ class StereoDepthNode(Node):
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker_restarts = 0
+        self._last_arrival: dict[str, float] = {}
+        self._topics = {'left': f'left/image_rect{suffix}', 'right': f'right/image_rect{suffix}',
+                        'left_info': 'left/camera_info', 'right_info': 'right/camera_info'}
         self._worker.start()
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
@@ -244,6 +247,7 @@ class StereoDepthNode(Node):
     # --- input -----------------------------------------------------------------------------------
     def _receiver(self, slot: str):
         def receive(msg: Image | CameraInfo) -> None:
+            self._last_arrival[slot] = time.monotonic()
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             jumps = self.sync.time_jumps
             stereo_set = self.sync.add(slot, stamp, msg)
@@ -354,6 +358,12 @@ class StereoDepthNode(Node):
                        KeyValue(key='adaptation_saves', value=str(self.adaptation.saves))]
         level, message = (DiagnosticStatus.WARN, 'frames skipped on bad input') if self.errors else \
             (DiagnosticStatus.OK, 'ok')
+        # Input on some topics but none for 5 s on others (a CameraInfo that never arrives): no set
+        # can complete, so say which topic is missing.
+        silent = self.silent_topics(now)
+        if silent:
+            level, message = DiagnosticStatus.WARN, f'no messages for 5 s on {", ".join(silent)}: no stereo set can complete'
+            self._error_throttled(message, key='silent_topics')
         if not self._worker.is_alive() and not self._stop.is_set():
             # Cannot happen through a frame (every exception is caught per frame); if it does, say
             # so and start a new worker rather than run on without publishing.
@@ -369,6 +379,13 @@ class StereoDepthNode(Node):
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics_pub.publish(array)
+
+    def silent_topics(self, now: float, *, after_sec: float = 5.0) -> list[str]:
+        """Input topics without a message for ``after_sec`` while others have one (resolved names)."""
+        if not self._last_arrival or now - max(self._last_arrival.values()) >= after_sec:
+            return []        # nothing arrives at all: no stream, nothing to name
+        return [self.resolve_topic_name(topic) for slot, topic in self._topics.items()
+                if now - self._last_arrival.get(slot, -math.inf) >= after_sec]
 
     def shutdown(self) -> None:
         self._stop.set()

@@ -161,3 +161,19 @@ def test_compressed_inputs_give_depth(context: Context, checkpoint: Path) -> Non
     finally:
         node.shutdown()
         node.destroy_node()
+
+
+def test_a_topic_that_never_arrives_is_named(context: Context, checkpoint: Path) -> None:
+    import time
+
+    node = make_node(context, checkpoint)
+    try:
+        now = time.monotonic()
+        assert node.silent_topics(now) == []                       # no input at all: nothing to name
+        node._last_arrival.update(left=now - 1, right=now - 1, left_info=now - 1)
+        assert node.silent_topics(now) == ['/right/camera_info']
+        node._last_arrival['right_info'] = now - 0.5
+        assert node.silent_topics(now) == []
+    finally:
+        node.shutdown()
+        node.destroy_node()
