@@ -175,6 +175,8 @@ def main() -> int:
     parser.add_argument('--checkpoint', type=Path, nargs='+', default=[Path('ddl_core/weights/ddlnet_fast.pt')])
     parser.add_argument('--road', type=int, default=3, help='number of outside road scenes (0: none)')
     parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS, help='photos for the road scenes')
+    parser.add_argument('--road-seed', type=int, default=7_000_000,
+                        help='first road scene seed (7000000: the reported set; 7100000: the selection set)')
     parser.add_argument('--no-motorcycle', action='store_true')
     parser.add_argument('--motorcycle-range', type=float, nargs=2, default=(1.5, 6.0),
                         help='network depth range for the motorcycle pair (its GT spans 2.1-5.0 m)')
@@ -194,12 +196,12 @@ def main() -> int:
                              f'{low:g}-{high:g} m; MAE in metres; "dense" = after the background fill '
                              f'(SGBM dense = SGBM + fill)', scores, seconds, len(frames), far=False))
     if args.road:
-        frames = outside_road_frames(args.road, photos=args.photos)
+        frames = outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed)
         scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=1.0, max_depth=80.0,
                                                            threads=args.threads, min_texture=args.min_texture),
                                        reference='SGBM')
-        reports.append(table(f'{args.road} outside road scenes (bench/outside_scenes.py, photos from '
-                             f'{args.photos}), network range 1-80 m; MAE in metres', scores, seconds,
+        reports.append(table(f'{args.road} outside road scenes (bench/outside_scenes.py, seeds {args.road_seed}+, '
+                             f'photos from {args.photos}), network range 1-80 m; MAE in metres', scores, seconds,
                              len(frames), far=True))
     text = '\n\n'.join(reports)
     print(text)

@@ -59,6 +59,9 @@ def _pixels(msg: Image, channels: int, dtype: type[np.generic]) -> npt.NDArray[A
     size = len(data)
     if size < step * height:
         raise ConversionError(f'image data is truncated: {size} bytes, need step*height = {step * height}')
+    if size > step * height:
+        raise ConversionError(f'image data is {size} bytes, more than step*height = {step * height} '
+                              '(wrong width, height or step?)')
     buffer = np.frombuffer(bytes(data) if not isinstance(data, (bytes, bytearray, memoryview)) else data,
                            dtype=np.uint8, count=step * height)
     rows = buffer.reshape(height, step)[:, :row_bytes]
@@ -171,6 +174,9 @@ def camera_from_infos(left: CameraInfo, right: CameraInfo, *,
             f'images are {image_size[0]}x{image_size[1]} but CameraInfo says {left.width}x{left.height}')
     if left.width == 0 or left.height == 0:
         raise CalibrationError('CameraInfo width/height are 0 (uncalibrated camera?)')
+    for side, info in (('left', left), ('right', right)):
+        if not np.all(np.isfinite(np.asarray(info.k, dtype=np.float64))):
+            raise CalibrationError(f'{side} CameraInfo.K has non-finite entries: {list(info.k)}')
     try:
         return StereoCamera.from_projection(np.asarray(left.p, dtype=np.float64),
                                             np.asarray(right.p, dtype=np.float64),

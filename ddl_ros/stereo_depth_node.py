@@ -44,6 +44,7 @@ from ddl_ros.sync import StereoSet, StereoSynchronizer
 __all__ = ['StereoDepthNode', 'main']
 
 _THROTTLE_SEC = 5.0
+_MIN_SIDE = 16        # px: below this there is nothing to match
 
 
 def _float_range(low: float, high: float) -> list[FloatingPointRange]:
@@ -281,6 +282,8 @@ class StereoDepthNode(Node):
             size = (left.shape[1], left.shape[0])      # known only once decoded
         else:
             size = (int(left_msg.width), int(left_msg.height))
+        if min(size) < _MIN_SIDE:
+            raise DDLRosError(f'image {size[0]}x{size[1]} is too small for stereo depth (at least {_MIN_SIDE} px a side)')
         pixels = size[0] * size[1] * self._params['input_scale'] ** 2
         if pixels > self._params['max_input_pixels']:
             raise DDLRosError(f'image {size[0]}x{size[1]} is {pixels / 1e6:.1f} Mpx at input_scale '

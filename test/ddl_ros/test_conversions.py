@@ -57,6 +57,10 @@ def test_bad_images_are_named() -> None:
         image_to_array(truncated)
     with pytest.raises(ConversionError, match='step'):
         image_to_array(Image(height=1, width=4, encoding='rgb8', step=4, data=b'\0' * 12))
+    longer = padded_image(RGB, 'rgb8')
+    longer.data = bytes(longer.data) + b'\0' * 10
+    with pytest.raises(ConversionError, match='more than step'):
+        image_to_array(longer)
 
 
 def test_array_to_image_round_trip() -> None:
@@ -174,3 +178,14 @@ def test_compressed_images_round_trip() -> None:
     assert np.abs(jpeg.astype(int) - smooth).max() < 8
     with pytest.raises(ConversionError, match='does not decode'):
         compressed_to_array(CompressedImage(format='jpeg', data=b'not an image'))
+
+
+def test_non_finite_intrinsics_are_rejected() -> None:
+    from ddl_ros.errors import CalibrationError
+    camera = StereoCamera(fx=100, fy=100, cx_left=10, cx_right=10, cy=5, baseline=0.5, width=20, height=10)
+    left, right = camera_info_from_camera(camera, Header()), camera_info_from_camera(camera, Header())
+    right.p = [float(v) for v in camera.projection_right().reshape(-1)]
+    assert camera_from_infos(left, right).baseline == pytest.approx(0.5)
+    left.k[0] = float('nan')
+    with pytest.raises(CalibrationError, match='non-finite'):
+        camera_from_infos(left, right)

@@ -114,6 +114,9 @@ def test_oversized_sets_are_rejected_before_decoding(context: Context, checkpoin
         huge = Image(width=7680, height=4320, encoding='rgb8', step=7680 * 3)   # no data: never decoded
         with pytest.raises(DDLRosError, match='max_input_pixels'):
             node._process(StereoSet(stamp=1, left=huge, right=huge, left_info=None, right_info=None))
+        tiny = Image(width=8, height=4, encoding='rgb8', step=24, data=bytes(96))
+        with pytest.raises(DDLRosError, match='too small'):
+            node._process(StereoSet(stamp=2, left=tiny, right=tiny, left_info=None, right_info=None))
     finally:
         node.shutdown()
         node.destroy_node()
