@@ -27,5 +27,5 @@
     approximate_sync: false     # false: exact stamps; true: nearest within sync_tolerance_sec
     sync_tolerance_sec: 0.01
     queue_size: 5               # per topic, while waiting for a match
-    qos_reliability: best_effort  # best_effort (sensor data) or reliable
-    qos_depth: 5
+    # Input QoS: sensor data (best effort, keep last 5) unless overridden per topic, image_pipeline-style:
+    # qos_overrides./left/image_rect.subscription.reliability: reliable   (also .depth, .history)

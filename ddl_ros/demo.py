@@ -61,6 +61,16 @@ def _accounted(messages: list[BagMessage]) -> int:
                if k == 'published' or k == 'dropped_superseded' or k.startswith('dropped_error_'))
 
 
+def reliable_inputs(namespace: str = '', *, depth: int = 100) -> list[str]:
+    """``-p`` arguments overriding the node's four input subscriptions to reliable, ``depth`` deep."""
+    arguments = []
+    for topic in ('left/image_rect', 'right/image_rect', 'left/camera_info', 'right/camera_info'):
+        name = f'{namespace}/{topic}'
+        arguments += ['-p', f'qos_overrides.{name}.subscription.reliability:=reliable',
+                      '-p', f'qos_overrides.{name}.subscription.depth:={depth}']
+    return arguments
+
+
 def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, node_log: Path,
                  extra_parameters: tuple[str, ...] = (), settle: float = 30.0) -> dict[str, int]:
     """Node process + replay + record. Returns counts (published input frames, recorded depth)."""
@@ -73,7 +83,7 @@ def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, no
                # (best effort may drop a large image under load, and the node cannot count what
                # never arrived; a deep queue rides out a stalled callback thread). Newest-wins
                # processing still prevents any backlog.
-               '-p', 'qos_reliability:=reliable', '-p', 'qos_depth:=100', *[a for p in extra_parameters for a in ('-p', p)]]
+               *reliable_inputs(), *[a for p in extra_parameters for a in ('-p', p)]]
     node_log.parent.mkdir(parents=True, exist_ok=True)
     with node_log.open('w') as log:
         node = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED='1'))

@@ -26,6 +26,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from stereo_msgs.msg import DisparityImage
 
@@ -97,8 +98,6 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'sync_tolerance_sec': (0.01, 'largest stamp difference paired by approximate_sync (s)', True,
                            {'floating_point_range': _float_range(0.0, 1.0)}),
     'queue_size': (5, 'messages kept per input topic while waiting for a match', True, {'integer_range': _int_range(1, 100)}),
-    'qos_reliability': ('best_effort', "input QoS reliability: 'best_effort' (sensor data) or 'reliable'", True, {}),
-    'qos_depth': (5, 'input QoS history depth', True, {'integer_range': _int_range(1, 100)}),
     'point_cloud.use_color': (True, 'add packed rgb from the left image to the point cloud', False, {}),
     'point_cloud.stride': (1, 'keep every stride-th row and column of the point cloud', False, {'integer_range': _int_range(1, 64)}),
     'point_cloud.max_depth': (0.0, 'drop points farther than this (m); 0 = max_depth', False,
@@ -106,7 +105,7 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
 }
 _CHOICES = {'output_resolution': ('input', 'network'), 'depth_encoding': ('32FC1', '16UC1'),
             'image_transport': ('raw', 'compressed'),
-            'qos_reliability': ('best_effort', 'reliable')}
+            }
 
 
 class _Latest:
@@ -179,16 +178,18 @@ class StereoDepthNode(Node):
 
         self.sync = StereoSynchronizer(queue_size=p['queue_size'], approximate=p['approximate_sync'],
                                        tolerance_sec=p['sync_tolerance_sec'])
-        reliability = (ReliabilityPolicy.BEST_EFFORT if p['qos_reliability'] == 'best_effort'
-                       else ReliabilityPolicy.RELIABLE)
-        qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=p['qos_depth'], reliability=reliability)
+        # Sensor-data QoS by default; each input's QoS can be overridden the image_pipeline way:
+        # qos_overrides./left/image_rect.subscription.reliability: reliable (depth, history likewise).
+        overridable = QoSOverridingOptions.with_default_policies()
         image_kind: type = CompressedImage if p['image_transport'] == 'compressed' else Image
         suffix = '/compressed' if p['image_transport'] == 'compressed' else ''
         for slot, kind, topic in (('left', image_kind, f'left/image_rect{suffix}'),
                                   ('right', image_kind, f'right/image_rect{suffix}'),
                                   ('left_info', CameraInfo, 'left/camera_info'),
                                   ('right_info', CameraInfo, 'right/camera_info')):
-            self.create_subscription(kind, topic, self._receiver(slot), qos_in)
+            # A fresh profile each: rclpy applies a topic's overrides to the profile object in place.
+            qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+            self.create_subscription(kind, topic, self._receiver(slot), qos_in, qos_overriding_options=overridable)
         qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE)
         self.depth_pub = self.create_publisher(Image, 'depth', qos_out)
         self.depth_info_pub = self.create_publisher(CameraInfo, 'depth/camera_info', qos_out)

@@ -180,3 +180,23 @@ def test_a_topic_that_never_arrives_is_named(context: Context, checkpoint: Path)
     finally:
         node.shutdown()
         node.destroy_node()
+
+
+def test_input_qos_is_sensor_data_unless_overridden_per_topic(context: Context, checkpoint: Path) -> None:
+    from rclpy.qos import ReliabilityPolicy
+    overrides = {'qos_overrides./left/image_rect.subscription.reliability': 'reliable',
+                 'qos_overrides./left/image_rect.subscription.depth': 50, 'checkpoint': str(checkpoint)}
+    node = StereoDepthNode(context=context, cli_args=['--ros-args', '-r', '__node:=qos_test_node'],
+                           parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+    try:
+        def offered(topic: str):  # type: ignore[no-untyped-def]
+            (info,) = [i for i in node.get_subscriptions_info_by_topic(topic) if i.node_name == node.get_name()]
+            return info.qos_profile
+        assert offered('/left/image_rect').reliability == ReliabilityPolicy.RELIABLE
+        # History depth is not part of discovery: the declared override is what the subscription used.
+        assert node.get_parameter('qos_overrides./left/image_rect.subscription.depth').value == 50
+        assert offered('/right/image_rect').reliability == ReliabilityPolicy.BEST_EFFORT
+        assert node.unknown_parameters == []
+    finally:
+        node.shutdown()
+        node.destroy_node()
