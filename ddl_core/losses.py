@@ -6,7 +6,7 @@ from torch import Tensor
 
 from ddl_core.model.ddlnet import DDLOutput
 
-__all__ = ['masked_l1', 'stage_losses', 'valid_depth_mask']
+__all__ = ['masked_l1', 'stage_losses', 'uncertainty_loss', 'valid_depth_mask']
 
 
 def valid_depth_mask(depth: Tensor, *, min_depth: float | Tensor | None = None,
@@ -56,3 +56,25 @@ def stage_losses(output: DDLOutput, depth_gt: Tensor, *, supervision: str,
     fb = focal_baseline.view(-1, 1, 1)
     target = fb / torch.where(mask, depth_gt, torch.ones_like(depth_gt))
     return (masked_l1(fb / output.depth, target, mask), masked_l1(fb / output.coarse_depth, target, mask))
+
+
+def uncertainty_loss(output: DDLOutput, depth_gt: Tensor, *, min_depth: Tensor, max_depth: Tensor) -> tuple[Tensor, Tensor]:
+    """(likelihood term, unknown term) that make the scale uncertainty mean something.
+
+    * Where ground truth exists: the Laplace negative log-likelihood of the final depth's error with
+      scale SU, ``|e| / SU + log SU``, with the error detached, so SU learns to match the error
+      while the depth itself keeps the paper's plain L1.
+    * Where no depth exists at all (sky; NaN in the ground truth): ``relu(log(span) - log SU)``,
+      which pushes SU up to the depth range's span there: "unknown" instead of a confident guess.
+
+    depth_gt: (B, H, W) metres, NaN where there is no depth; min/max_depth: (B,) the samples' ranges.
+    """
+    scale = output.scale_uncertainty.clamp(min=1e-3)
+    known = valid_depth_mask(depth_gt, min_depth=min_depth, max_depth=max_depth)
+    error = torch.abs(output.depth - torch.where(known, depth_gt, output.depth)).detach()
+    nll = (error / scale + torch.log(scale)) * known
+    likelihood = nll.sum() / known.sum().clamp(min=1)
+    unknown = torch.isnan(depth_gt)
+    span = (max_depth - min_depth).view(-1, 1, 1)
+    push = torch.relu(torch.log(span) - torch.log(scale)) * unknown
+    return likelihood, push.sum() / unknown.sum().clamp(min=1)

@@ -9,7 +9,8 @@ from typing import Any, TypeVar
 from ddl_core.config import DDLConfig, load_yaml_config
 from ddl_core.errors import ConfigError
 
-__all__ = ['DataConfig', 'OptimizerConfig', 'RunConfig', 'ScheduleConfig', 'TrainConfig', 'load_train_config']
+__all__ = ['DataConfig', 'LossConfig', 'OptimizerConfig', 'RunConfig', 'ScheduleConfig', 'TrainConfig',
+           'load_train_config']
 
 T = TypeVar('T')
 
@@ -100,6 +101,18 @@ class OptimizerConfig:
 
 
 @dataclass(frozen=True)
+class LossConfig:
+    """Terms beside the paper's L1 on both stages (0 = off, the paper)."""
+
+    uncertainty_weight: float = 0.0   # Laplace NLL of the error under SU (SU learns to be calibrated)
+    unknown_weight: float = 0.0       # pushes SU up to the range's span where no depth exists (sky)
+
+    def __post_init__(self) -> None:
+        if self.uncertainty_weight < 0 or self.unknown_weight < 0:
+            raise ConfigError('loss weights must be >= 0')
+
+
+@dataclass(frozen=True)
 class RunConfig:
     seed: int = 0
     device: str = 'cpu'
@@ -121,9 +134,10 @@ class TrainConfig:
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
 
     def to_dict(self) -> dict[str, Any]:
-        out = {name: dataclasses.asdict(getattr(self, name)) for name in ('data', 'schedule', 'optimizer', 'run')}
+        out = {name: dataclasses.asdict(getattr(self, name)) for name in ('data', 'schedule', 'optimizer', 'run', 'loss')}
         for section in out.values():
             for key, value in section.items():
                 if isinstance(value, tuple):
@@ -134,14 +148,15 @@ class TrainConfig:
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         if not isinstance(data, dict):
             raise ConfigError('a training config must be a mapping')
-        unknown = sorted(set(data) - {'model', 'data', 'schedule', 'optimizer', 'run'})
+        unknown = sorted(set(data) - {'model', 'data', 'schedule', 'optimizer', 'run', 'loss'})
         if unknown:
             raise ConfigError(f'unknown training config sections: {", ".join(unknown)}')
         return cls(model=DDLConfig.from_dict(data.get('model') or {}),
                    data=_section(DataConfig, data, 'data'),
                    schedule=_section(ScheduleConfig, data, 'schedule'),
                    optimizer=_section(OptimizerConfig, data, 'optimizer'),
-                   run=_section(RunConfig, data, 'run'))
+                   run=_section(RunConfig, data, 'run'),
+                   loss=_section(LossConfig, data, 'loss'))
 
 
 def _section(kind: type[T], data: dict[str, Any], name: str) -> T:

@@ -29,7 +29,7 @@ from ddl_core.data.folder import FolderFrames
 from ddl_core.data.sceneflow import SceneFlowFrames
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, SCENEFLOW
 from ddl_core.inference import DepthEstimator
-from ddl_core.losses import stage_losses
+from ddl_core.losses import stage_losses, uncertainty_loss
 from ddl_core.metrics import DepthErrorAccumulator, DepthMetrics
 from ddl_core.model import DDLNet
 from ddl_core.model.planes import make_depth_planes
@@ -326,8 +326,13 @@ class Trainer:
             final, coarse = stage_losses(out, batch['depth'], supervision=config.model.supervision,
                                          focal_baseline=batch['focal_baseline'], min_depth=low, max_depth=high,
                                          sample_weight=weight)
+            total = final + coarse
+            terms = config.loss
+            if (terms.uncertainty_weight or terms.unknown_weight) and phase >= 2:   # SU is learned from phase 2
+                likelihood, unknown = uncertainty_loss(out, batch['depth'], min_depth=low, max_depth=high)
+                total = total + terms.uncertainty_weight * likelihood + terms.unknown_weight * unknown
             self.optimiser.zero_grad(set_to_none=True)
-            (final + coarse).backward()
+            total.backward()
             self.optimiser.step()
             self.progress.step += 1
             running[0] += final.item()

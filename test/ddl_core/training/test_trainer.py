@@ -106,6 +106,7 @@ def test_fine_tunes_from_a_checkpoint_on_randomised_scenes(cache: Path, tmp_path
         'schedule': {'phases': [0, 0, 1], 'steps_per_epoch': 2, 'batch_size': 2},
         'optimizer': {'name': 'adam', 'lr': 1e-4},
         'run': {'log_every_steps': 100, 'init_checkpoint': str(start)},
+        'loss': {'uncertainty_weight': 0.1, 'unknown_weight': 0.1},
     })
     trainer = Trainer(config, tmp_path / 'run')
     initial = torch.load(start, weights_only=True)['state_dict']
