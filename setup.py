@@ -31,6 +31,7 @@ setup(
             'ddl-export = ddl_core.export:main',
             'ddl-eval = ddl_core.evaluation:main',
             'stereo_depth_node = ddl_ros.stereo_depth_node:main',
+            'stereo_depth_lifecycle_node = ddl_ros.stereo_depth_node:main_lifecycle',
             'ddl-bag = ddl_ros.bag_cli:main',
             'ddl-adapt = ddl_ros.adapt_cli:main',
             'ddl-demo-bag = ddl_ros.demo:main',

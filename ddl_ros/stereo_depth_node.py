@@ -23,6 +23,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -131,12 +132,46 @@ class _Latest:
             return item
 
 
-class StereoDepthNode(Node):
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__('stereo_depth_node', **kwargs)
+class _StereoDepth:
+    """The node's behaviour in lifecycle phases, shared by the plain and the lifecycle node:
+    declare (parameters) -> configure (model, publishers) -> activate (subscriptions, worker) and back."""
+
+    # Provided by rclpy's Node (the classes below mix this in front of it).
+    declare_parameter: Any
+    get_parameter: Any
+    get_logger: Any
+    create_subscription: Any
+    create_publisher: Any
+    create_timer: Any
+    destroy_subscription: Any
+    destroy_publisher: Any
+    destroy_timer: Any
+    add_on_set_parameters_callback: Any
+    resolve_topic_name: Any
+    get_clock: Any
+    get_fully_qualified_name: Any
+    _parameter_overrides: Any
+    estimator: DepthEstimator          # None while unconfigured (lifecycle)
+
+    def _declare(self) -> None:
         for name, (default, description, read_only, extra) in _PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=description, read_only=read_only, **extra))
+        self.estimator = None      # type: ignore[assignment]
+        self.adaptation: LiveAdaptation | None = None
+        self._own_subscriptions: list[Any] = []
+        self._own_publishers: list[Any] = []
+        self._own_timer: Any = None
+        self._stop = threading.Event()
+        self._worker: threading.Thread | None = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    def _publisher(self, kind: type, topic: str, qos: QoSProfile | int) -> Any:
+        publisher = self.create_publisher(kind, topic, qos)
+        self._own_publishers.append(publisher)
+        return publisher
+
+    def _configure(self) -> None:
         p = {name: self.get_parameter(name).value for name in _PARAMETERS}
         # A typo in a params file (max_dpeth) would otherwise be ignored without a word.
         self.unknown_parameters = sorted(
@@ -161,8 +196,8 @@ class StereoDepthNode(Node):
             self.estimator = DepthEstimator.from_checkpoint(
                 checkpoint, device=p['device'], num_threads=p['num_threads'] or None, **options)
         self._params = p
+        self._checkpoint = checkpoint
         self._default_planes = self.estimator.model.config.num_planes
-        self.adaptation: LiveAdaptation | None = None
         if p['adaptation.enabled']:
             if p['onnx_model']:
                 raise ValueError('adaptation.enabled needs a PyTorch checkpoint, not onnx_model')
@@ -174,29 +209,17 @@ class StereoDepthNode(Node):
                 save_path=p['adaptation.save_path'] or None, save_period_sec=p['adaptation.save_period_sec'],
                 metadata={'adapted_from': str(checkpoint), 'base_metadata': metadata, 'source': 'live'},
                 on_error=lambda error: self._error_throttled(f'adaptation step failed: {error}', key='adaptation'))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.sync = StereoSynchronizer(queue_size=p['queue_size'], approximate=p['approximate_sync'],
                                        tolerance_sec=p['sync_tolerance_sec'])
-        # Sensor-data QoS by default; each input's QoS can be overridden the image_pipeline way:
-        # qos_overrides./left/image_rect.subscription.reliability: reliable (depth, history likewise).
-        overridable = QoSOverridingOptions.with_default_policies()
-        image_kind: type = CompressedImage if p['image_transport'] == 'compressed' else Image
         suffix = '/compressed' if p['image_transport'] == 'compressed' else ''
-        for slot, kind, topic in (('left', image_kind, f'left/image_rect{suffix}'),
-                                  ('right', image_kind, f'right/image_rect{suffix}'),
-                                  ('left_info', CameraInfo, 'left/camera_info'),
-                                  ('right_info', CameraInfo, 'right/camera_info')):
-            # A fresh profile each: rclpy applies a topic's overrides to the profile object in place.
-            qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
-            self.create_subscription(kind, topic, self._receiver(slot), qos_in, qos_overriding_options=overridable)
         qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE)
-        self.depth_pub = self.create_publisher(Image, 'depth', qos_out)
-        self.depth_info_pub = self.create_publisher(CameraInfo, 'depth/camera_info', qos_out)
-        self.points_pub = self.create_publisher(PointCloud2, 'points', qos_out)
-        self.uncertainty_pub = self.create_publisher(Image, 'uncertainty', qos_out)
-        self.disparity_pub = self.create_publisher(DisparityImage, 'disparity', qos_out)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.depth_pub = self._publisher(Image, 'depth', qos_out)
+        self.depth_info_pub = self._publisher(CameraInfo, 'depth/camera_info', qos_out)
+        self.points_pub = self._publisher(PointCloud2, 'points', qos_out)
+        self.uncertainty_pub = self._publisher(Image, 'uncertainty', qos_out)
+        self.disparity_pub = self._publisher(DisparityImage, 'disparity', qos_out)
+        self.diagnostics_pub = self._publisher(DiagnosticArray, '/diagnostics', 10)
 
         self.errors: Counter[str] = Counter()
         self._last_logged: dict[str, float] = {}
@@ -204,18 +227,58 @@ class StereoDepthNode(Node):
         self._counts = {'sets_in': 0, 'published': 0}
         self._rates = {'sets_in': 0, 'published': 0, 'time': time.monotonic()}
         self._latest = _Latest()
-        self._stop = threading.Event()
-        self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker_restarts = 0
         self._last_arrival: dict[str, float] = {}
         self._topics = {'left': f'left/image_rect{suffix}', 'right': f'right/image_rect{suffix}',
                         'left_info': 'left/camera_info', 'right_info': 'right/camera_info'}
+
+    def _activate(self) -> None:
+        """Subscribe and start the inference worker and the diagnostics timer."""
+        assert self.estimator is not None, 'configure before activating'
+        p = self._params
+        # Sensor-data QoS by default; each input's QoS can be overridden the image_pipeline way:
+        # qos_overrides./left/image_rect.subscription.reliability: reliable (depth, history likewise).
+        overridable = QoSOverridingOptions.with_default_policies()
+        image_kind: type = CompressedImage if p['image_transport'] == 'compressed' else Image
+        for slot, topic in self._topics.items():
+            kind = image_kind if slot in ('left', 'right') else CameraInfo
+            # A fresh profile each: rclpy applies a topic's overrides to the profile object in place.
+            qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+            self._own_subscriptions.append(self.create_subscription(
+                kind, topic, self._receiver(slot), qos_in, qos_overriding_options=overridable))
+        self._stop.clear()
+        self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker.start()
-        self.create_timer(1.0, self._publish_diagnostics)
+        self._rates = {'sets_in': self._counts['sets_in'], 'published': self._counts['published'],
+                       'time': time.monotonic()}
+        self._own_timer = self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
-            f'ready: {checkpoint.name}, depth {self.estimator.min_depth:g}-{self.estimator.max_depth:g} m, '
+            f'ready: {self._checkpoint.name}, depth {self.estimator.min_depth:g}-{self.estimator.max_depth:g} m, '
             f'{self.estimator.num_planes} planes, input_scale {p["input_scale"]:g}, '
             f'{"approximate" if p["approximate_sync"] else "exact"} sync')
+
+    def _deactivate(self) -> None:
+        """Unsubscribe and stop the worker (the frame in flight finishes)."""
+        for subscription in self._own_subscriptions:
+            self.destroy_subscription(subscription)
+        self._own_subscriptions.clear()
+        if self._own_timer is not None:
+            self.destroy_timer(self._own_timer)
+            self._own_timer = None
+        self._stop.set()
+        if self._worker is not None:
+            self._worker.join(timeout=5.0)
+            self._worker = None
+
+    def _release(self) -> None:
+        """Drop the model and the publishers (back to unconfigured); saves adapted weights."""
+        if self.adaptation is not None:
+            self.adaptation.stop()
+            self.adaptation = None
+        for publisher in self._own_publishers:
+            self.destroy_publisher(publisher)
+        self._own_publishers.clear()
+        self.estimator = None      # type: ignore[assignment]
 
     # --- parameters ------------------------------------------------------------------------------
     @staticmethod
@@ -230,12 +293,14 @@ class StereoDepthNode(Node):
         return None
 
     def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
+        estimator = self.estimator
+        if estimator is None:        # not configured yet: validated when it is
+            return SetParametersResult(successful=True)
         proposed = dict(self._params)
         proposed.update({change.name: change.value for change in changes})
         problem = self._check(proposed)
         if problem:
             return SetParametersResult(successful=False, reason=problem)
-        estimator = self.estimator
         estimator.min_depth, estimator.max_depth = float(proposed['min_depth']), float(proposed['max_depth'])
         # 0 restores the checkpoint's plane count.
         estimator.num_planes = int(proposed['num_planes']) or self._default_planes
@@ -368,7 +433,7 @@ class StereoDepthNode(Node):
         if silent:
             level, message = DiagnosticStatus.WARN, f'no messages for 5 s on {", ".join(silent)}: no stereo set can complete'
             self._error_throttled(message, key='silent_topics')
-        if not self._worker.is_alive() and not self._stop.is_set():
+        if self._worker is not None and not self._worker.is_alive() and not self._stop.is_set():
             # Cannot happen through a frame (every exception is caught per frame); if it does, say
             # so and start a new worker rather than run on without publishing.
             level, message = DiagnosticStatus.ERROR, 'inference worker had stopped: restarted'
@@ -392,17 +457,67 @@ class StereoDepthNode(Node):
                 if now - self._last_arrival.get(slot, -math.inf) >= after_sec]
 
     def shutdown(self) -> None:
-        self._stop.set()
-        self._worker.join(timeout=5.0)
+        self._deactivate()
         if self.adaptation is not None:
             self.adaptation.stop()
+            self.adaptation = None
 
 
-def main(args: list[str] | None = None) -> int:
-    node: StereoDepthNode | None = None
+class StereoDepthNode(_StereoDepth, Node):
+    """The plain node: configured and active from construction."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        Node.__init__(self, 'stereo_depth_node', **kwargs)
+        self._declare()
+        self._configure()
+        self._activate()
+
+
+class StereoDepthLifecycleNode(_StereoDepth, LifecycleNode):
+    """The managed variant (``stereo_depth_lifecycle_node``): the model loads on configure,
+    subscriptions and the worker start on activate, and the model is released on cleanup."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        LifecycleNode.__init__(self, 'stereo_depth_node', **kwargs)
+        self._declare()
+
+    def _publisher(self, kind: type, topic: str, qos: QoSProfile | int) -> Any:
+        publisher = self.create_lifecycle_publisher(kind, topic, qos)
+        self._own_publishers.append(publisher)
+        return publisher
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except Exception as error:   # noqa: BLE001 - a failed configure leaves the node unconfigured
+            self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._activate()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+
+def main(args: list[str] | None = None, *, lifecycle: bool = False) -> int:
+    node: StereoDepthNode | StereoDepthLifecycleNode | None = None
     try:
         rclpy.init(args=args)
-        node = StereoDepthNode()
+        node = StereoDepthLifecycleNode() if lifecycle else StereoDepthNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -416,6 +531,11 @@ def main(args: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def main_lifecycle(args: list[str] | None = None) -> int:
+    """``stereo_depth_lifecycle_node``: starts unconfigured; drive it with lifecycle transitions."""
+    return main(args, lifecycle=True)
 
 
 if __name__ == '__main__':

@@ -200,3 +200,40 @@ def test_input_qos_is_sensor_data_unless_overridden_per_topic(context: Context, 
     finally:
         node.shutdown()
         node.destroy_node()
+
+
+def test_lifecycle_node_loads_on_configure_subscribes_on_activate_and_releases_on_cleanup(
+        context: Context, checkpoint: Path) -> None:
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    from ddl_ros.stereo_depth_node import StereoDepthLifecycleNode
+
+    node = StereoDepthLifecycleNode(context=context, cli_args=['--ros-args', '-r', '__node:=managed_depth'],
+                                    parameter_overrides=[Parameter('checkpoint', value=str(checkpoint))])
+
+    def subscribed() -> set[str]:
+        return {s.topic_name for s in node.subscriptions}
+    try:
+        assert node.estimator is None and '/left/image_rect' not in subscribed()
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.estimator is not None and node.estimator.num_planes == 8
+        assert '/left/image_rect' not in subscribed()                # configured, not yet active
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        assert {'/left/image_rect', '/right/image_rect', '/left/camera_info', '/right/camera_info'} <= subscribed()
+        assert node._worker is not None and node._worker.is_alive()
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert '/left/image_rect' not in subscribed() and node._worker is None
+        assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+        assert node.estimator is None
+    finally:
+        node.shutdown()
+        node.destroy_node()
+    # A bad configuration fails the transition and leaves the node unconfigured (no traceback).
+    broken = StereoDepthLifecycleNode(context=context, cli_args=['--ros-args', '-r', '__node:=broken_depth'],
+                                      parameter_overrides=[Parameter('checkpoint', value='/no/such.pt')])
+    try:
+        assert broken.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert broken.estimator is None
+    finally:
+        broken.shutdown()
+        broken.destroy_node()
