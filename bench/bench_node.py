@@ -62,7 +62,7 @@ def main() -> int:
         now = time.time()
         received.append((now, now - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)))
 
-    driver.create_subscription(Image, 'depth', on_depth, 10)
+    driver.create_subscription(Image, 'depth/image', on_depth, 10)
     driver.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
     try:
         deadline = time.monotonic() + 60

@@ -34,7 +34,7 @@ class BagEvaluation:
 
 
 def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Path, *,
-                  depth_topic: str = '/depth', gt_topic: str = '/depth_gt') -> BagEvaluation:
+                  depth_topic: str = '/depth/image', gt_topic: str = '/depth_gt') -> BagEvaluation:
     out = Path(out)
     gt: dict[int, np.ndarray] = {}
     infos: dict[str, object] = {}

@@ -28,7 +28,7 @@ from ddl_ros.errors import DDLRosError
 __all__ = ['loopback_environment', 'main', 'run_pipeline']
 
 _ROOT = Path(__file__).resolve().parents[1]
-RECORDED_TOPICS = ('/depth', '/depth/camera_info', '/points', '/diagnostics')
+RECORDED_TOPICS = ('/depth/image', '/depth/camera_info', '/points', '/diagnostics')
 
 
 def loopback_environment(domain_id: int = 87) -> dict[str, str]:
@@ -91,7 +91,7 @@ def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, no
     rclpy.init(context=context)
     recorder = None
     try:
-        types = {'/depth': 'sensor_msgs/msg/Image', '/depth/camera_info': 'sensor_msgs/msg/CameraInfo',
+        types = {'/depth/image': 'sensor_msgs/msg/Image', '/depth/camera_info': 'sensor_msgs/msg/CameraInfo',
                  '/points': 'sensor_msgs/msg/PointCloud2', '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
         recorder = Recorder(RECORDED_TOPICS, context=context, types=types)
         deadline = time.monotonic() + 60
@@ -101,7 +101,7 @@ def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, no
             recorder.spin(duration=0.2)
         # Matched (not just discovered) with the node's outputs before the first frame: a reliable
         # publisher drops what it sends before it has matched a subscriber.
-        while not all(recorder.matched(topic) for topic in ('/depth', '/diagnostics')):
+        while not all(recorder.matched(topic) for topic in ('/depth/image', '/diagnostics')):
             if node.poll() is not None or time.monotonic() > deadline:
                 raise DDLRosError(f'stereo_depth_node outputs never matched the recorder; see {node_log}')
             recorder.spin(duration=0.2)
@@ -124,7 +124,7 @@ def run_pipeline(bag: Path, recorded: Path, *, checkpoint: Path, rate: float, no
         recorder.spin(duration=1.2)
         recorder.save(recorded)
         return {'frames': frames, 'messages_published': published[0] if published else 0,
-                'depth_recorded': sum(1 for m in recorder.messages if m.topic == '/depth')}
+                'depth_recorded': sum(1 for m in recorder.messages if m.topic == '/depth/image')}
     finally:
         if recorder is not None:
             recorder.close()

@@ -214,7 +214,8 @@ class _StereoDepth:
                                        tolerance_sec=p['sync_tolerance_sec'])
         suffix = '/compressed' if p['image_transport'] == 'compressed' else ''
         qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE)
-        self.depth_pub = self._publisher(Image, 'depth', qos_out)
+        # image_transport's CameraPublisher pairing: depth/image with its sibling depth/camera_info.
+        self.depth_pub = self._publisher(Image, 'depth/image', qos_out)
         self.depth_info_pub = self._publisher(CameraInfo, 'depth/camera_info', qos_out)
         self.points_pub = self._publisher(PointCloud2, 'points', qos_out)
         self.uncertainty_pub = self._publisher(Image, 'uncertainty', qos_out)

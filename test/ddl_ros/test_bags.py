@@ -114,7 +114,7 @@ def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, node_chec
     # Headers match the left images.
     left = {(m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id)
             for m in map(decode, read_messages(synthetic_bag, topics=['/left/image_rect']))}
-    depth = [decode(m) for m in read_messages(tmp_path / 'recorded', topics=['/depth'])]
+    depth = [decode(m) for m in read_messages(tmp_path / 'recorded', topics=['/depth/image'])]
     assert {(m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) for m in depth} <= left
     assert '| DDL-Net (recorded) |' in result.table
     assert (tmp_path / 'eval' / 'metrics.csv').is_file() and (tmp_path / 'eval' / 'points.ply').is_file()

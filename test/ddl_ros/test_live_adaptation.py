@@ -74,7 +74,7 @@ def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(
             return 0
         while time.monotonic() < deadline and (answered < 6 or steps() < 2 or not weights.is_file()):
             driver.publish(*good_set(stamp))
-            if driver.wait_for(lambda: stamp in driver.received['depth'], timeout=5.0):
+            if driver.wait_for(lambda: stamp in driver.received['depth/image'], timeout=5.0):
                 answered += 1
             stamp += 100_000_000
         assert answered >= 6, log.read_text()

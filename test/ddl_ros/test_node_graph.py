@@ -23,7 +23,7 @@ from ddl_ros.conversions import array_to_image
 
 ROOT = Path(__file__).resolve().parents[2]
 CAMERA = DRIVINGSTEREO_HALF.resized(440, 200)
-OUTPUTS = {'depth': Image, 'depth/camera_info': CameraInfo, 'points': PointCloud2, 'uncertainty': Image}
+OUTPUTS = {'depth/image': Image, 'depth/camera_info': CameraInfo, 'points': PointCloud2, 'uncertainty': Image}
 
 
 def camera_info(header: Header, p: list[float], width: int = CAMERA.width, height: int = CAMERA.height) -> CameraInfo:
@@ -100,7 +100,7 @@ def driver(node_process):
     try:
         # Discovery: the node subscribes to all four inputs and publishes all outputs.
         ready = driver.wait_for(lambda: all(p.get_subscription_count() for p in driver.pubs.values())
-                                and driver.node.count_publishers('depth') > 0, timeout=60)
+                                and driver.node.count_publishers('depth/image') > 0, timeout=60)
         assert ready, f'node did not come up; its log:\n{log.read_text()}'
         yield driver
     finally:
@@ -130,7 +130,7 @@ def send_until_answered(driver: Driver, first_stamp: int, make=good_set, timeout
     stamp = first_stamp
     while time.monotonic() < deadline:
         driver.publish(*make(stamp))
-        if driver.wait_for(lambda: stamp in driver.received['depth'], timeout=8.0):
+        if driver.wait_for(lambda: stamp in driver.received['depth/image'], timeout=8.0):
             return stamp
         stamp += 1000
     raise AssertionError('the node never answered a good stereo pair')
@@ -139,7 +139,7 @@ def send_until_answered(driver: Driver, first_stamp: int, make=good_set, timeout
 def test_outputs_have_the_right_encoding_size_header_and_geometry(driver: Driver) -> None:
     stamp = send_until_answered(driver, 1_000_000_000_000)
     assert driver.wait_for(lambda: all(stamp in driver.received[name] for name in OUTPUTS), timeout=20)
-    depth_msg = driver.received['depth'][stamp]
+    depth_msg = driver.received['depth/image'][stamp]
     assert depth_msg.encoding == '32FC1' and (depth_msg.width, depth_msg.height) == (440, 200)
     assert depth_msg.header.frame_id == 'left_camera_optical_frame'
     depth = np.frombuffer(bytes(depth_msg.data), np.float32).reshape(200, 440)
@@ -223,7 +223,7 @@ def test_bad_input_is_skipped_with_a_clear_log_and_the_next_good_pair_works(driv
     driver.wait_for(lambda: False, timeout=3.0)
     good = send_until_answered(driver, stamp + 10 * 10**9)
     assert process.poll() is None, 'node died'
-    answered = set(driver.received['depth'])
+    answered = set(driver.received['depth/image'])
     assert not any(2_000_000_000_000 <= s < good for s in answered), 'a bad set produced output'
     text = log.read_text()
     for description, _, words in bad_sets():
