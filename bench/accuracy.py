@@ -8,6 +8,8 @@ Scene sets (ground truth for every one; none comes from ``ddl_core.data.syntheti
   cx 1244.772, cy 1019.507), divided by 4; Z = f B / (d + doffs).
 * ``road``: road scenes from ``bench/outside_scenes.py`` (photographs warped onto planes with
   OpenCV, DrivingStereo half-size camera), photos from a folder the training never reads.
+* ``--synthetic N``: for reference, N held-out pairs of the project's own renderer (seeds 2000000+,
+  never trained on) scored the same way.
 
 Methods: each checkpoint as published (NaN where it has no estimate) and densified with the KITTI
 background fill (``ddl_core.fill``), OpenCV SGBM (3-way, block 5, reaching the range's near end) and
@@ -180,6 +182,7 @@ def main() -> int:
     parser.add_argument('--no-motorcycle', action='store_true')
     parser.add_argument('--motorcycle-range', type=float, nargs=2, default=(1.5, 6.0),
                         help='network depth range for the motorcycle pair (its GT spans 2.1-5.0 m)')
+    parser.add_argument('--synthetic', type=int, default=0, help='also N held-out rendered pairs (our renderer)')
     parser.add_argument('--threads', type=int, default=None)
     parser.add_argument('--min-texture', type=float, default=0.0,
                         help='also score each checkpoint with this texture test (grey levels)')
@@ -203,6 +206,15 @@ def main() -> int:
         reports.append(table(f'{args.road} outside road scenes (bench/outside_scenes.py, seeds {args.road_seed}+, '
                              f'photos from {args.photos}), network range 1-80 m; MAE in metres', scores, seconds,
                              len(frames), far=True))
+    if args.synthetic:
+        from ddl_core.data.synthetic import render_random_pair
+        rendered = [render_random_pair(seed) for seed in range(2_000_000, 2_000_000 + args.synthetic)]
+        frames = [(s.left, s.right, s.depth, s.camera) for s in rendered]
+        scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=1.0, max_depth=80.0,
+                                                           threads=args.threads, min_texture=args.min_texture),
+                                       reference='SGBM')
+        reports.append(table(f'{args.synthetic} held-out pairs of our own renderer (seeds 2000000+), range 1-80 m; '
+                             'MAE in metres', scores, seconds, len(frames), far=True))
     text = '\n\n'.join(reports)
     print(text)
     if args.out is not None:

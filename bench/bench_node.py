@@ -32,6 +32,7 @@ def main() -> int:
     parser.add_argument('--frames', type=int, default=10, help='distinct rendered frames, cycled')
     parser.add_argument('--checkpoint', type=Path, default=None, help='default: the shipped one')
     parser.add_argument('--param', action='append', default=[], help='extra node parameter NAME:=VALUE')
+    parser.add_argument('--window', type=float, default=30.0, help='seconds per row of the table')
     args = parser.parse_args()
     os.environ.update(loopback_environment(int(os.environ.get('ROS_DOMAIN_ID', '89'))))
 
@@ -77,8 +78,13 @@ def main() -> int:
         start = time.monotonic()
         sent = 0
         next_send = start
+        rss: list[tuple[float, float]] = []       # (seconds since start, node RSS MiB)
+        next_rss = start
         while time.monotonic() - start < args.seconds:
             now = time.monotonic()
+            if now >= next_rss:
+                rss.append((now - start, _rss_mib(node_process.pid)))
+                next_rss += min(args.window, 10.0)
             if now >= next_send:
                 sample = samples[sent % len(samples)]
                 header = Header(frame_id='left_camera_optical_frame')
@@ -111,19 +117,44 @@ def main() -> int:
     begin = end - args.seconds
     print(f'{args.width}x{args.height}, {args.rate:g} Hz in for {args.seconds:g} s: sent {sent} pairs, '
           f'received {len(received)} depth images ({len(received) / args.seconds:.2f} Hz out)')
-    print('| window | depth out | latency p50 ms | p95 ms | max ms |')
-    print('|---|---|---|---|---|')
-    for window in range(int(args.seconds // 30) or 1):
-        low, high = begin + 30 * window, begin + 30 * (window + 1)
+    w = args.window
+    print('| window | depth out | latency p50 ms | p95 ms | max ms | node RSS MiB |')
+    print('|---|---|---|---|---|---|')
+    for window in range(int(args.seconds // w) or 1):
+        low, high = begin + w * window, begin + w * (window + 1)
         lat = sorted(latency for t, latency in received if low <= t < high)
+        memory = [m for t, m in rss if w * window <= t < w * (window + 1)]
         if lat:
-            print(f'| {30 * window}-{30 * (window + 1)} s | {len(lat)} | {statistics.median(lat) * 1000:.0f} | '
-                  f'{lat[int(0.95 * (len(lat) - 1))] * 1000:.0f} | {lat[-1] * 1000:.0f} |')
+            print(f'| {w * window:g}-{w * (window + 1):g} s | {len(lat)} | {statistics.median(lat) * 1000:.0f} | '
+                  f'{lat[int(0.95 * (len(lat) - 1))] * 1000:.0f} | {lat[-1] * 1000:.0f} | '
+                  f'{max(memory) if memory else float("nan"):.0f} |')
+    if len(rss) >= 3:
+        # Least-squares slope of RSS after the first window (warm-up: allocator, first frames).
+        steady = [(t, m) for t, m in rss if t >= min(w, args.seconds / 3)] or rss
+        times = [t for t, _ in steady]
+        mean_t, mean_m = statistics.fmean(times), statistics.fmean(m for _, m in steady)
+        spread = sum((t - mean_t) ** 2 for t in times) or 1.0
+        slope = sum((t - mean_t) * (m - mean_m) for t, m in steady) / spread
+        print(f'node RSS slope after warm-up: {slope * 3600:+.1f} MiB/hour ({len(steady)} samples)')
     if diagnostics:
         values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
         print('node diagnostics: ' + ', '.join(f'{k} {v}' for k, v in values.items()))
+        # Per set: every set the synchroniser completed was published, superseded or failed.
+        sets_in, published = int(values.get('sets_in', 0)), int(values.get('published', 0))
+        superseded = int(values.get('dropped_superseded', 0))
+        failed = sum(int(v) for k, v in values.items() if k.startswith('dropped_error_'))
+        print(f'accounting: {sent} sets sent, {sets_in} completed in the node = {published} published + '
+              f'{superseded} superseded + {failed} failed + {sets_in - published - superseded - failed} unaccounted; '
+              f'{sent - sets_in} never completed (messages lost in transport or still queued)')
     print(f'node peak RSS: {peak_kib / 1024:.0f} MiB')
     return 0
+
+
+def _rss_mib(pid: int) -> float:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024
+    return float('nan')
 
 
 if __name__ == '__main__':

@@ -418,6 +418,7 @@ class _StereoDepth:
                   KeyValue(key='rate_out_hz', value=f'{rate_out:.2f}'),
                   KeyValue(key='inference_ms_p50', value=f'{p50:.1f}'),
                   KeyValue(key='inference_ms_p95', value=f'{p95:.1f}'),
+                  KeyValue(key='sets_in', value=str(self._counts['sets_in'])),
                   KeyValue(key='published', value=str(self._counts['published']))]
         values += [KeyValue(key=f'dropped_{reason}', value=str(count)) for reason, count in sorted(dropped.items())]
         values.append(KeyValue(key='time_jumps', value=str(self.sync.time_jumps)))
