@@ -101,9 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         source = str(args.bag) if args.bag is not None else f'{args.left_dir} + {args.right_dir}'
         provenance = {'adapted_from': str(args.checkpoint), 'base_metadata': metadata, 'source': source,
                       'pairs': len(frames), 'steps': report.steps, 'seconds': round(report.seconds, 1),
-                      'rollbacks': report.rollbacks, 'adaptation': {
-                          key: list(value) if isinstance(value, tuple) else value
-                          for key, value in config.__dict__.items()}}
+                      'rollbacks': report.rollbacks, 'adaptation': config.to_dict()}
         save_checkpoint(args.out, model, metadata=provenance)
         print(f'{report.steps} steps in {report.seconds / 60:.1f} min on {len(frames)} pairs '
               f'({report.rollbacks} rolled back)')

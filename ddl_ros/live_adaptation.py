@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import torch
 
 from ddl_core.adaptation import AdaptConfig, Adapter
 from ddl_core.checkpoint import save_checkpoint
@@ -31,6 +32,9 @@ class LiveAdaptation:
     def __init__(self, model: DDLNet, config: AdaptConfig, *, on_weights: Callable[[DDLNet], None],
                  save_path: str | Path | None = None, save_period_sec: float = 60.0,
                  metadata: dict[str, Any] | None = None, on_error: Callable[[Exception], None] | None = None):
+        # Small Adam updates can leave denormal weights, which the CPU computes with orders of
+        # magnitude slower; flushing them to zero costs nothing in accuracy (process-wide).
+        torch.set_flush_denormal(True)
         self.adapter = Adapter(model, config)
         self.on_weights = on_weights
         self.save_path = Path(save_path) if save_path else None
@@ -90,7 +94,7 @@ class LiveAdaptation:
         self.saves += 1
         return save_checkpoint(self.save_path, self.adapter.model, metadata={
             **self.metadata, 'adaptation_steps': self.adapter.steps, 'rollbacks': self.adapter.rollbacks,
-            'adaptation': {k: list(v) if isinstance(v, tuple) else v for k, v in self.adapter.config.__dict__.items()}})
+            'adaptation': self.adapter.config.to_dict()})
 
     def stop(self) -> None:
         """Finish the step in flight, then save (when a path is set)."""

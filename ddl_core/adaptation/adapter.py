@@ -48,6 +48,10 @@ class AdaptConfig:
         if self.divergence_factor <= 1:
             raise ConfigError('divergence_factor must be > 1')
 
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values (lists, not tuples) for checkpoint metadata."""
+        return {key: list(value) if isinstance(value, tuple) else value for key, value in self.__dict__.items()}
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> AdaptConfig:
         if not isinstance(data, dict):
