@@ -154,6 +154,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--threads', type=int, default=None)
     parser.add_argument('--out', type=Path, default=Path('out/eval'))
     args = parser.parse_args(argv)
+    needed = {'drivingstereo': ('left_dir', 'right_dir', 'depth_dir', 'calibration'),
+              'sceneflow': ('left_dir', 'right_dir', 'disparity_dir'),
+              'folder': ('left_dir', 'right_dir', 'depth_dir', 'camera_file')}.get(args.kind, ())
+    missing = [f'--{name.replace("_", "-")}' for name in needed if getattr(args, name) is None]
+    if missing:
+        parser.error(f'--kind {args.kind} needs {" ".join(missing)}')     # one line, exit 2
     try:
         estimators = [DepthEstimator.from_checkpoint(path, num_threads=args.threads) for path in args.checkpoint]
         estimator = estimators[0]

@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f'wrote {path}')
         return 0
     except (DDLError, DDLRosError, OSError, ValueError) as error:
-        print(f'ddl-demo: {error}', file=sys.stderr)
+        print(f'ddl-demo-bag: {error}', file=sys.stderr)
         return 1
 
 

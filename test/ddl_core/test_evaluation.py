@@ -41,3 +41,13 @@ def test_table_equals_a_hand_computation(tmp_path: Path) -> None:
     assert all(p.is_file() for p in paths)
     assert '| fixed | 1.00 | 2.00 |' in (tmp_path / 'metrics.md').read_text()
     assert (tmp_path / 'metrics.csv').read_text().splitlines()[1].startswith('fixed,1.0,2.0,')
+
+
+def test_a_kind_without_its_folders_is_a_usage_error(capsys) -> None:
+    import pytest
+
+    from ddl_core.evaluation import main
+    with pytest.raises(SystemExit) as stop:
+        main(['--checkpoint', 'x.pt', '--kind', 'drivingstereo', '--left-dir', 'L'])
+    assert stop.value.code == 2
+    assert '--right-dir --depth-dir --calibration' in capsys.readouterr().err
