@@ -4,6 +4,8 @@ Kinds of pair (each deterministic in its seed):
 
 * ``street``: ``random_street_scene`` with procedural textures, DrivingStereo half-size camera;
 * ``street_photo``: the same streets with photo textures on half the surfaces (needs ``photo_dir``);
+* ``street_hazard``: photo streets plus what stereo finds hard: random skies, a repeating photo road,
+  textureless and over-exposed boards (``random_street_scene(hazards=True)``);
 * ``objects``: ``random_object_scene``: its own random camera and depth range, photo textures when
   ``photo_dir`` is given. Its depth range is stored with the pair (``load_cached_range``).
 """
@@ -26,7 +28,7 @@ from ddl_core.geometry import StereoCamera
 
 __all__ = ['KINDS', 'cache_path', 'load_cached', 'load_cached_range', 'render_cache']
 
-KINDS = ('street', 'street_photo', 'objects')
+KINDS = ('street', 'street_photo', 'street_hazard', 'objects')
 
 
 def cache_path(folder: Path, seed: int, kind: str = 'street', photo_dir: str | None = None) -> Path:
@@ -46,10 +48,10 @@ def _render_one(folder: Path, seed: int, camera: StereoCamera, kind: str = 'stre
     depth_range = None
     if kind == 'street':
         sample = render_random_pair(seed, camera)
-    elif kind == 'street_photo':
+    elif kind in ('street_photo', 'street_hazard'):
         if photos is None:
-            raise ValueError('street_photo pairs need a photo folder')
-        scene = random_street_scene(seed, photo_count=len(photos))
+            raise ValueError(f'{kind} pairs need a photo folder')
+        scene = random_street_scene(seed, photo_count=len(photos), hazards=kind == 'street_hazard')
         sample = render_pair(scene, camera, noise_std=1.0, seed=seed, photos=photos)
     elif kind == 'objects':
         made = random_object_scene(seed, photo_count=len(photos) if photos else 0)

@@ -46,11 +46,49 @@ SCENEFLOW = StereoCamera(
 
 # Material kinds. PHOTO: a photograph from a PhotoLibrary (the rectangle's ``photo`` index), ``scale``
 # metres per texel, tinted by ``colour``.
-NOISE, ROAD, FACADE, VEHICLE, PATCHES, PHOTO = range(6)
+# PLAIN: a uniform colour (no texture at all: stereo cannot match inside it).
+NOISE, ROAD, FACADE, VEHICLE, PATCHES, PHOTO, PLAIN = range(7)
 
 _NEAR = 0.05  # metres: nothing closer than this to a camera is rendered
 _LIGHT = np.array([-0.35, -0.8, -0.45]) / np.linalg.norm([-0.35, -0.8, -0.45])
 _CAMERA_HEIGHT = 1.6
+
+
+@dataclass(frozen=True)
+class SkyStyle:
+    """How the sky (no depth) looks: a colour from ``horizon`` to ``top`` with elevation, value-noise
+    clouds of ``clouds`` amplitude, and a glare (sun, lens flare) of ``glare`` strength around the
+    direction ``sun`` (x, y per unit z), which saturates the sensor. The default is the original sky.
+    """
+
+    horizon: tuple[float, float, float] = (0.55, 0.7, 0.95)
+    top: tuple[float, float, float] = (0.25, 0.45, 0.85)
+    clouds: float = 0.12
+    cloud_seed: int = 4242
+    glare: float = 0.0
+    sun: tuple[float, float] = (0.0, -0.3)
+
+
+def random_sky(rng: np.random.Generator) -> SkyStyle:
+    """A random sky: clear, uniform, hazy/overcast, cloudy, over-exposed with glare, or night."""
+    style = rng.choice(['clear', 'uniform', 'overcast', 'cloudy', 'glare', 'night'])
+    sun = (float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-0.4, 0.0)))
+    seed = int(rng.integers(1 << 30))
+    if style == 'night':
+        level = rng.uniform(0.0, 0.08)
+        base = tuple(float(level * c) for c in rng.uniform(0.6, 1.2, 3))
+        return SkyStyle(horizon=base, top=base, clouds=float(rng.uniform(0.0, 0.02)), cloud_seed=seed)
+    if style in ('uniform', 'overcast'):
+        grey = rng.uniform(0.55, 1.0) if style == 'overcast' else rng.uniform(0.3, 0.9)
+        tint = rng.uniform(0.9, 1.1, 3) if style == 'overcast' else rng.uniform(0.5, 1.2, 3)
+        base = tuple(float(min(grey * c, 1.1)) for c in tint)
+        top = base if style == 'uniform' else tuple(float(c * rng.uniform(0.85, 1.0)) for c in base)
+        return SkyStyle(horizon=base, top=top, clouds=float(rng.uniform(0.0, 0.03)), cloud_seed=seed)
+    horizon = tuple(float(c) for c in rng.uniform([0.45, 0.6, 0.8], [0.85, 0.9, 1.05]))
+    top = tuple(float(c) for c in rng.uniform([0.1, 0.25, 0.5], [0.5, 0.65, 0.95]))
+    clouds = float(rng.uniform(0.1, 0.3)) if style == 'cloudy' else float(rng.uniform(0.0, 0.06))
+    glare = float(rng.uniform(0.8, 3.0)) if style == 'glare' else 0.0
+    return SkyStyle(horizon=horizon, top=top, clouds=clouds, cloud_seed=seed, glare=glare, sun=sun)
 
 
 @dataclass
@@ -67,6 +105,7 @@ class Scene:
     scales: list[float] = field(default_factory=list)
     seeds: list[int] = field(default_factory=list)
     photos: list[int] = field(default_factory=list)
+    sky: SkyStyle = field(default_factory=lambda: SkyStyle())
 
     def __len__(self) -> int:
         return len(self.origins)
@@ -194,6 +233,8 @@ def _material(kind: int, a: Array, b: Array,
         return wall * (1 - window) + glass * window
     if kind == VEHICLE:
         return base * (0.75 + 0.6 * (noise[:, None] - 0.5))
+    if kind == PLAIN:
+        return np.broadcast_to(base, (a.shape[0], 3)).astype(np.float32)
     if kind == PATCHES:
         coarse = _value_noise(a / scale, b / scale, seed + 1)
         steps = np.floor(coarse * 4.0) / 4.0
@@ -201,12 +242,18 @@ def _material(kind: int, a: Array, b: Array,
     return base * (0.25 + 1.2 * (noise[:, None] - 0.5) + 0.6)
 
 
-def _sky(dir_x: Array, dir_y: Array) -> Array:
+def _sky(dir_x: Array, dir_y: Array, style: SkyStyle = SkyStyle()) -> Array:
     """Sky colour as a function of ray direction only (points at infinity: same in both views)."""
-    elevation = np.clip(-dir_y, -0.2, 1.0)
-    clouds = _value_noise(dir_x * 6.0, dir_y * 14.0, 4242)
-    blue = np.stack([0.55 - 0.3 * elevation, 0.7 - 0.25 * elevation, 0.95 - 0.1 * elevation], -1)
-    return blue + 0.12 * (clouds[..., None] - 0.5)
+    elevation = np.clip(-dir_y, -0.2, 1.0)[..., None]
+    horizon, top = np.asarray(style.horizon), np.asarray(style.top)
+    colour = horizon + (top - horizon) * elevation       # elevation 0: horizon, 1: top
+    if style.clouds:
+        clouds = _value_noise(dir_x * 6.0, dir_y * 14.0, style.cloud_seed)
+        colour = colour + style.clouds * (clouds[..., None] - 0.5)
+    if style.glare:
+        distance2 = (dir_x - style.sun[0]) ** 2 + (dir_y - style.sun[1]) ** 2
+        colour = colour + style.glare * (np.exp(-distance2 / 0.004) + 0.25 * np.exp(-distance2 / 0.05))[..., None]
+    return colour
 
 
 # --- ray casting -----------------------------------------------------------------------------
@@ -272,7 +319,7 @@ def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
         coord_a[r0:r1, c0:c1][hit] = a[hit]
         coord_b[r0:r1, c0:c1][hit] = b[hit]
 
-    image = _sky(dir_x[None, :], dir_y[:, None]).astype(np.float32)
+    image = _sky(dir_x[None, :], dir_y[:, None], scene.sky).astype(np.float32)
     hit_any = owner >= 0
     flat_owner = owner[hit_any]
     flat_depth = depth[hit_any]
@@ -325,7 +372,7 @@ def render_pair(scene: Scene, camera: StereoCamera, *, position: npt.ArrayLike =
 # --- scene generation ------------------------------------------------------------------------
 
 def random_street_scene(seed: int, *, length: float = 160.0, photo_count: int = 0,
-                        photo_share: float = 0.5) -> Scene:
+                        photo_share: float = 0.5, hazards: bool = False) -> Scene:
     """A random driving-like street in world coordinates (camera 0 at the origin, road at y = 1.6).
 
     With ``photo_count`` > 0, each building, vehicle, board and the backdrop is textured with one of
@@ -343,9 +390,17 @@ def random_street_scene(seed: int, *, length: float = 160.0, photo_count: int = 
 
     # Road: u = x across (centre at road_shift), v = z along; normal (0, -1, 0) points up.
     road_shift = rng.uniform(-1.5, 1.5)
-    scene.add_rect((road_shift, h, 0.0), (1, 0, 0), (0, 0, 1), (-80, 80, -20, length + 400),
-                   kind=ROAD, colour=np.array([0.38, 0.38, 0.4]) * rng.uniform(0.7, 1.2),
-                   scale=rng.uniform(0.3, 0.8), seed=next(next_seed))
+    road_colour, road_scale = np.array([0.38, 0.38, 0.4]) * rng.uniform(0.7, 1.2), rng.uniform(0.3, 0.8)
+    hazard_rng = np.random.default_rng([seed, 4711]) if hazards else None
+    if hazard_rng is not None and photo_count and hazard_rng.random() < 0.6:
+        # A photo road repeating every 1.5-8 m (photos are <= 1024 px): periodic texture, aliasing.
+        scene.add_rect((road_shift, h, 0.0), (1, 0, 0), (0, 0, 1), (-80, 80, -20, length + 400),
+                       kind=PHOTO, colour=hazard_rng.uniform(0.6, 1.1, 3),
+                       scale=hazard_rng.uniform(1.5, 8.0) / 1024.0, seed=next(next_seed),
+                       photo=int(hazard_rng.integers(photo_count)))
+    else:
+        scene.add_rect((road_shift, h, 0.0), (1, 0, 0), (0, 0, 1), (-80, 80, -20, length + 400),
+                       kind=ROAD, colour=road_colour, scale=road_scale, seed=next(next_seed))
     # Buildings: blocks with gaps along both sides.
     for side in (-1.0, 1.0):
         z = rng.uniform(-10.0, 5.0)
@@ -394,7 +449,22 @@ def random_street_scene(seed: int, *, length: float = 160.0, photo_count: int = 
         scene.add_rect((x, y, z), u_axis, v_axis, (-size_u / 2, size_u / 2, -size_v / 2, size_v / 2),
                        kind=rng.choice([NOISE, PATCHES]), colour=colour(0.15, 1.0),
                        scale=rng.uniform(0.15, 0.6) * max(size_u, size_v), seed=next(next_seed))
+    if hazard_rng is not None:
+        _add_hazards(scene, hazard_rng)
     return scene.plain()
+
+
+def _add_hazards(scene: Scene, rng: np.random.Generator) -> None:
+    """A random sky and 1-5 textureless or over-exposed (saturating) boards, 2-60 m ahead."""
+    scene.sky = random_sky(rng)
+    for _ in range(rng.integers(1, 6)):
+        z = rng.uniform(2.0, 60.0)
+        x, y = rng.uniform(-0.5, 0.5) * z, rng.uniform(-0.3, 0.1) * z
+        size_u, size_v = rng.uniform(0.3, 0.06 * z + 0.8, 2)
+        saturated = rng.random() < 0.3
+        colour = rng.uniform(1.6, 3.0, 3) if saturated else rng.uniform(0.05, 0.95) * rng.uniform(0.7, 1.0, 3)
+        scene.add_rect((x, y, z), (1, 0, 0), (0, 1, 0), (-size_u / 2, size_u / 2, -size_v / 2, size_v / 2),
+                       kind=PLAIN, colour=colour, scale=1.0, seed=0)
 
 
 class _PhotoScene(Scene):
@@ -407,7 +477,7 @@ class _PhotoScene(Scene):
     def add_rect(self, origin: npt.ArrayLike, u_axis: npt.ArrayLike, v_axis: npt.ArrayLike,
                  extent: tuple[float, float, float, float], *, kind: int, colour: npt.ArrayLike,
                  scale: float, seed: int, two_sided: bool = True, photo: int = -1) -> None:
-        if photo < 0 and self._count and kind != ROAD and self._rng.random() < self._share:
+        if photo < 0 and self._count and kind not in (ROAD, PLAIN) and self._rng.random() < self._share:
             kind, photo = PHOTO, int(self._rng.integers(self._count))
             colour = self._rng.uniform(0.75, 1.15, 3)
             scale = float(self._rng.uniform(0.004, 0.03))   # metres per texel: a 1024-px photo spans 4-30 m
@@ -431,7 +501,7 @@ class _PhotoScene(Scene):
     def plain(self) -> Scene:
         """The same rectangles as a plain Scene (picklable, no generator attached)."""
         return Scene(self.origins, self.u_axes, self.v_axes, self.extents, self.two_sided, self.kinds,
-                     self.colours, self.scales, self.seeds, self.photos)
+                     self.colours, self.scales, self.seeds, self.photos, self.sky)
 
 
 def render_random_pair(seed: int, camera: StereoCamera = DRIVINGSTEREO_HALF, *,

@@ -31,6 +31,7 @@ class DataConfig:
     # its own random camera and depth range (ddl_core.data.objects).
     photo_dir: str = ''
     photo_street_count: int = 0
+    hazard_street_count: int = 0             # street_hazard pairs (skies, repeating road, textureless)
     object_count: int = 0
     augmentation: str = 'basic'              # none | basic | strong (per-view photometric)
     # drivingstereo / sceneflow / folder: explicit folders
@@ -57,12 +58,17 @@ class DataConfig:
         object.__setattr__(self, 'crop', tuple(self.crop))
         if len(self.crop) != 2 or min(self.crop) <= 0:
             raise ConfigError(f'data.crop must be [height, width] > 0, got {self.crop}')
-        if self.train_count < 0 or self.val_count < 0 or self.photo_street_count < 0 or self.object_count < 0:
-            raise ConfigError('data.train_count, photo_street_count, object_count and val_count must be >= 0')
-        if self.kind == 'synthetic' and self.train_count + self.photo_street_count + self.object_count == 0:
-            raise ConfigError('data: no training pairs (train_count + photo_street_count + object_count = 0)')
-        if self.photo_street_count and not self.photo_dir:
-            raise ConfigError('data.photo_street_count needs data.photo_dir (a folder of photos)')
+        counts = (self.train_count, self.val_count, self.photo_street_count, self.hazard_street_count,
+                  self.object_count)
+        if min(counts) < 0:
+            raise ConfigError('data.train_count, photo_street_count, hazard_street_count, object_count and '
+                              'val_count must be >= 0')
+        if self.kind == 'synthetic' and sum(counts) - self.val_count == 0:
+            raise ConfigError('data: no training pairs (train_count + photo_street_count + hazard_street_count '
+                              '+ object_count = 0)')
+        for name in ('photo_street_count', 'hazard_street_count'):
+            if getattr(self, name) and not self.photo_dir:
+                raise ConfigError(f'data.{name} needs data.photo_dir (a folder of photos)')
         if self.augmentation not in ('none', 'basic', 'strong'):
             raise ConfigError(f'data.augmentation must be none, basic or strong, got {self.augmentation!r}')
         if self.val_first_seed < self.train_first_seed + self.train_count and \

@@ -107,6 +107,9 @@ def build_frames(data: DataConfig) -> tuple[StereoFrames, StereoFrames]:
         if data.photo_street_count:
             train_paths += render_cache(cache, range(first, first + data.photo_street_count), camera=camera,
                                         workers=workers, kind='street_photo', photo_dir=photos)
+        if data.hazard_street_count:
+            train_paths += render_cache(cache, range(first, first + data.hazard_street_count), camera=camera,
+                                        workers=workers, kind='street_hazard', photo_dir=photos)
         if data.object_count:
             train_paths += render_cache(cache, range(first, first + data.object_count), workers=workers,
                                         kind='objects', photo_dir=photos)

@@ -11,7 +11,8 @@ from ddl_core.data.cache import load_cached_range, render_cache
 from ddl_core.data.datasets import CachedFrames, CroppedPairs, per_view_photometric
 from ddl_core.data.objects import random_object_scene
 from ddl_core.data.photos import PhotoLibrary
-from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, PHOTO, random_street_scene, render_pair
+from ddl_core.data.synthetic import (DRIVINGSTEREO_HALF, PHOTO, PLAIN, Scene, SkyStyle, _sky, random_sky,
+                                     random_street_scene, render_pair)
 from ddl_core.errors import DDLError
 
 from test_synthetic import warp_right_to_left
@@ -115,3 +116,50 @@ def test_per_view_photometric_changes_the_views_independently() -> None:
         assert left.shape == image.shape and left.dtype == np.uint8
         differences.append(np.abs(left.astype(int) - right.astype(int)).mean())
     assert np.mean(differences) > 2.0       # two cameras, not one
+
+
+def test_hazard_streets_keep_the_procedural_scene_and_add_hard_cases(photo_dir: Path) -> None:
+    library = PhotoLibrary(photo_dir)
+    seeds = range(12)
+    plain = [random_street_scene(seed, photo_count=len(library)) for seed in seeds]
+    hazard = [random_street_scene(seed, photo_count=len(library), hazards=True) for seed in seeds]
+    for before, after in zip(plain, hazard):
+        # Same buildings, vehicles and boards (the hazards draw from their own generator) ...
+        count = len(before)
+        assert np.allclose(np.array(before.origins[1:]), np.array(after.origins[1:count]))
+        # ... then 1-5 textureless/over-exposed boards and a sky of its own.
+        assert 1 <= len(after) - count <= 5 and set(after.kinds[count:]) == {PLAIN}
+        assert after.sky != SkyStyle() and before.sky == SkyStyle()
+    # Most hazard streets get a repeating photo road (1.5-8 m per repeat of a <= 1024 px photo).
+    roads = [scene.scales[0] * 1024 for scene in hazard if scene.kinds[0] == PHOTO]
+    assert len(roads) >= 4 and all(1.5 <= period <= 8.0 for period in roads)
+
+
+def test_hazard_sky_is_at_infinity_and_plain_boards_have_no_texture(photo_dir: Path) -> None:
+    library = PhotoLibrary(photo_dir)
+    camera = DRIVINGSTEREO_HALF
+    for seed in range(4):
+        scene = random_street_scene(seed, photo_count=len(library), hazards=True)
+        sample = render_pair(scene, camera, noise_std=0.0, seed=seed, photos=library)
+        both_sky = np.isnan(sample.depth) & np.isnan(sample.right_depth)
+        if both_sky.sum() > 50:   # no parallax at infinity: the same colour in both views
+            assert np.abs(sample.left[both_sky].astype(int) - sample.right[both_sky]).max() <= 1
+    # A lone PLAIN board in front of the sky renders one colour (lighting is constant on a plane).
+    board = Scene()
+    board.add_rect((0.0, 0.0, 5.0), (1, 0, 0), (0, 1, 0), (-1, 1, -1, 1), kind=PLAIN,
+                   colour=np.array([0.4, 0.5, 0.6]), scale=1.0, seed=0)
+    sample = render_pair(board, camera, noise_std=0.0)
+    inside = np.isfinite(sample.depth)
+    assert inside.mean() > 0.05 and np.ptp(sample.left[inside], axis=0).max() == 0
+
+
+def test_random_skies_vary_and_saturate_only_with_glare() -> None:
+    rng = np.random.default_rng(3)
+    skies = [random_sky(rng) for _ in range(60)]
+    assert len({sky.horizon for sky in skies}) == 60
+    assert any(max(sky.horizon) < 0.1 for sky in skies)            # night
+    assert any(sky.horizon == sky.top for sky in skies)             # uniform
+    assert any(sky.glare > 0 for sky in skies)
+    # The default sky is the original one: linear in elevation from (0.55, 0.7, 0.95) at the horizon.
+    colour = _sky(np.zeros(1, np.float32), np.array([-0.5], np.float32), SkyStyle(clouds=0.0))
+    assert np.allclose(colour[0], [0.55 - 0.15, 0.7 - 0.125, 0.95 - 0.05])

@@ -70,3 +70,10 @@ def test_randomised_data_options_are_validated() -> None:
         TrainConfig.from_dict({'data': {'train_count': 0}})
     config = TrainConfig.from_dict({'data': {'train_count': 0, 'object_count': 5}, 'run': {'init_checkpoint': 'x.pt'}})
     assert config.data.object_count == 5 and config.run.init_checkpoint == 'x.pt'
+
+
+def test_hazard_streets_need_photos() -> None:
+    with pytest.raises(ConfigError, match='hazard_street_count needs data.photo_dir'):
+        TrainConfig.from_dict({'data': {'hazard_street_count': 10}})
+    config = TrainConfig.from_dict({'data': {'train_count': 0, 'hazard_street_count': 3, 'photo_dir': '/photos'}})
+    assert config.data.hazard_street_count == 3
