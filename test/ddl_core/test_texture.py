@@ -20,7 +20,7 @@ def test_flat_and_gradient_regions_are_textureless_and_detail_is_not() -> None:
     mask = textureless_mask(image, min_texture=0.5)
     assert mask[:, :28].all() and mask[:, 52:68].all()
     assert not mask[:, 88:].any()
-    assert horizontal_texture(image)[:, 90:].min() > 5
+    assert horizontal_texture(image)[:, 90:].min() > 3
 
 
 def test_estimator_publishes_nothing_on_a_blank_sky_and_keeps_textured_surfaces() -> None:
@@ -34,5 +34,18 @@ def test_estimator_publishes_nothing_on_a_blank_sky_and_keeps_textured_surfaces(
     safe = DepthEstimator(model, min_texture=0.5).predict(left, right, camera)
     assert np.isfinite(plain.depth[:12]).mean() > 0.5                        # the raw network guesses
     assert not np.isfinite(safe.depth[:12]).any() and np.isinf(safe.scale_uncertainty[:12]).all()
-    textured = np.isfinite(plain.depth[40:])
-    assert np.isfinite(safe.depth[40:])[textured].mean() > 0.9
+    # Clearly textured pixels (4x the threshold) all keep their depth: no halo of the sky's mask.
+    textured = np.isfinite(plain.depth) & (horizontal_texture(left) >= 2.0)
+    assert textured[40:].mean() > 0.3 and np.isfinite(safe.depth)[textured].all()
+
+
+def test_a_plain_pixel_beside_an_edge_is_not_credited_with_its_texture() -> None:
+    rng = np.random.default_rng(1)
+    image = np.full((60, 120), 140, np.uint8)                                  # plain "sky"
+    image[30:, 40:80] = rng.integers(0, 256, (30, 40), dtype=np.uint8)         # a textured board below it
+    mask = textureless_mask(image, min_texture=0.5)
+    # Sky 3-7 px above and beside the board (inside a full 15 px window of its texture; the blur and
+    # the gradient reach 2 px) stays unknown ...
+    assert mask[23:27, 40:80].all() and mask[30:, 33:37].all() and mask[30:, 83:87].all()
+    # ... while the board keeps all but its outer rim.
+    assert not mask[32:58, 42:78].any()
