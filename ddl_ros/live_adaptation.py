@@ -3,7 +3,8 @@
 Inference never waits on it: sets are offered to a one-slot mailbox (a newer one replaces one not
 yet taken), the step runs on a trainable copy of the network, and the inference copy is replaced by
 the adapted weights after each step (one attribute assignment). The Adapter rolls back to the last
-good weights when the loss diverges. Weights are saved every ``save_period_sec`` and on stop.
+good weights when the loss diverges. Weights are saved every ``save_period_sec`` and on stop,
+whenever a step changed them since the last save.
 """
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ class LiveAdaptation:
         self.on_weights = on_weights
         self.save_path = Path(save_path) if save_path else None
         self.save_period_sec = save_period_sec
+        self._saved_steps = 0
         self.metadata = dict(metadata or {})
         self.on_error = on_error
         self.last_loss = math.nan
@@ -88,9 +90,11 @@ class LiveAdaptation:
                 self.save()
 
     def save(self) -> Path | None:
-        if self.save_path is None:
+        """Write the weights, unless nothing was adapted since the last write (None then)."""
+        if self.save_path is None or self.adapter.steps == self._saved_steps:
             return None
         self._last_save = time.monotonic()
+        self._saved_steps = self.adapter.steps
         self.saves += 1
         return save_checkpoint(self.save_path, self.adapter.model, metadata={
             **self.metadata, 'adaptation_steps': self.adapter.steps, 'rollbacks': self.adapter.rollbacks,

@@ -45,6 +45,12 @@ def test_steps_in_the_background_swap_weights_and_save(tmp_path: Path) -> None:
     assert not np.allclose(np.nan_to_num(after), np.nan_to_num(before))   # inference runs the new weights
     _, metadata = load_checkpoint(tmp_path / 'live.pt')
     assert metadata['adaptation_steps'] == live.steps and metadata['source'] == 'test'
+    # Nothing adapted, nothing written: a save never records unchanged weights as adapted.
+    idle = LiveAdaptation(model, AdaptConfig(), on_weights=on_weights, save_path=tmp_path / 'idle.pt',
+                          save_period_sec=0.0)
+    time.sleep(0.5)
+    idle.stop()
+    assert idle.saves == 0 and not (tmp_path / 'idle.pt').exists()
 
 
 def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(tmp_path: Path) -> None:
