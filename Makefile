@@ -10,7 +10,7 @@ export ROS_DOMAIN_ID ?= 87
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_loopback.xml
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 
-.PHONY: venv demo demo-pair test bench clean
+.PHONY: venv demo demo-pair lint test bench clean
 
 venv: $(STAMP)
 
@@ -27,7 +27,11 @@ demo: $(STAMP)
 demo-pair: $(STAMP)
 	$(PY) -m ddl_core.demo --out out/demo_pair
 
-test: $(STAMP)
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+
+test: lint
 	$(PY) -m pytest -q test
 
 bench: $(STAMP)

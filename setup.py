@@ -29,7 +29,7 @@ setup(
         'console_scripts': [
             'ddl-demo = ddl_core.demo:main',
             'ddl-train = ddl_core.training.cli:main',
-            'ddl-export = ddl_core.export:main',
+            'ddl-export = ddl_core.export_cli:main',
             'ddl-eval = ddl_core.evaluation:main',
             'stereo_depth_node = ddl_ros.stereo_depth_node:main',
             'stereo_depth_lifecycle_node = ddl_ros.stereo_depth_node:main_lifecycle',

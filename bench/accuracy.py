@@ -40,11 +40,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
 
-from ddl_core.baselines import disparities_to_reach, sgbm_depth   # noqa: E402
-from ddl_core.fill import background_fill                          # noqa: E402
-from ddl_core.geometry import StereoCamera                         # noqa: E402
-from ddl_core.inference import DepthEstimator                      # noqa: E402
-from outside_scenes import DEFAULT_PHOTOS, outside_road_frames     # noqa: E402
+from outside_scenes import DEFAULT_PHOTOS, outside_road_frames
+
+from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.fill import background_fill
+from ddl_core.geometry import StereoCamera
+from ddl_core.inference import DepthEstimator
 
 Frame = tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]
 #: depth, or (depth, scale uncertainty) for the network
@@ -56,7 +57,7 @@ def motorcycle_frames() -> list[Frame]:
     try:
         from skimage.data import stereo_motorcycle
     except ImportError:
-        raise SystemExit('bench/accuracy.py: the motorcycle set needs scikit-image (pip install scikit-image)')
+        raise SystemExit('bench/accuracy.py: the motorcycle set needs scikit-image (pip install scikit-image)') from None
     left, right, disparity = stereo_motorcycle()
     f, cx, cy, doffs, baseline = 3979.911 / 4, 1244.772 / 4, 1019.507 / 4, 124.343 / 4, 0.193001
     camera = StereoCamera(fx=f, fy=f, cx_left=cx, cx_right=cx + doffs, cy=cy, baseline=baseline,

@@ -23,13 +23,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
 
-from accuracy import motorcycle_frames, score_frames, table                # noqa: E402
-from ddl_core.adaptation import AdaptConfig, Adapter, sgbm_proxy           # noqa: E402
-from ddl_core.baselines import disparities_to_reach, sgbm_depth            # noqa: E402
-from ddl_core.checkpoint import load_checkpoint                            # noqa: E402
-from ddl_core.geometry import StereoCamera                                 # noqa: E402
-from ddl_core.inference import DepthEstimator                              # noqa: E402
-from outside_scenes import outside_road_frames                             # noqa: E402
+from accuracy import motorcycle_frames, score_frames, table
+from outside_scenes import outside_road_frames
+
+from ddl_core.adaptation import AdaptConfig, Adapter, sgbm_proxy
+from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.checkpoint import load_checkpoint
+from ddl_core.geometry import StereoCamera
+from ddl_core.inference import DepthEstimator
 
 
 def main() -> int:
@@ -78,8 +79,8 @@ def main() -> int:
     def sgbm(left: np.ndarray, right: np.ndarray, camera) -> np.ndarray:  # type: ignore[no-untyped-def]
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, low))
     methods = {'SGBM': sgbm,
-               'before adaptation': lambda l, r, c: before.predict(l, r, c).depth,
-               f'after {adapter.steps} steps': lambda l, r, c: after.predict(l, r, c).depth}
+               'before adaptation': lambda left, right, camera: before.predict(left, right, camera).depth,
+               f'after {adapter.steps} steps': lambda left, right, camera: after.predict(left, right, camera).depth}
     scores, seconds = score_frames(frames, methods, reference='SGBM', gt_range=(max(low, 1.0), high))
     print(table(f'{args.set}: adapted on its own unlabeled frames, {adapter.steps} steps, {cpu_minutes:.1f} CPU '
                 f'min ({(time.perf_counter() - wall) / 60:.1f} min wall, {args.threads} threads); losses: proxy '

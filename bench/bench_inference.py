@@ -21,16 +21,15 @@ from pathlib import Path
 
 
 def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict[str, float]:
+    import cv2
     import torch
 
     from ddl_core.baselines import disparities_to_reach, sgbm_depth
+    from ddl_core.checkpoint import DEFAULT_CHECKPOINT
     from ddl_core.config import preset
     from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
-    from ddl_core.checkpoint import DEFAULT_CHECKPOINT
     from ddl_core.inference import DepthEstimator
     from ddl_core.model import DDLNet
-
-    import cv2
 
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
@@ -52,7 +51,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
         if variant == 'onnx':
             import tempfile
 
-            from ddl_core.export import export_onnx
+            from ddl_core.onnx_backend import export_onnx
             path = Path(tempfile.mkdtemp()) / 'model.onnx'
             multiple = model.config.size_multiple
             pad = lambda v: -(-v // multiple) * multiple  # noqa: E731

@@ -37,13 +37,14 @@ def main() -> int:
     os.environ.update(loopback_environment(int(os.environ.get('ROS_DOMAIN_ID', '89'))))
 
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image
-    from diagnostic_msgs.msg import DiagnosticArray
-    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
-    from ddl_core.checkpoint import DEFAULT_CHECKPOINT
-    from ddl_ros.conversions import array_to_image, camera_info_from_camera
     from std_msgs.msg import Header
+
+    from ddl_core.checkpoint import DEFAULT_CHECKPOINT
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
+    from ddl_ros.conversions import array_to_image, camera_info_from_camera
 
     camera = DRIVINGSTEREO_HALF.resized(args.width, args.height)
     samples = list(render_sequence(args.frames, seed=77, camera=camera))

@@ -8,9 +8,9 @@ values).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from collections.abc import Callable
 from typing import Any, Literal, TypeVar
 
 import yaml

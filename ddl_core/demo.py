@@ -16,9 +16,9 @@ import torch
 
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
+from ddl_core.cli import run_command
 from ddl_core.config import preset
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
-from ddl_core.errors import DDLError
 from ddl_core.inference import DepthEstimator
 from ddl_core.metrics import depth_metrics, format_pmae_table
 from ddl_core.model import DDLNet
@@ -88,11 +88,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        return run(args)
-    except (DDLError, ValueError, OSError) as error:
-        print(f'ddl-demo: {error}', file=sys.stderr)
-        return 1
+    return run_command('ddl-demo', lambda: run(args))
 
 
 if __name__ == '__main__':

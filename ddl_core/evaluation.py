@@ -70,7 +70,7 @@ def pmae_bar_chart(metrics: Mapping[str, DepthMetrics], *, width: int = 900, hei
     bar = group * 0.8 / len(names)
     for b, (low, high) in enumerate(bins):
         x0 = left + b * group + group * 0.1
-        for m, name in enumerate(names):
+        for m in range(len(names)):
             h = values[m, b] / top * (bottom - upper)
             colour = palette[m % len(palette)]
             cv2.rectangle(image, (int(x0 + m * bar), int(bottom - h)), (int(x0 + (m + 1) * bar) - 1, bottom),
@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         estimator = estimators[0]
         frames = _frames(args)
         methods: dict[str, Predictor] = {}
-        for path, each in zip(args.checkpoint, estimators):
+        for path, each in zip(args.checkpoint, estimators, strict=True):
             methods[f'{path.parent.name}/{path.name}'] = _depth_of(each)
         if not args.no_sgbm:
             def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:

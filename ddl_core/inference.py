@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -13,12 +13,10 @@ import torch.nn.functional as F
 
 from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
-from ddl_core.texture import textureless_mask
-if TYPE_CHECKING:
-    from ddl_core.export import OnnxDDLNet
-from ddl_core.model import DDLNet
+from ddl_core.model import DDLNet, DepthNetwork
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
+from ddl_core.texture import textureless_mask
 
 __all__ = ['DepthEstimator', 'DepthResult']
 
@@ -66,7 +64,7 @@ class DepthEstimator:
     has almost no horizontal detail (plain sky, blank walls), with an infinite SU.
     """
 
-    def __init__(self, model: DDLNet | OnnxDDLNet, *, device: str | torch.device = 'cpu',
+    def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
                  num_threads: int | None = None, input_scale: float = 1.0,
                  min_depth: float | None = None, max_depth: float | None = None,
                  num_planes: int | None = None,
@@ -90,7 +88,7 @@ class DepthEstimator:
                 raise ValueError(f'num_threads must be >= 1, got {num_threads}')
             torch.set_num_threads(num_threads)
         self.device = torch.device(device)
-        self.model: DDLNet | OnnxDDLNet
+        self.model: DepthNetwork
         if isinstance(model, DDLNet):
             # BatchNorm folded into the convolutions: the same function, fewer passes over memory.
             self.model = optimise_for_inference(model).to(self.device)
@@ -118,7 +116,7 @@ class DepthEstimator:
     def from_onnx(cls, path: str | Path, *, num_threads: int | None = None,
                   **options: object) -> DepthEstimator:
         """Run an exported model (``ddl-export``) with onnxruntime on the CPU."""
-        from ddl_core.export import OnnxDDLNet
+        from ddl_core.onnx_backend import OnnxDDLNet  # onnxruntime is optional
         return cls(OnnxDDLNet(path, num_threads=num_threads), **options)  # type: ignore[arg-type]
 
     def load_weights(self, model: DDLNet) -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,7 @@ import yaml
 from ddl_core.adaptation import AdaptConfig
 from ddl_core.adaptation.offline import adapt_on_frames
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, save_checkpoint
+from ddl_core.cli import run_command
 from ddl_core.data.datasets import StereoFrames
 from ddl_core.data.folder import FolderFrames
 from ddl_core.errors import DDLError
@@ -77,7 +79,7 @@ def _config(args: argparse.Namespace) -> AdaptConfig:
     return AdaptConfig.from_dict(values)
 
 
-def _progress(total_steps: int, minutes: float):  # type: ignore[no-untyped-def]
+def _progress(total_steps: int, minutes: float) -> Callable[[int, float], None]:
     def show(step: int, loss: float) -> None:
         goal = f'/{total_steps}' if total_steps else f' ({minutes:g} min budget)'
         sys.stderr.write(f'\radapting: step {step}{goal}, loss {loss:.4f}   ')
@@ -87,7 +89,8 @@ def _progress(total_steps: int, minutes: float):  # type: ignore[no-untyped-def]
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    try:
+
+    def body() -> None:
         if args.minutes <= 0 and args.steps <= 0:
             raise DDLError('give --minutes and/or --steps')
         if args.threads:
@@ -107,10 +110,7 @@ def main(argv: list[str] | None = None) -> int:
               f'({report.rollbacks} rolled back)')
         print(report.table())
         print(f'wrote {args.out}')
-        return 0
-    except (DDLError, DDLRosError, OSError, ValueError) as error:
-        print(f'ddl-adapt: {error}', file=sys.stderr)
-        return 1
+    return run_command('ddl-adapt', body, expected=(DDLRosError,))
 
 
 if __name__ == '__main__':

@@ -16,6 +16,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
+from ddl_core.cli import run_command
 from ddl_core.errors import DDLError
 from ddl_ros.errors import DDLRosError
 
@@ -209,11 +210,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        return int(args.run(args))
-    except (DDLError, DDLRosError, OSError, ValueError) as error:
-        print(f'ddl-bag: {error}', file=sys.stderr)
-        return 1
+    return run_command('ddl-bag', lambda: int(args.run(args)), expected=(DDLRosError,))
 
 
 if __name__ == '__main__':

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from ddl_ros.errors import DDLRosError
 __all__ = ['BagEvaluation', 'evaluate_bags']
 
 
-def _stamp(msg) -> int:  # type: ignore[no-untyped-def]
+def _stamp(msg: Any) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
@@ -59,7 +60,7 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
             diagnostics = decode(message)
     camera = None
     if len(infos) == 2:
-        camera = camera_from_infos(infos['/left/camera_info'], infos['/right/camera_info'])  # type: ignore[arg-type]
+        camera = camera_from_infos(infos['/left/camera_info'], infos['/right/camera_info'])
     fb = camera.focal_baseline if camera is not None else None
     accumulator = DepthErrorAccumulator()
     rows: list[dict[str, object]] = []

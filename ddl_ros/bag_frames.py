@@ -8,8 +8,7 @@ import numpy as np
 
 from ddl_core.geometry import StereoCamera
 from ddl_ros.bagtools import BagMessage, decode, read_messages
-from ddl_ros.conversions import (camera_from_infos, compressed_to_array, depth_image_to_array, image_to_array,
-                                 to_rgb8)
+from ddl_ros.conversions import camera_from_infos, compressed_to_array, depth_image_to_array, image_to_array, to_rgb8
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['BagFrames']

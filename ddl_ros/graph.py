@@ -3,15 +3,15 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.publisher import Publisher
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 
 from ddl_ros.bagtools import BagMessage, message_class, read_messages, write_raw_bag
@@ -120,7 +120,7 @@ class Recorder:
                 message_class(msgtype), topic, self._store(topic, msgtype), qos, raw=True)
             self._subscribed.add(topic)
 
-    def _store(self, topic: str, msgtype: str):
+    def _store(self, topic: str, msgtype: str) -> Callable[[bytes], None]:
         def store(raw: bytes) -> None:
             with self._lock:
                 self.messages.append(BagMessage(topic, msgtype, time.time_ns(), bytes(raw)))

@@ -82,7 +82,7 @@ class LiveAdaptation:
                     losses = self.adapter.step(*pair)
                     self.last_loss = losses.total
                     self.on_weights(self.adapter.model)     # adapted, or rolled back to good weights
-                except Exception as error:     # noqa: BLE001 - the thread must survive any one bad step
+                except Exception as error:
                     self.errors += 1
                     if self.on_error is not None:
                         self.on_error(error)

@@ -13,6 +13,7 @@ import sys
 import threading
 import time
 from collections import Counter, deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +21,7 @@ import cv2
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
@@ -33,12 +33,18 @@ from stereo_msgs.msg import DisparityImage
 
 from ddl_core.adaptation import AdaptConfig
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
-from ddl_core.errors import DDLError
 from ddl_core.geometry import range_problem
 from ddl_core.inference import DepthEstimator
-from ddl_ros.conversions import (camera_from_infos, camera_info_from_camera, depth_to_disparity_image,
-                                 compressed_to_array, depth_to_image, depth_to_pointcloud, image_to_array,
-                                 to_rgb8)
+from ddl_ros.conversions import (
+    camera_from_infos,
+    camera_info_from_camera,
+    compressed_to_array,
+    depth_to_disparity_image,
+    depth_to_image,
+    depth_to_pointcloud,
+    image_to_array,
+    to_rgb8,
+)
 from ddl_ros.errors import CalibrationError, DDLRosError
 from ddl_ros.live_adaptation import LiveAdaptation
 from ddl_ros.sync import StereoSet, StereoSynchronizer
@@ -100,7 +106,8 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                            {'floating_point_range': _float_range(0.0, 1.0)}),
     'queue_size': (5, 'messages kept per input topic while waiting for a match', True, {'integer_range': _int_range(1, 100)}),
     'point_cloud.use_color': (True, 'add packed rgb from the left image to the point cloud', False, {}),
-    'point_cloud.stride': (1, 'keep every stride-th row and column of the point cloud', False, {'integer_range': _int_range(1, 64)}),
+    'point_cloud.stride': (1, 'keep every stride-th row and column of the point cloud', False,
+                           {'integer_range': _int_range(1, 64)}),
     'point_cloud.max_depth': (0.0, 'drop points farther than this (m); 0 = max_depth', False,
                               {'floating_point_range': _float_range(0.0, 5000.0)}),
 }
@@ -313,7 +320,7 @@ class _StereoDepth:
         return SetParametersResult(successful=True)
 
     # --- input -----------------------------------------------------------------------------------
-    def _receiver(self, slot: str):
+    def _receiver(self, slot: str) -> Callable[[Image | CameraInfo], None]:
         def receive(msg: Image | CameraInfo) -> None:
             self._last_arrival[slot] = time.monotonic()
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -336,7 +343,7 @@ class _StereoDepth:
                 continue
             try:
                 self._process(stereo_set)
-            except Exception as error:    # noqa: BLE001 - one bad frame (even out of memory) never ends the worker
+            except Exception as error:
                 self.errors[type(error).__name__] += 1
                 self._error_throttled(f'frame {stereo_set.stamp} skipped: {type(error).__name__}: {error}',
                                       key=f'{type(error).__name__}:{str(error)[:32]}')
@@ -491,7 +498,7 @@ class StereoDepthLifecycleNode(_StereoDepth, LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
             self._configure()
-        except Exception as error:   # noqa: BLE001 - a failed configure leaves the node unconfigured
+        except Exception as error:
             self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
             self._release()
             return TransitionCallbackReturn.FAILURE
@@ -523,7 +530,7 @@ def main(args: list[str] | None = None, *, lifecycle: bool = False) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as error:   # noqa: BLE001 - a startup failure is one line on stderr, exit 1
+    except Exception as error:
         reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         print(f'stereo_depth_node: {type(error).__name__}: {reason}', file=sys.stderr, flush=True)
         return 1

@@ -5,11 +5,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Protocol
 
+import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
-
-import cv2
 
 from ddl_core.data.cache import load_cached, load_cached_range
 from ddl_core.geometry import StereoCamera

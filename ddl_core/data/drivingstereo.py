@@ -107,7 +107,7 @@ class DrivingStereoFrame:
         if len(parts) != 7 or not all(p.isdigit() for p in parts):
             raise DrivingStereoError(f'{self.left}: cannot read a time from the file name {self.name!r}')
         year, month, day, hour, minute, second, milli = (int(p) for p in parts)
-        moment = datetime.datetime(year, month, day, hour, minute, second, tzinfo=datetime.timezone.utc)
+        moment = datetime.datetime(year, month, day, hour, minute, second, tzinfo=datetime.UTC)
         return int(moment.timestamp()) * 1_000_000_000 + milli * 1_000_000
 
 
@@ -152,7 +152,7 @@ class DrivingStereoFrames:
                 raise DrivingStereoError(f'cannot read {path} (missing or corrupt image)')
             images.append(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
         expected = (self.camera.height, self.camera.width)
-        for path, image in zip((frame.left, frame.right), images):
+        for path, image in zip((frame.left, frame.right), images, strict=True):
             if image.shape[:2] != expected:
                 raise DrivingStereoError(f'{path} is {image.shape[1]}x{image.shape[0]} but the calibration '
                                          f'says {self.camera.width}x{self.camera.height}')

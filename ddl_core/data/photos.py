@@ -105,7 +105,7 @@ def _distinct_images(folder: Path) -> list[Path]:
     for paths in by_folder.values():
         sizes = [_RESOLUTION_NAME.match(p.stem) for p in paths]
         if len(paths) > 1 and all(sizes):
-            chosen.append(max(zip(paths, sizes), key=lambda item: int(item[1].group(1)) * int(item[1].group(2)))[0])  # type: ignore[union-attr]
+            chosen.append(max(zip(paths, sizes, strict=True), key=lambda item: int(item[1].group(1)) * int(item[1].group(2)))[0])  # type: ignore[union-attr]
         else:
             chosen.extend(paths)
     return chosen

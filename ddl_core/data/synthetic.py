@@ -69,6 +69,11 @@ class SkyStyle:
     sun: tuple[float, float] = (0.0, -0.3)
 
 
+def _rgb(values: npt.ArrayLike) -> tuple[float, float, float]:
+    red, green, blue = (float(value) for value in np.asarray(values, dtype=np.float64))
+    return red, green, blue
+
+
 def random_sky(rng: np.random.Generator) -> SkyStyle:
     """A random sky: clear, uniform, hazy/overcast, cloudy, over-exposed with glare, or night."""
     style = rng.choice(['clear', 'uniform', 'overcast', 'cloudy', 'glare', 'night'])
@@ -76,16 +81,16 @@ def random_sky(rng: np.random.Generator) -> SkyStyle:
     seed = int(rng.integers(1 << 30))
     if style == 'night':
         level = rng.uniform(0.0, 0.08)
-        base = tuple(float(level * c) for c in rng.uniform(0.6, 1.2, 3))
+        base = _rgb(level * rng.uniform(0.6, 1.2, 3))
         return SkyStyle(horizon=base, top=base, clouds=float(rng.uniform(0.0, 0.02)), cloud_seed=seed)
     if style in ('uniform', 'overcast'):
         grey = rng.uniform(0.55, 1.0) if style == 'overcast' else rng.uniform(0.3, 0.9)
         tint = rng.uniform(0.9, 1.1, 3) if style == 'overcast' else rng.uniform(0.5, 1.2, 3)
-        base = tuple(float(min(grey * c, 1.1)) for c in tint)
-        top = base if style == 'uniform' else tuple(float(c * rng.uniform(0.85, 1.0)) for c in base)
+        base = _rgb(np.minimum(grey * tint, 1.1))
+        top = base if style == 'uniform' else _rgb([c * rng.uniform(0.85, 1.0) for c in base])
         return SkyStyle(horizon=base, top=top, clouds=float(rng.uniform(0.0, 0.03)), cloud_seed=seed)
-    horizon = tuple(float(c) for c in rng.uniform([0.45, 0.6, 0.8], [0.85, 0.9, 1.05]))
-    top = tuple(float(c) for c in rng.uniform([0.1, 0.25, 0.5], [0.5, 0.65, 0.95]))
+    horizon = _rgb(rng.uniform([0.45, 0.6, 0.8], [0.85, 0.9, 1.05]))
+    top = _rgb(rng.uniform([0.1, 0.25, 0.5], [0.5, 0.65, 0.95]))
     clouds = float(rng.uniform(0.1, 0.3)) if style == 'cloudy' else float(rng.uniform(0.0, 0.06))
     glare = float(rng.uniform(0.8, 3.0)) if style == 'glare' else 0.0
     return SkyStyle(horizon=horizon, top=top, clouds=clouds, cloud_seed=seed, glare=glare, sun=sun)

@@ -2,5 +2,6 @@
 from __future__ import annotations
 
 from ddl_core.model.ddlnet import DDLNet, DDLOutput
+from ddl_core.model.network import DepthNetwork
 
-__all__ = ['DDLNet', 'DDLOutput']
+__all__ = ['DDLNet', 'DDLOutput', 'DepthNetwork']

@@ -6,10 +6,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 from pathlib import Path
 
-from ddl_core.errors import DDLError
+from ddl_core.cli import run_command
 from ddl_core.training.config import load_train_config
 
 
@@ -21,7 +20,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--resume', type=Path, default=None, help='state.pt of an earlier run to continue')
     parser.add_argument('--steps-per-epoch', type=int, default=None, help='override schedule.steps_per_epoch')
     args = parser.parse_args(argv)
-    try:
+
+    def body() -> None:
         config = load_train_config(args.config)
         if args.max_minutes is not None:
             config = dataclasses.replace(config, run=dataclasses.replace(config.run, max_minutes=args.max_minutes))
@@ -32,10 +32,7 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out or Path('out/train') / args.config.stem
         Trainer(config, out, resume=args.resume).run()
         print(f'checkpoints: {out / "best.pt"}, {out / "last.pt"}; log: {out / "log.csv"}')
-        return 0
-    except (DDLError, ValueError, OSError) as error:
-        print(f'ddl-train: {error}', file=sys.stderr)
-        return 1
+    return run_command('ddl-train', body)
 
 
 if __name__ == '__main__':

@@ -11,23 +11,26 @@ import os
 import pickle
 import platform
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
 from ddl_core.checkpoint import load_checkpoint, save_checkpoint
-from ddl_core.errors import CheckpointError
-from ddl_core.data.cache import cache_path, render_cache
+from ddl_core.data.cache import render_cache
 from ddl_core.data.datasets import CachedFrames, CroppedPairs, StereoFrames
 from ddl_core.data.drivingstereo import DrivingStereoFrames
 from ddl_core.data.folder import FolderFrames
 from ddl_core.data.sceneflow import SceneFlowFrames
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, SCENEFLOW
+from ddl_core.errors import CheckpointError
+from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
 from ddl_core.losses import stage_losses, uncertainty_loss
 from ddl_core.metrics import DepthErrorAccumulator, DepthMetrics
@@ -89,7 +92,7 @@ class _Slice:
     def __len__(self) -> int:
         return max(0, self.stop - self.start)
 
-    def read(self, index: int):  # type: ignore[no-untyped-def]
+    def read(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, StereoCamera]:
         return self.frames.read(self.start + index)
 
 
@@ -230,7 +233,7 @@ class Trainer:
         first, second, _ = self.config.schedule.phases
         return 1 if epoch < first else 2 if epoch < first + second else 3
 
-    def _batches(self, epoch: int):
+    def _batches(self, epoch: int) -> Iterator[dict[str, torch.Tensor]]:
         seed = self.config.run.seed * 1000 + epoch
         self.dataset.set_epoch(epoch)
         batch_size = self.config.schedule.batch_size

@@ -27,7 +27,7 @@ class TwoFrames:
 def test_table_equals_a_hand_computation(tmp_path: Path) -> None:
     predictions = iter([np.array([[6.0, 13.0], [9.0, 55.0]], np.float32),
                         np.array([[9.0, 7.0], [np.nan, 1.0]], np.float32)])
-    evaluation = evaluate_methods({'fixed': lambda l, r, c: next(predictions)}, TwoFrames())
+    evaluation = evaluate_methods({'fixed': lambda left, right, camera: next(predictions)}, TwoFrames())
     m = evaluation.metrics['fixed']
     # Pixels with ground truth in [1, 80): 5, 15, 50 (frame 0) and 8, 8, 8 (frame 1); the third 8 has
     # no prediction. Errors: 1, 2, 5 and 1, 1.

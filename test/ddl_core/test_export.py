@@ -15,7 +15,7 @@ from ddl_core.model import DDLNet
 pytest.importorskip('onnx')
 pytest.importorskip('onnxruntime')
 
-from ddl_core.export import compare, export_onnx  # noqa: E402
+from ddl_core.onnx_backend import compare, export_onnx
 
 
 def test_onnx_matches_pytorch_and_runs_as_an_estimator_backend(tmp_path: Path) -> None:

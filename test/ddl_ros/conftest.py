@@ -5,9 +5,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from ddl_core.checkpoint import save_checkpoint
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT, save_checkpoint
 from ddl_core.config import preset
-from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.model import DDLNet
 
 

@@ -8,9 +8,16 @@ from sensor_msgs.msg import CameraInfo, Image, PointField
 from std_msgs.msg import Header
 
 from ddl_core.geometry import StereoCamera
-from ddl_ros.conversions import (array_to_image, camera_from_infos, camera_info_from_camera, depth_image_to_array,
-                                 depth_to_disparity_image, depth_to_image, depth_to_pointcloud,
-                                 image_to_array)
+from ddl_ros.conversions import (
+    array_to_image,
+    camera_from_infos,
+    camera_info_from_camera,
+    depth_image_to_array,
+    depth_to_disparity_image,
+    depth_to_image,
+    depth_to_pointcloud,
+    image_to_array,
+)
 from ddl_ros.errors import CalibrationError, ConversionError
 
 RNG = np.random.default_rng(0)
@@ -165,9 +172,10 @@ def test_disparity_image() -> None:
 
 
 def test_compressed_images_round_trip() -> None:
+    from sensor_msgs.msg import CompressedImage
+
     from ddl_ros.conversions import array_to_compressed, compressed_to_array
     from ddl_ros.errors import ConversionError
-    from sensor_msgs.msg import CompressedImage
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 256, (12, 20, 3), dtype=np.uint8)
     msg = array_to_compressed(rgb, Header(), fmt='png')

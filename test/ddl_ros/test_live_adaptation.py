@@ -8,13 +8,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+from test_node_graph import ROOT, Driver, good_set
 
 from ddl_core.adaptation import AdaptConfig
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.inference import DepthEstimator
 from ddl_ros.live_adaptation import LiveAdaptation
-from test_node_graph import ROOT, Driver, good_set
 
 CAMERA = DRIVINGSTEREO_HALF.resized(320, 160)
 
@@ -80,7 +80,7 @@ def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(
             return 0
         while time.monotonic() < deadline and (answered < 6 or steps() < 2 or not weights.is_file()):
             driver.publish(*good_set(stamp))
-            if driver.wait_for(lambda: stamp in driver.received['depth/image'], timeout=5.0):
+            if driver.wait_for(lambda stamp=stamp: stamp in driver.received['depth/image'], timeout=5.0):
                 answered += 1
             stamp += 100_000_000
         assert answered >= 6, log.read_text()

@@ -10,15 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header
 
-from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_ros.conversions import array_to_image
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -84,7 +84,7 @@ class Driver:
         return predicate()
 
     def publish(self, left: Image, right: Image, left_info: CameraInfo, right_info: CameraInfo) -> None:
-        for name, msg in zip(self.pubs, (left, right, left_info, right_info)):
+        for name, msg in zip(self.pubs, (left, right, left_info, right_info), strict=True):
             self.pubs[name].publish(msg)
 
     def close(self) -> None:
@@ -130,7 +130,7 @@ def send_until_answered(driver: Driver, first_stamp: int, make=good_set, timeout
     stamp = first_stamp
     while time.monotonic() < deadline:
         driver.publish(*make(stamp))
-        if driver.wait_for(lambda: stamp in driver.received['depth/image'], timeout=8.0):
+        if driver.wait_for(lambda stamp=stamp: stamp in driver.received['depth/image'], timeout=8.0):
             return stamp
         stamp += 1000
     raise AssertionError('the node never answered a good stereo pair')
@@ -208,7 +208,7 @@ def bad_sets():
 def test_bad_input_is_skipped_with_a_clear_log_and_the_next_good_pair_works(driver: Driver, node_process) -> None:
     process, log = node_process
     stamp = 2_000_000_000_000
-    for description, make, _ in bad_sets():
+    for _description, make, _ in bad_sets():
         for _ in range(2):                     # best effort: send twice
             driver.publish(*make(stamp))
             driver.wait_for(lambda: False, timeout=0.3)

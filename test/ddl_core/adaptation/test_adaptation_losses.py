@@ -4,8 +4,13 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ddl_core.adaptation import (edge_aware_smoothness, occlusion_mask, photometric_loss, proxy_label_loss,
-                                 warp_right_to_left)
+from ddl_core.adaptation import (
+    edge_aware_smoothness,
+    occlusion_mask,
+    photometric_loss,
+    proxy_label_loss,
+    warp_right_to_left,
+)
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 
 CAMERA = DRIVINGSTEREO_HALF.resized(440, 200)

@@ -5,12 +5,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-
-from ddl_core.data.drivingstereo import (DrivingStereoError, DrivingStereoFrames, read_calibration,
-                                         read_disparity_png)
-from ddl_core.data.sceneflow import PFMError, SceneFlowFrames, read_pfm, write_pfm
-
 from drivingstereo_fixture import FX_HALF, SEQ, make_sequence, write_calibration
+
+from ddl_core.data.drivingstereo import DrivingStereoError, DrivingStereoFrames, read_calibration, read_disparity_png
+from ddl_core.data.sceneflow import PFMError, SceneFlowFrames, read_pfm, write_pfm
 
 
 def test_calibration_baseline_trap_and_camera(tmp_path: Path) -> None:

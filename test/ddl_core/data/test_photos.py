@@ -6,16 +6,24 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from test_synthetic import warp_right_to_left
 
 from ddl_core.data.cache import load_cached_range, render_cache
 from ddl_core.data.datasets import CachedFrames, CroppedPairs, per_view_photometric
 from ddl_core.data.objects import random_object_scene
 from ddl_core.data.photos import PhotoLibrary
-from ddl_core.data.synthetic import (DRIVINGSTEREO_HALF, PHOTO, PLAIN, Scene, SkyStyle, _sky, random_sky,
-                                     random_street_scene, render_pair)
+from ddl_core.data.synthetic import (
+    DRIVINGSTEREO_HALF,
+    PHOTO,
+    PLAIN,
+    Scene,
+    SkyStyle,
+    _sky,
+    random_sky,
+    random_street_scene,
+    render_pair,
+)
 from ddl_core.errors import DDLError
-
-from test_synthetic import warp_right_to_left
 
 
 @pytest.fixture(scope='module')
@@ -123,7 +131,7 @@ def test_hazard_streets_keep_the_procedural_scene_and_add_hard_cases(photo_dir: 
     seeds = range(12)
     plain = [random_street_scene(seed, photo_count=len(library)) for seed in seeds]
     hazard = [random_street_scene(seed, photo_count=len(library), hazards=True) for seed in seeds]
-    for before, after in zip(plain, hazard):
+    for before, after in zip(plain, hazard, strict=True):
         # Same buildings, vehicles and boards (the hazards draw from their own generator) ...
         count = len(before)
         assert np.allclose(np.array(before.origins[1:]), np.array(after.origins[1:count]))

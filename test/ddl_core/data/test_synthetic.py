@@ -3,8 +3,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ddl_core.data.synthetic import (DRIVINGSTEREO_HALF, SCENEFLOW, render_random_pair,
-                                     render_sequence)
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, SCENEFLOW, render_random_pair, render_sequence
 from ddl_core.model.warping import candidate_columns, sample_columns
 
 

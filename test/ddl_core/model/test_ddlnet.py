@@ -43,7 +43,7 @@ def test_forward_is_deterministic() -> None:
     net = DDLNet(TINY).eval()
     with torch.no_grad():
         a, b = net(*inputs()), net(*inputs())
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         assert torch.equal(x, y)
 
 

@@ -9,7 +9,8 @@ from ddl_core.model import DDLNet
 from ddl_core.model.fusion import fold_batch_norms, optimise_for_inference
 
 
-def trained_like(config=preset('fast').replace(num_planes=8)) -> tuple[DDLNet, tuple]:
+def trained_like(config=None) -> tuple[DDLNet, tuple]:
+    config = config or preset('fast').replace(num_planes=8)
     torch.manual_seed(0)
     net = DDLNet(config).train()
     x = (torch.rand(1, 3, 48, 80), torch.rand(1, 3, 48, 80), torch.tensor([90.0]), torch.tensor([2.0]))
@@ -30,7 +31,7 @@ def test_folding_batch_norm_keeps_the_outputs() -> None:
                    if m is not optimised.features.compress_fine[0])
     with torch.no_grad():
         reference, folded = net(*x), optimised(*x)
-    for name, a, b in zip(reference._fields, reference, folded):
+    for name, a, b in zip(reference._fields, reference, folded, strict=True):
         torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-4, msg=name)
 
 

@@ -27,7 +27,7 @@ def test_plane_split_equals_native_conv3d_with_gradients(stride: int, planes: in
     weights = torch.randn_like(native)
     grads = torch.autograd.grad((ours * weights).sum(), (x, conv.weight, conv.bias))
     expected = torch.autograd.grad((native * weights).sum(), (x, conv.weight, conv.bias))
-    for got, want in zip(grads, expected):
+    for got, want in zip(grads, expected, strict=True):
         _relative_close(got, want)
 
 
@@ -50,7 +50,7 @@ def test_forward_concat_equals_conv_of_the_concatenated_volume(planes: int) -> N
     weights = torch.randn_like(native)
     grads = torch.autograd.grad((ours * weights).sum(), (constant, volume, conv.weight))
     expected = torch.autograd.grad((native * weights).sum(), (constant, volume, conv.weight))
-    for got, want in zip(grads, expected):
+    for got, want in zip(grads, expected, strict=True):
         _relative_close(got, want)
 
 

@@ -39,7 +39,7 @@ def test_resume_equals_straight_training(cache: Path, tmp_path: Path) -> None:
     assert resumed.progress.epoch == 1 and resumed.progress.step == 2
     resumed.run()                                 # phases 2 and 3
     assert resumed.progress.step == straight.progress.step == 6
-    for (name, a), b in zip(straight.model.state_dict().items(), resumed.model.state_dict().values()):
+    for (name, a), b in zip(straight.model.state_dict().items(), resumed.model.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6, msg=name)
     assert (tmp_path / 'split' / 'last.pt').is_file()
 

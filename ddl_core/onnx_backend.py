@@ -1,4 +1,4 @@
-"""ONNX export of DDL-Net (``ddl-export``) and an onnxruntime backend for DepthEstimator.
+"""ONNX export of DDL-Net and the onnxruntime backend for DepthEstimator (``ddl-export`` is the command).
 
 The exported graph is the BatchNorm-folded network with inputs (left, right, focal_baseline,
 cx_offset, depth_planes) and outputs (depth, coarse_depth, scale_uncertainty, confidence), exactly
@@ -6,9 +6,7 @@ as ``DDLNet.forward``; the model config travels in the file's metadata. onnxrunt
 """
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +18,7 @@ from ddl_core.errors import DDLError
 from ddl_core.model import DDLNet, DDLOutput
 from ddl_core.model.fusion import optimise_for_inference
 
-__all__ = ['INPUT_NAMES', 'OUTPUT_NAMES', 'OnnxDDLNet', 'export_onnx', 'main']
+__all__ = ['INPUT_NAMES', 'OUTPUT_NAMES', 'OnnxDDLNet', 'compare', 'export_onnx']
 
 INPUT_NAMES = ('left', 'right', 'focal_baseline', 'cx_offset', 'depth_planes')
 OUTPUT_NAMES = ('depth', 'coarse_depth', 'scale_uncertainty', 'confidence')
@@ -52,7 +50,7 @@ def export_onnx(model: DDLNet, path: str | Path, *, height: int, width: int, ops
 
 
 class OnnxDDLNet:
-    """Callable like DDLNet (same inputs, a DDLOutput of tensors), backed by onnxruntime."""
+    """A DepthNetwork backed by onnxruntime: DDLNet's inputs, a DDLOutput of tensors."""
 
     def __init__(self, path: str | Path, *, num_threads: int | None = None):
         import onnxruntime
@@ -73,37 +71,9 @@ class OnnxDDLNet:
             raise DDLError(f'this ONNX model takes {self.input_size[1]}x{self.input_size[0]} inputs, '
                            f'got {left.shape[-1]}x{left.shape[-2]}')
         feeds = {name: np.ascontiguousarray(tensor.detach().cpu().numpy(), dtype=np.float32)
-                 for name, tensor in zip(INPUT_NAMES, (left, right, focal_baseline, cx_offset, depth_planes))}
+                 for name, tensor in zip(INPUT_NAMES, (left, right, focal_baseline, cx_offset, depth_planes), strict=True)}
         outputs = self.session.run(list(OUTPUT_NAMES), feeds)
         return DDLOutput(*(torch.from_numpy(o) for o in outputs))
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='ddl-export', description='Export a DDL-Net checkpoint to ONNX.')
-    parser.add_argument('--checkpoint', type=Path, required=True)
-    parser.add_argument('--out', type=Path, required=True)
-    parser.add_argument('--width', type=int, default=881,
-                        help='image width; rounded up to the model\'s size multiple (16 or 32)')
-    parser.add_argument('--height', type=int, default=400, help='image height; rounded up likewise')
-    parser.add_argument('--opset', type=int, default=17)
-    parser.add_argument('--check', action='store_true', help='compare onnxruntime with PyTorch')
-    args = parser.parse_args(argv)
-    try:
-        from ddl_core.checkpoint import load_checkpoint
-        if args.width < 1 or args.height < 1:
-            raise DDLError('--width and --height must be positive')
-        model, _ = load_checkpoint(args.checkpoint)
-        multiple = model.config.size_multiple
-        height, width = -(-args.height // multiple) * multiple, -(-args.width // multiple) * multiple
-        export_onnx(model, args.out, height=height, width=width, opset=args.opset)
-        print(f'wrote {args.out} ({width}x{height} input)')
-        if args.check:
-            report = compare(model, args.out, height=height, width=width)
-            print('max |onnxruntime - pytorch|: ' + ', '.join(f'{k} {v:.2e}' for k, v in report.items()))
-        return 0
-    except (DDLError, OSError, ValueError, ImportError) as error:
-        print(f'ddl-export: {error}', file=sys.stderr)
-        return 1
 
 
 def compare(model: DDLNet, path: str | Path, *, height: int, width: int) -> dict[str, Any]:
@@ -113,8 +83,4 @@ def compare(model: DDLNet, path: str | Path, *, height: int, width: int) -> dict
     with torch.no_grad():
         reference = optimised(*inputs)
     exported = OnnxDDLNet(path)(*inputs)
-    return {name: float((a - b).abs().max()) for name, a, b in zip(OUTPUT_NAMES, reference, exported)}
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())
+    return {name: float((a - b).abs().max()) for name, a, b in zip(OUTPUT_NAMES, reference, exported, strict=True)}
