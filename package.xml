@@ -16,6 +16,12 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- rosbags (ddl-bag, bag evaluation) has no rosdep key: pip install rosbags (requirements.txt). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -17,7 +17,7 @@ setup(
         (f'share/{PACKAGE}/config/train', glob('config/train/*.yaml')),
         (f'share/{PACKAGE}/launch', glob('launch/*.py')),
     ],
-    install_requires=['numpy', 'opencv-python-headless', 'PyYAML', 'torch', 'rosbags'],
+    install_requires=['numpy', 'opencv-python-headless', 'PyYAML', 'torch', 'rosbags', 'matplotlib'],
     # onnx: ddl-export and the onnx_model backend; bench: bench/accuracy.py's real Motorcycle pair.
     extras_require={'test': ['pytest'], 'onnx': ['onnx', 'onnxruntime'], 'bench': ['scikit-image']},
     zip_safe=True,
@@ -30,7 +30,7 @@ setup(
             'ddl-demo = ddl_core.demo:main',
             'ddl-train = ddl_core.training.cli:main',
             'ddl-export = ddl_core.export_cli:main',
-            'ddl-eval = ddl_core.evaluation:main',
+            'ddl-eval = ddl_core.eval_cli:main',
             'stereo_depth_node = ddl_ros.stereo_depth_node:main',
             'stereo_depth_lifecycle_node = ddl_ros.stereo_depth_node:main_lifecycle',
             'ddl-bag = ddl_ros.bag_cli:main',

@@ -2,26 +2,24 @@
 
     python -m ddl_core.demo --out out/demo
 
-Writes left.png, depth.png, depth_gt.png, error.png, sgbm_depth.png and metrics.md under --out and
-prints the paper's PMAE table for DDL-Net and for OpenCV SGBM on the same pair.
+Writes sheet.png (left image, ground truth, DDL-Net and SGBM depth and error, colour bars in metres),
+pmae.png (PMAE per depth bin, both methods), left.png, depth.png, depth_gt.png, error.png,
+sgbm_depth.png and metrics.md under --out and prints the paper's PMAE table for both.
 """
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
-
-import torch
 
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.cli import run_command
-from ddl_core.config import preset
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+from ddl_core.errors import DDLError
 from ddl_core.inference import DepthEstimator
 from ddl_core.metrics import depth_metrics, format_pmae_table
-from ddl_core.model import DDLNet
+from ddl_core.reports import frame_sheet, pmae_chart
 from ddl_core.visualize import colorize_depth, colorize_error, write_png
 
 __all__ = ['main']
@@ -39,17 +37,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    checkpoint = args.checkpoint or (DEFAULT_CHECKPOINT if DEFAULT_CHECKPOINT.is_file() else None)
-    if checkpoint is not None:
-        estimator = DepthEstimator.from_checkpoint(checkpoint, num_threads=args.threads)
-        model_name = f'DDL-Net ({checkpoint.name})'
-    else:
-        print('WARNING: no trained checkpoint is shipped yet; running an UNTRAINED fast-preset '
-              'network, so its depth is meaningless. Pass --checkpoint to use trained weights.',
-              file=sys.stderr)
-        torch.manual_seed(0)
-        estimator = DepthEstimator(DDLNet(preset('fast')), num_threads=args.threads)
-        model_name = 'DDL-Net (untrained)'
+    checkpoint: Path = args.checkpoint or DEFAULT_CHECKPOINT
+    if not checkpoint.is_file():
+        raise DDLError(f'checkpoint {checkpoint} not found')
+    estimator = DepthEstimator.from_checkpoint(checkpoint, num_threads=args.threads)
+    model_name = f'DDL-Net ({checkpoint.name})'
     camera = DRIVINGSTEREO_HALF
     sample = render_random_pair(args.seed, camera)
     start = time.perf_counter()
@@ -61,12 +53,17 @@ def run(args: argparse.Namespace) -> int:
     sgbm_ms = (time.perf_counter() - start) * 1000
 
     fb = camera.focal_baseline
+    sgbm_name = f'OpenCV SGBM ({sgbm_disparities} disp.)'
     rows = {model_name: depth_metrics(result.depth, sample.depth, focal_baseline=fb),
-            f'OpenCV SGBM ({sgbm_disparities} disp.)': depth_metrics(sgbm, sample.depth, focal_baseline=fb)}
+            sgbm_name: depth_metrics(sgbm, sample.depth, focal_baseline=fb)}
     table = format_pmae_table(rows)
     out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
     span = dict(min_depth=estimator.min_depth, max_depth=estimator.max_depth)
-    written = [
+    frame_sheet(sample.left, sample.depth, {model_name: result.depth, sgbm_name: sgbm},
+                title=f'synthetic pair, seed {args.seed}', **span).savefig(out / 'sheet.png')
+    pmae_chart(rows).savefig(out / 'pmae.png')
+    written = [out / 'sheet.png', out / 'pmae.png',
         write_png(out / 'left.png', sample.left),
         write_png(out / 'depth.png', colorize_depth(result.depth, **span)),
         write_png(out / 'depth_gt.png', colorize_depth(sample.depth, **span)),

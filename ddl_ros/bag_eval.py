@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from ddl_core.evaluation import Evaluation, write_report
 from ddl_core.metrics import DepthErrorAccumulator, depth_metrics, format_pmae_table
+from ddl_core.reports import Evaluation, write_report
 from ddl_core.visualize import colorize_depth, colorize_error, write_ply, write_png
 from ddl_ros.bagtools import decode, read_messages
 from ddl_ros.conversions import camera_from_infos, depth_image_to_array

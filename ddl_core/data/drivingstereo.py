@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.data.images import read_rgb
 from ddl_core.errors import DDLError
 from ddl_core.geometry import StereoCamera
 
@@ -145,21 +146,13 @@ class DrivingStereoFrames:
 
     def read(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, StereoCamera]:
         frame = self.frames[index]
-        images = []
-        for path in (frame.left, frame.right):
-            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if image is None:
-                raise DrivingStereoError(f'cannot read {path} (missing or corrupt image)')
-            images.append(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
-        expected = (self.camera.height, self.camera.width)
-        for path, image in zip((frame.left, frame.right), images, strict=True):
-            if image.shape[:2] != expected:
-                raise DrivingStereoError(f'{path} is {image.shape[1]}x{image.shape[0]} but the calibration '
-                                         f'says {self.camera.width}x{self.camera.height}')
+        size = (self.camera.width, self.camera.height)   # the calibration's
+        images = [read_rgb(path, size=size, size_from='the calibration', error=DrivingStereoError)
+                  for path in (frame.left, frame.right)]
         depth = None
         if frame.depth is not None:
             depth = read_depth_png(frame.depth)
-            if depth.shape != expected:
+            if depth.shape != (self.camera.height, self.camera.width):
                 raise DrivingStereoError(f'{frame.depth} is {depth.shape[1]}x{depth.shape[0]} but the '
                                          f'calibration says {self.camera.width}x{self.camera.height}')
         return images[0], images[1], depth, self.camera

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 import yaml
 
+from ddl_core.data.images import read_rgb
 from ddl_core.errors import DDLError
 from ddl_core.geometry import StereoCamera
 
@@ -53,13 +54,7 @@ class FolderFrames:
 
     def read(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, StereoCamera]:
         left_path = self.left_paths[index]
-        images = []
-        for path in (left_path, self.right_dir / left_path.name):
-            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if image is None:
-                raise DDLError(f'cannot read {path}')
-            if image.shape[:2] != (self.camera.height, self.camera.width):
-                raise DDLError(f'{path} is {image.shape[1]}x{image.shape[0]}, the camera file says '
-                               f'{self.camera.width}x{self.camera.height}')
-            images.append(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
+        size = (self.camera.width, self.camera.height)   # the camera file's
+        images = [read_rgb(path, size=size, size_from='the camera file')
+                  for path in (left_path, self.right_dir / left_path.name)]
         return images[0], images[1], self._depth(left_path.stem), self.camera

@@ -4,10 +4,10 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.data.images import read_rgb
 from ddl_core.errors import DDLError
 from ddl_core.geometry import StereoCamera
 
@@ -76,12 +76,7 @@ class SceneFlowFrames:
     def read(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]:
         left_path = self.left_paths[index]
         right_path = self.right_dir / left_path.name
-        images = []
-        for path in (left_path, right_path):
-            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if image is None:
-                raise DDLError(f'cannot read {path}')
-            images.append(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
+        images = [read_rgb(path) for path in (left_path, right_path)]
         disparity = read_pfm(self.disparity_dir / f'{left_path.stem}.pfm')
         height, width = disparity.shape
         camera = StereoCamera(fx=self.focal, fy=self.focal, cx_left=(width - 1) / 2, cx_right=(width - 1) / 2,

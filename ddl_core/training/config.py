@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from ddl_core.config import DDLConfig, load_yaml_config
+from ddl_core.data.sources import SOURCE_FIELDS, missing_fields
 from ddl_core.errors import ConfigError
 
 __all__ = ['DataConfig', 'LossConfig', 'OptimizerConfig', 'RunConfig', 'ScheduleConfig', 'TrainConfig',
@@ -45,12 +46,9 @@ class DataConfig:
     render_workers: int = 2
 
     def __post_init__(self) -> None:
-        required = {'synthetic': (), 'drivingstereo': ('left_dir', 'right_dir', 'depth_dir', 'calibration'),
-                    'sceneflow': ('left_dir', 'right_dir', 'disparity_dir'),
-                    'folder': ('left_dir', 'right_dir', 'depth_dir', 'camera_file')}
-        if self.kind not in required:
-            raise ConfigError(f'data.kind must be one of {", ".join(required)}, got {self.kind!r}')
-        missing = [key for key in required[self.kind] if not getattr(self, key)]
+        if self.kind != 'synthetic' and self.kind not in SOURCE_FIELDS:
+            raise ConfigError(f'data.kind must be one of synthetic, {", ".join(SOURCE_FIELDS)}, got {self.kind!r}')
+        missing = [] if self.kind == 'synthetic' else missing_fields(self.kind, vars(self))
         if missing:
             raise ConfigError(f'data.kind {self.kind} needs data.{", data.".join(missing)}')
         if self.camera not in ('drivingstereo_half', 'sceneflow'):

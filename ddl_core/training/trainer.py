@@ -25,9 +25,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 from ddl_core.checkpoint import load_checkpoint, save_checkpoint
 from ddl_core.data.cache import render_cache
 from ddl_core.data.datasets import CachedFrames, CroppedPairs, StereoFrames
-from ddl_core.data.drivingstereo import DrivingStereoFrames
-from ddl_core.data.folder import FolderFrames
-from ddl_core.data.sceneflow import SceneFlowFrames
+from ddl_core.data.sources import SOURCE_FIELDS, open_frames
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, SCENEFLOW
 from ddl_core.errors import CheckpointError
 from ddl_core.geometry import StereoCamera
@@ -119,15 +117,7 @@ def build_frames(data: DataConfig) -> tuple[StereoFrames, StereoFrames]:
         print(f'render cache ready in {time.perf_counter() - started:.0f} s: {cache} '
               f'({len(train_paths)} training pairs)', flush=True)
         return CachedFrames(train_paths), CachedFrames(val_paths)
-    source: StereoFrames
-    if data.kind == 'drivingstereo':
-        source = DrivingStereoFrames(left_dir=data.left_dir, right_dir=data.right_dir,
-                                     depth_dir=data.depth_dir, calibration=data.calibration)
-    elif data.kind == 'sceneflow':
-        source = SceneFlowFrames(left_dir=data.left_dir, right_dir=data.right_dir, disparity_dir=data.disparity_dir)
-    else:
-        source = FolderFrames(left_dir=data.left_dir, right_dir=data.right_dir, depth_dir=data.depth_dir,
-                              camera=data.camera_file)
+    source = open_frames(data.kind, **{name: getattr(data, name) for name in SOURCE_FIELDS[data.kind]})
     held_out = min(data.val_count, len(source) - 1)
     return _Slice(source, 0, len(source) - held_out), _Slice(source, len(source) - held_out, len(source))
 

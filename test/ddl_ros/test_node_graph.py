@@ -17,7 +17,6 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header
 
-from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_ros.conversions import array_to_image
 
@@ -161,11 +160,10 @@ def test_outputs_have_the_right_encoding_size_header_and_geometry(driver: Driver
     cols = np.broadcast_to(np.arange(440), (200, 440))
     np.testing.assert_allclose(points[..., 0][finite], ((cols - CAMERA.cx_left) * depth / CAMERA.fx)[finite],
                                rtol=1e-5, atol=1e-5)
-    if DEFAULT_CHECKPOINT.is_file():
-        # Trained weights: where the coarse stage is confident, depth is close to the truth.
-        truth = SAMPLE.depth
-        valid = finite & np.isfinite(truth) & (truth < 80)
-        assert np.median(np.abs(depth[valid] - truth[valid]) / truth[valid]) < 0.15
+    # The shipped weights: the published depth is close to the truth.
+    truth = SAMPLE.depth
+    valid = finite & np.isfinite(truth) & (truth < 80)
+    assert np.median(np.abs(depth[valid] - truth[valid]) / truth[valid]) < 0.15
 
 
 def bad_sets():

@@ -1,12 +1,14 @@
+"""Evaluation and its report: metrics by hand, the files written, what the figures show."""
 from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
-from ddl_core.evaluation import evaluate_methods, write_report
 from ddl_core.geometry import StereoCamera
+from ddl_core.reports import evaluate_methods, frame_sheet, pmae_chart, write_report
 
 CAMERA = StereoCamera(fx=100, fy=100, cx_left=1, cx_right=1, cy=1, baseline=0.5, width=2, height=2)
 
@@ -43,11 +45,26 @@ def test_table_equals_a_hand_computation(tmp_path: Path) -> None:
     assert (tmp_path / 'metrics.csv').read_text().splitlines()[1].startswith('fixed,1.0,2.0,')
 
 
-def test_a_kind_without_its_folders_is_a_usage_error(capsys) -> None:
-    import pytest
 
-    from ddl_core.evaluation import main
-    with pytest.raises(SystemExit) as stop:
-        main(['--checkpoint', 'x.pt', '--kind', 'drivingstereo', '--left-dir', 'L'])
-    assert stop.value.code == 2
-    assert '--right-dir --depth-dir --calibration' in capsys.readouterr().err
+def test_figures_show_every_method_and_their_errors(tmp_path: Path) -> None:
+    truth = np.array([[5.0, 15.0], [np.nan, 50.0]], np.float32)
+    predictions = {'net': np.array([[6.0, 13.0], [9.0, 55.0]], np.float32),
+                   'sgbm': np.array([[5.0, np.nan], [np.nan, 50.5]], np.float32)}
+    sheet = frame_sheet(np.zeros((2, 2, 3), np.uint8), truth, predictions, min_depth=1.0, max_depth=80.0)
+    titles = [axes.get_title() for axes in sheet.axes if axes.get_title()]
+    # Left, ground truth, then depth and error per method; the error titles carry MAE and density.
+    assert titles[:2] == ['left image', 'ground truth'] and len(titles) == 6
+    assert 'net: |error|, MAE 2.67 m on 100% of the GT' in titles
+    assert 'sgbm: |error|, MAE 0.25 m on 67% of the GT' in titles
+    labels = {axes.get_ylabel() for axes in sheet.axes}
+    assert {'depth (m)', '|error| (m)'} <= labels                       # colour bars in metres
+    sheet.savefig(tmp_path / 'sheet.png')
+    assert cv2.imread(str(tmp_path / 'sheet.png')) is not None
+    evaluation = evaluate_methods({name: (lambda left, right, camera, d=depth: d) for name, depth in predictions.items()},
+                                  TwoFrames(), limit=1)
+    chart = pmae_chart(evaluation.metrics)
+    bars = chart.axes[0].patches
+    heights = [round(bar.get_height(), 3) for bar in bars]
+    # One bar per method and bin; net's 15 m pixel: |13 - 15| = 2 alone in its bin; sgbm's 50 m one: 0.5.
+    assert len(bars) == 2 * len(evaluation.metrics['net'].bins)
+    assert 2.0 in heights and 0.5 in heights
