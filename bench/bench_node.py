@@ -20,7 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))   # run from a checkout without installing
 
-from ddl_ros.demo import loopback_environment  # noqa: E402
+from ddl_ros.launching import loopback_environment, node_command  # noqa: E402
 
 
 def main() -> int:
@@ -48,9 +48,7 @@ def main() -> int:
 
     camera = DRIVINGSTEREO_HALF.resized(args.width, args.height)
     samples = list(render_sequence(args.frames, seed=77, camera=camera))
-    command = [sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args', '--params-file',
-               str(ROOT / 'config' / 'stereo_depth.yaml'), '-p', f'checkpoint:={args.checkpoint or DEFAULT_CHECKPOINT}',
-               *[a for p in args.param for a in ('-p', p)]]
+    command = node_command([f'checkpoint:={args.checkpoint or DEFAULT_CHECKPOINT}', *args.param])
     node_process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()
     driver = rclpy.create_node('ddl_bench_driver')

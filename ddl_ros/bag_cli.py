@@ -10,11 +10,12 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TypeVar
+
+from tqdm import tqdm
 
 from ddl_core.cli import run_command
 from ddl_core.errors import DDLError
@@ -23,21 +24,6 @@ from ddl_ros.errors import DDLRosError
 __all__ = ['main']
 
 T = TypeVar('T')
-
-
-def progress(items: Iterable[T], *, total: int | None, label: str) -> Iterator[T]:
-    """A plain progress bar on stderr (no dependency)."""
-    count = 0
-    for item in items:
-        count += 1
-        if total:
-            filled = int(30 * count / total)
-            sys.stderr.write(f'\r{label} [{"#" * filled}{"." * (30 - filled)}] {count}/{total}')
-        else:
-            sys.stderr.write(f'\r{label} {count}')
-        sys.stderr.flush()
-        yield item
-    sys.stderr.write('\n')
 
 
 def _find_calibration(root: Path, sequence: str, size: str) -> Path:
@@ -70,7 +56,7 @@ def convert_drivingstereo(args: argparse.Namespace) -> int:
     skipped: list[str] = list(frames.skipped)
 
     def stream() -> Iterator[StereoFrame]:
-        for index in progress(indices, total=len(indices), label='converting'):
+        for index in tqdm(indices, desc='converting', unit='frame'):
             frame = frames.frames[index]
             try:
                 left, right, depth, camera = frames.read(index)
@@ -98,20 +84,10 @@ def convert_drivingstereo(args: argparse.Namespace) -> int:
 
 
 def synth(args: argparse.Namespace) -> int:
-    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
-    from ddl_ros.bagtools import StereoFrame, write_stereo_bag
-    camera = DRIVINGSTEREO_HALF.resized(args.width, args.height)
-    period_ns = int(round(1e9 / args.rate))
-    start_ns = 1_700_000_000 * 1_000_000_000
-
-    def stream() -> Iterator[StereoFrame]:
-        samples = render_sequence(args.frames, seed=args.seed, camera=camera, frame_rate=args.rate)
-        for index, sample in enumerate(progress(samples, total=args.frames, label='rendering')):
-            yield StereoFrame(stamp_ns=start_ns + index * period_ns, left=sample.left, right=sample.right,
-                              camera=sample.camera, depth=sample.depth)
-
-    written = write_stereo_bag(args.out, stream(), storage=args.storage, compressed=args.compressed)
-    print(f'wrote {written} synthetic frames ({camera.width}x{camera.height}, {args.rate:g} Hz) to {args.out}')
+    from ddl_ros.bagtools import write_synthetic_bag
+    written = write_synthetic_bag(args.out, frames=args.frames, width=args.width, height=args.height, rate=args.rate,
+                                  seed=args.seed, storage=args.storage, compressed=args.compressed, show_progress=True)
+    print(f'wrote {written} synthetic frames ({args.width}x{args.height}, {args.rate:g} Hz) to {args.out}')
     return 0
 
 

@@ -16,12 +16,13 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import Header
+from tqdm import tqdm
 
 from ddl_core.geometry import StereoCamera
 from ddl_ros.conversions import array_to_compressed, array_to_image, camera_info_from_camera, depth_to_image
 from ddl_ros.errors import DDLRosError
 
-__all__ = ['STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'message_class', 'read_messages', 'write_raw_bag',
+__all__ = ['STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'message_class', 'read_messages', 'write_raw_bag', 'write_synthetic_bag',
            'write_stereo_bag']
 
 #: Topic -> type of the bags this package writes (absolute names; the node's relative inputs
@@ -120,6 +121,22 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage
                 writer.write(connections[topic], frame.stamp_ns, serialize_message(message))
             count += 1
     return count
+
+
+def write_synthetic_bag(path: str | Path, *, frames: int, width: int = 881, height: int = 400,
+                        rate: float = 10.0, seed: int = 0, storage: str = 'sqlite3', compressed: str | None = None,
+                        show_progress: bool = False) -> int:
+    """A rendered drive down one street (DrivingStereo-like camera resized to width x height) with
+    ``/depth_gt``, at ``rate`` Hz; returns the frame count. ``show_progress``: a bar on stderr."""
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
+    camera = DRIVINGSTEREO_HALF.resized(width, height)
+    period_ns = int(round(1e9 / rate))
+    start_ns = 1_700_000_000 * 1_000_000_000
+    samples = tqdm(render_sequence(frames, seed=seed, camera=camera, frame_rate=rate), total=frames,
+                   desc='rendering', unit='frame', disable=not show_progress)
+    stream = (StereoFrame(stamp_ns=start_ns + index * period_ns, left=sample.left, right=sample.right,
+                          camera=sample.camera, depth=sample.depth) for index, sample in enumerate(samples))
+    return write_stereo_bag(path, stream, storage=storage, compressed=compressed)
 
 
 def write_raw_bag(path: str | Path, messages: Iterable[BagMessage], *, storage: str = 'sqlite3') -> int:

@@ -1,1 +1,1 @@
-"""Data sources: the synthetic renderer (and, later, dataset loaders)."""
+"""Data: the synthetic renderer and its cache, dataset loaders (DrivingStereo, SceneFlow, a folder), the factory."""

@@ -5,7 +5,7 @@ import pytest
 
 from ddl_core.geometry import StereoCamera, backproject, depth_planes
 
-# DrivingStereo half-size rectified left camera (DESIGN.md) with B = |T_103|.
+# DrivingStereo half-size rectified left camera (calibration P_rect_101) with B = |T_103|.
 FX, CX, CY, B = 1003.556, 455.689, 197.6634, 0.5446076
 
 

@@ -13,8 +13,8 @@ from rclpy.context import Context
 from ddl_ros.bag_cli import main as bag_main
 from ddl_ros.bag_eval import evaluate_bags
 from ddl_ros.bagtools import decode, read_messages
-from ddl_ros.demo import run_pipeline
 from ddl_ros.graph import Recorder, replay
+from ddl_ros.launching import run_pipeline
 
 
 def convert(tmp_path: Path, *extra: str) -> tuple[int, Path]:

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -14,6 +13,7 @@ from ddl_core.adaptation import AdaptConfig
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.inference import DepthEstimator
+from ddl_ros.launching import node_command
 from ddl_ros.live_adaptation import LiveAdaptation
 
 CAMERA = DRIVINGSTEREO_HALF.resized(320, 160)
@@ -55,11 +55,9 @@ def test_steps_in_the_background_swap_weights_and_save(tmp_path: Path) -> None:
 
 def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(tmp_path: Path) -> None:
     weights = tmp_path / 'adapted.pt'
-    command = [sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args',
-               '--params-file', str(ROOT / 'config' / 'stereo_depth.yaml'), '-p', 'num_threads:=1',
-               '-p', 'adaptation.enabled:=true', '-p', 'adaptation.every_n_sets:=1',
-               '-p', 'adaptation.crop_height:=128', '-p', 'adaptation.crop_width:=256',
-               '-p', f'adaptation.save_path:={weights}', '-p', 'adaptation.save_period_sec:=2.0']
+    command = node_command(['num_threads:=1', 'adaptation.enabled:=true', 'adaptation.every_n_sets:=1',
+                            'adaptation.crop_height:=128', 'adaptation.crop_width:=256',
+                            f'adaptation.save_path:={weights}', 'adaptation.save_period_sec:=2.0'])
     log = tmp_path / 'node.log'
     with log.open('w') as sink:
         process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, cwd=ROOT,

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from std_msgs.msg import Header
 
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_ros.conversions import array_to_image
+from ddl_ros.launching import node_command
 
 ROOT = Path(__file__).resolve().parents[2]
 CAMERA = DRIVINGSTEREO_HALF.resized(440, 200)
@@ -33,9 +33,7 @@ def camera_info(header: Header, p: list[float], width: int = CAMERA.width, heigh
 def node_process(node_checkpoint: Path, tmp_path_factory):
     log = tmp_path_factory.mktemp('node') / 'node.log'
     env = dict(os.environ, PYTHONUNBUFFERED='1')
-    command = [sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args',
-               '--params-file', str(ROOT / 'config' / 'stereo_depth.yaml'),
-               '-p', f'checkpoint:={node_checkpoint}', '-p', 'num_threads:=1']
+    command = node_command([f'checkpoint:={node_checkpoint}', 'num_threads:=1'])
     with log.open('w') as sink:
         process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
         try:

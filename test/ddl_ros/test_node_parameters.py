@@ -135,10 +135,11 @@ def test_unknown_parameter_names_are_reported(context: Context, checkpoint: Path
 def test_startup_errors_are_one_line_on_stderr(tmp_path: Path) -> None:
     import os
     import subprocess
-    import sys
+
+    from ddl_ros.launching import node_command
     root = Path(__file__).resolve().parents[2]
     for args in (['-p', 'max_depth:=80'], ['-p', 'onnx_model:=/no/such.onnx'], ['-p', 'device:=cuda:7']):
-        done = subprocess.run([sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args', *args],
+        done = subprocess.run(node_command(extra=args),
                               capture_output=True, text=True, timeout=120, cwd=root, env=dict(os.environ))
         assert done.returncode == 1, done
         assert done.stdout == '' and len(done.stderr.strip().splitlines()) == 1, done.stderr
