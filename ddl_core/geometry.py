@@ -9,22 +9,18 @@ z forward; depth is metres along z. For a rectified pair the right projection ma
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 
 __all__ = [
-    'PlaneSampling',
     'StereoCamera',
     'range_problem',
     'backproject',
-    'depth_planes',
     'disparity_to_depth',
     'depth_to_disparity',
 ]
 
-PlaneSampling = Literal['depth', 'disparity', 'inverse_depth']
 
 FloatArray = npt.NDArray[np.floating]
 
@@ -191,43 +187,6 @@ def backproject(
         raise ValueError(f'depth must be 2-D (H, W), got shape {z.shape}')
     rows, cols = np.indices(z.shape, dtype=np.float64)
     return np.stack(((cols - cx) * z / fx, (rows - cy) * z / fy, z), axis=-1)
-
-
-def depth_planes(
-    min_depth: float,
-    max_depth: float,
-    num_planes: int,
-    *,
-    sampling: PlaneSampling = 'depth',
-    focal_baseline: float | None = None,
-) -> FloatArray:
-    """Depths (m, ascending) of the cost volume's fronto-parallel planes, i = 0 .. D-1.
-
-    * ``depth``: uniform in depth, the paper's sampling (Sec. 3.2).
-    * ``disparity``: uniform in disparity between the disparities of d_min and d_max, the paper's
-      Baseline; needs ``focal_baseline``. For one camera this is the same set of depths as
-      ``inverse_depth``; the two differ in what stays fixed when the camera changes.
-    * ``inverse_depth``: uniform in 1/d between 1/d_min and 1/d_max.
-
-    Both ends are planes: d_0 = d_min and d_{D-1} = d_max, so spacing is range / (D - 1). (The
-    paper writes range / D, which leaves d_max itself unsampled; including it makes the output range
-    exactly [d_min, d_max].)
-    """
-    if not (0 < min_depth < max_depth) or not np.isfinite(max_depth):
-        raise ValueError(f'need 0 < min_depth < max_depth, got {min_depth}, {max_depth}')
-    if int(num_planes) != num_planes or num_planes < 2:
-        raise ValueError(f'num_planes must be an integer >= 2, got {num_planes!r}')
-    steps = np.arange(num_planes, dtype=np.float64) / (num_planes - 1)
-    if sampling == 'depth':
-        return min_depth + steps * (max_depth - min_depth)
-    if sampling == 'inverse_depth':
-        return 1.0 / (1.0 / min_depth - steps * (1.0 / min_depth - 1.0 / max_depth))
-    if sampling == 'disparity':
-        if focal_baseline is None or focal_baseline <= 0:
-            raise ValueError(f'disparity sampling needs focal_baseline > 0, got {focal_baseline}')
-        largest, smallest = focal_baseline / min_depth, focal_baseline / max_depth
-        return focal_baseline / (largest - steps * (largest - smallest))
-    raise ValueError(f"sampling must be 'depth', 'disparity' or 'inverse_depth', got {sampling!r}")
 
 
 def range_problem(camera: StereoCamera, *, min_depth: float, max_depth: float) -> str | None:

@@ -18,7 +18,7 @@ from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
 from ddl_core.texture import textureless_mask
 
-__all__ = ['DepthEstimator', 'DepthResult']
+__all__ = ['DepthEstimator', 'DepthResult', 'no_estimate_mask']
 
 FloatMap = npt.NDArray[np.float32]
 
@@ -32,6 +32,9 @@ class DepthResult:
     confidence: FloatMap         # coarse-stage peak probability mass in [0, 1]
     coarse_depth: FloatMap       # metres
     camera: StereoCamera         # the camera of these maps
+    min_depth: float             # the depth range (m) and plane count that produced them
+    max_depth: float
+    num_planes: int
     #: With ``fill_holes``: True where ``depth`` was filled in (no estimate of the network's own;
     #: their scale_uncertainty is +inf). Otherwise None.
     filled: npt.NDArray[np.bool_] | None = None
@@ -135,65 +138,28 @@ class DepthEstimator:
         height = max(multiple, int(round(camera.height * self.input_scale)))
         return camera.resized(width, height)
 
+    def depth_planes(self, camera: StereoCamera) -> torch.Tensor:
+        """(1, D) plane depths for ``camera`` (the network's), from the estimator's range and count."""
+        focal_baseline = torch.tensor([camera.focal_baseline], dtype=torch.float32, device=self.device)
+        return make_depth_planes(self.min_depth, self.max_depth, self.num_planes,
+                                 sampling=self.model.config.plane_sampling, focal_baseline=focal_baseline)
+
     def predict(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
                 camera: StereoCamera) -> DepthResult:
         """Depth of the left image. left/right: (H, W, 3) RGB or (H, W) mono, same size as camera."""
-        left_arr, right_arr = np.asarray(left), np.asarray(right)
-        if left_arr.shape != right_arr.shape:
-            raise ValueError(f'left {left_arr.shape} and right {right_arr.shape} images differ in size')
-        if left_arr.ndim not in (2, 3) or (left_arr.ndim == 3 and left_arr.shape[2] != 3):
-            raise ValueError(f'images must be (H, W) or (H, W, 3), got {left_arr.shape}')
-        if left_arr.shape[:2] != (camera.height, camera.width):
-            raise ValueError(f'image size {left_arr.shape[1]}x{left_arr.shape[0]} does not match '
-                             f'the camera ({camera.width}x{camera.height})')
+        left_arr, right_arr = _checked_pair(left, right, camera)
         net_camera = self.network_camera(camera)
-        size = (net_camera.width, net_camera.height)
-        images = []
-        for image in (left_arr, right_arr):
-            rgb: npt.NDArray[Any] = _as_rgb_float(image)
-            if size != (camera.width, camera.height):
-                shrink = size[0] < camera.width
-                rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
-            images.append(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1))
-        batch = torch.stack(images).to(self.device)                # (2, 3, h, w)
-        height, width = batch.shape[-2:]
-        if self.fixed_input_size is None:
-            multiple = self.model.config.size_multiple   # inputs padded to it (right/bottom)
-            pad_h, pad_w = (-height) % multiple, (-width) % multiple
-        else:
-            pad_h, pad_w = self.fixed_input_size[0] - height, self.fixed_input_size[1] - width
-            if pad_h < 0 or pad_w < 0:
-                raise ValueError(f'network input {width}x{height} is larger than the ONNX model\'s '
-                                 f'{self.fixed_input_size[1]}x{self.fixed_input_size[0]}')
-        # Pad right/bottom only, so pixel coordinates (and cx, cy) are unchanged.
-        batch = F.pad(batch, (0, pad_w, 0, pad_h), mode='replicate')
-        batch = batch.contiguous(memory_format=torch.channels_last)
-        focal_baseline = torch.tensor([net_camera.focal_baseline], dtype=torch.float32, device=self.device)
-        cx_offset = torch.tensor([net_camera.cx_offset], dtype=torch.float32, device=self.device)
-        planes = make_depth_planes(self.min_depth, self.max_depth, self.num_planes,
-                                   sampling=self.model.config.plane_sampling, focal_baseline=focal_baseline)
-        with torch.inference_mode():
-            out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset, planes)
-        maps: list[npt.NDArray[Any]] = [tensor[0, :height, :width].float().cpu().numpy()
-                for tensor in (out.depth, out.scale_uncertainty, out.confidence, out.coarse_depth)]
-        depth, scale, confidence, coarse = maps
-        invalid = ~np.isfinite(depth)
-        # No estimate where the match would lie outside the right image.
-        columns = np.arange(width, dtype=np.float32)[None, :]
-        with np.errstate(divide='ignore', invalid='ignore'):
-            right_column = columns - (net_camera.focal_baseline / depth + net_camera.cx_offset)
-        invalid |= right_column < 0
-        # Saturated at the ends of the range: the true depth is there or beyond, so unknown.
-        span = self.max_depth - self.min_depth
-        invalid |= (depth <= self.min_depth + 1e-4 * span) | (depth >= self.max_depth - 1e-4 * span)
-        if self.max_scale_uncertainty is not None:
-            invalid |= scale > self.max_scale_uncertainty
+        images = [_network_image(image, camera, net_camera) for image in (left_arr, right_arr)]
+        depth, scale, confidence, coarse = self._run_network(images, net_camera)
+        textureless = None
         if self.min_texture:
-            # On the network's input (after input_scale), cropped like the maps.
-            flat = textureless_mask(images[0].permute(1, 2, 0).numpy(), min_texture=self.min_texture)
-            invalid |= flat
-            scale = np.where(flat, np.float32(np.inf), scale)
+            # On the network's input (after input_scale), like the maps.
+            textureless = textureless_mask(images[0].permute(1, 2, 0).numpy(), min_texture=self.min_texture)
+        invalid = no_estimate_mask(depth, scale, net_camera, min_depth=self.min_depth, max_depth=self.max_depth,
+                                   max_scale_uncertainty=self.max_scale_uncertainty, textureless=textureless)
         depth = np.where(invalid, np.float32(np.nan), depth).astype(np.float32)
+        if textureless is not None:
+            scale = np.where(textureless, np.float32(np.inf), scale)
         filled: npt.NDArray[np.bool_] | None = None
         if self.fill_holes:
             depth, filled = background_fill(depth)
@@ -209,4 +175,74 @@ class DepthEstimator:
             out_camera = camera
         return DepthResult(depth=depth.astype(np.float32), scale_uncertainty=scale.astype(np.float32),
                            confidence=confidence.astype(np.float32),
-                           coarse_depth=coarse.astype(np.float32), camera=out_camera, filled=filled)
+                           coarse_depth=coarse.astype(np.float32), camera=out_camera, filled=filled,
+                           min_depth=self.min_depth, max_depth=self.max_depth, num_planes=self.num_planes)
+
+    def _run_network(self, images: list[torch.Tensor], camera: StereoCamera) -> list[npt.NDArray[Any]]:
+        """(depth, SU, confidence, coarse depth) maps of the network for (3, h, w) images of ``camera``."""
+        batch = torch.stack(images).to(self.device)                # (2, 3, h, w)
+        height, width = batch.shape[-2:]
+        if self.fixed_input_size is None:
+            multiple = self.model.config.size_multiple   # inputs padded to it (right/bottom)
+            pad_h, pad_w = (-height) % multiple, (-width) % multiple
+        else:
+            pad_h, pad_w = self.fixed_input_size[0] - height, self.fixed_input_size[1] - width
+            if pad_h < 0 or pad_w < 0:
+                raise ValueError(f'network input {width}x{height} is larger than the ONNX model\'s '
+                                 f'{self.fixed_input_size[1]}x{self.fixed_input_size[0]}')
+        # Pad right/bottom only, so pixel coordinates (and cx, cy) are unchanged.
+        batch = F.pad(batch, (0, pad_w, 0, pad_h), mode='replicate')
+        batch = batch.contiguous(memory_format=torch.channels_last)
+        focal_baseline = torch.tensor([camera.focal_baseline], dtype=torch.float32, device=self.device)
+        cx_offset = torch.tensor([camera.cx_offset], dtype=torch.float32, device=self.device)
+        with torch.inference_mode():
+            out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset, self.depth_planes(camera))
+        return [tensor[0, :height, :width].float().cpu().numpy()
+                for tensor in (out.depth, out.scale_uncertainty, out.confidence, out.coarse_depth)]
+
+
+def _checked_pair(left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
+                  camera: StereoCamera) -> tuple[npt.NDArray[Any], npt.NDArray[Any]]:
+    left_arr, right_arr = np.asarray(left), np.asarray(right)
+    if left_arr.shape != right_arr.shape:
+        raise ValueError(f'left {left_arr.shape} and right {right_arr.shape} images differ in size')
+    if left_arr.ndim not in (2, 3) or (left_arr.ndim == 3 and left_arr.shape[2] != 3):
+        raise ValueError(f'images must be (H, W) or (H, W, 3), got {left_arr.shape}')
+    if left_arr.shape[:2] != (camera.height, camera.width):
+        raise ValueError(f'image size {left_arr.shape[1]}x{left_arr.shape[0]} does not match '
+                         f'the camera ({camera.width}x{camera.height})')
+    return left_arr, right_arr
+
+
+def _network_image(image: npt.NDArray[Any], camera: StereoCamera, net_camera: StereoCamera) -> torch.Tensor:
+    """(3, h, w) float RGB in [0, 1] at the network camera's size."""
+    rgb: npt.NDArray[Any] = _as_rgb_float(image)
+    size = (net_camera.width, net_camera.height)
+    if size != (camera.width, camera.height):
+        shrink = size[0] < camera.width
+        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+    return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)
+
+
+def no_estimate_mask(depth: FloatMap, scale_uncertainty: FloatMap, camera: StereoCamera, *,
+                     min_depth: float, max_depth: float, max_scale_uncertainty: float | None = None,
+                     textureless: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.bool_]:
+    """True where the network's depth is no estimate (published as NaN, REP 117):
+
+    * not finite;
+    * its match would lie left of the right image (x - d < 0, d = fB / Z + cx offset);
+    * saturated at either end of [min_depth, max_depth] (the truth is there or beyond: unknown);
+    * scale uncertainty above ``max_scale_uncertainty`` (m), when given;
+    * ``textureless`` (the texture test), when given.
+    """
+    invalid = ~np.isfinite(depth)
+    columns = np.arange(depth.shape[1], dtype=np.float32)[None, :]
+    with np.errstate(invalid='ignore'):
+        invalid |= columns - camera.depth_to_disparity(depth) < 0
+        span = max_depth - min_depth
+        invalid |= (depth <= min_depth + 1e-4 * span) | (depth >= max_depth - 1e-4 * span)
+        if max_scale_uncertainty is not None:
+            invalid |= scale_uncertainty > max_scale_uncertainty
+    if textureless is not None:
+        invalid |= textureless
+    return invalid

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.geometry import depth_to_disparity
+
 __all__ = ['PAPER_BINS', 'DepthErrorAccumulator', 'DepthMetrics', 'depth_metrics', 'format_pmae_table']
 
 #: The paper's PMAE bins in metres: [1, 10), [10, 20), ... [70, 80).
@@ -71,7 +73,7 @@ class DepthErrorAccumulator:
             self._bin_sum[index] += float(error[in_bin].sum())
             self._bin_count[index] += int(in_bin.sum())
         if focal_baseline is not None:
-            disparity_error = np.abs(focal_baseline / p - focal_baseline / g)
+            disparity_error = np.abs(depth_to_disparity(p, focal_baseline) - depth_to_disparity(g, focal_baseline))
             self._disparity_count += int(valid.sum())
             self._sums['epe'] += float(disparity_error.sum())
             self._sums['bad2'] += float((disparity_error > 2.0).sum())

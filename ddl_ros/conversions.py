@@ -15,12 +15,13 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2, Poi
 from std_msgs.msg import Header
 from stereo_msgs.msg import DisparityImage
 
-from ddl_core.geometry import StereoCamera
+from ddl_core.geometry import StereoCamera, depth_to_disparity
 from ddl_ros.errors import CalibrationError, ConversionError
 
 __all__ = [
     'SUPPORTED_ENCODINGS',
     'array_to_image',
+    'cloud_colours',
     'camera_from_infos',
     'camera_info_from_camera',
     'depth_to_disparity_image',
@@ -199,6 +200,17 @@ def camera_info_from_camera(camera: StereoCamera, header: Header) -> CameraInfo:
 _FLOAT32 = PointField.FLOAT32
 
 
+def cloud_colours(image: npt.NDArray[Any], camera: StereoCamera) -> npt.NDArray[np.uint8]:
+    """(H, W, 3) uint8 RGB for ``depth_to_pointcloud``: mono repeated, 16-bit scaled down, resized
+    (area) to ``camera``'s size when the depth came at another resolution."""
+    colour = image if image.ndim == 3 else np.repeat(image[..., None], 3, 2)
+    if colour.dtype != np.uint8:
+        colour = (colour.astype(np.uint16) >> 8).astype(np.uint8)
+    if colour.shape[:2] != (camera.height, camera.width):
+        colour = cv2.resize(np.ascontiguousarray(colour), (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+    return np.asarray(colour, dtype=np.uint8)
+
+
 def depth_to_pointcloud(depth: npt.NDArray[np.float32], camera: StereoCamera, header: Header, *,
                         rgb: npt.NDArray[np.uint8] | None = None, stride: int = 1,
                         max_depth: float | None = None) -> PointCloud2:
@@ -243,10 +255,9 @@ def depth_to_disparity_image(depth: npt.NDArray[np.float32], camera: StereoCamer
     """stereo_msgs/DisparityImage: the message defines Z = f T / d, so d = f B / Z, which is
     x_left - x_right - (cx_left - cx_right) (stereo_image_proc subtracts the principal-point offset
     the same way); invalid pixels are min_disparity - 1 (below the valid range)."""
-    min_disparity = float(camera.focal_baseline / max_depth)
-    max_disparity = float(camera.focal_baseline / min_depth)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        disparity = camera.focal_baseline / depth.astype(np.float64)
+    min_disparity = float(depth_to_disparity(max_depth, camera.focal_baseline))
+    max_disparity = float(depth_to_disparity(min_depth, camera.focal_baseline))
+    disparity = depth_to_disparity(depth, camera.focal_baseline)       # without the cx offset (Z = f T / d)
     disparity = np.where(np.isfinite(disparity), disparity, min_disparity - 1.0).astype(np.float32)
     msg = DisparityImage(header=header, f=float(camera.fx), t=float(camera.baseline),
                          min_disparity=min_disparity, max_disparity=max_disparity, delta_d=1.0 / 16.0)

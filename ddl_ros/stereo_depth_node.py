@@ -12,13 +12,11 @@ import math
 import sys
 import threading
 import time
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import cv2
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -38,6 +36,7 @@ from ddl_core.inference import DepthEstimator
 from ddl_ros.conversions import (
     camera_from_infos,
     camera_info_from_camera,
+    cloud_colours,
     compressed_to_array,
     depth_to_disparity_image,
     depth_to_image,
@@ -47,6 +46,7 @@ from ddl_ros.conversions import (
 )
 from ddl_ros.errors import CalibrationError, DDLRosError
 from ddl_ros.live_adaptation import LiveAdaptation
+from ddl_ros.node_stats import NodeStats
 from ddl_ros.sync import StereoSet, StereoSynchronizer
 
 __all__ = ['StereoDepthNode', 'main']
@@ -231,9 +231,7 @@ class _StereoDepth:
 
         self.errors: Counter[str] = Counter()
         self._last_logged: dict[str, float] = {}
-        self._latencies: deque[float] = deque(maxlen=200)
-        self._counts = {'sets_in': 0, 'published': 0}
-        self._rates = {'sets_in': 0, 'published': 0, 'time': time.monotonic()}
+        self.stats = NodeStats(now=time.monotonic())
         self._latest = _Latest()
         self._worker_restarts = 0
         self._last_arrival: dict[str, float] = {}
@@ -257,8 +255,7 @@ class _StereoDepth:
         self._stop.clear()
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker.start()
-        self._rates = {'sets_in': self._counts['sets_in'], 'published': self._counts['published'],
-                       'time': time.monotonic()}
+        self.stats.restart_rates(time.monotonic())
         self._own_timer = self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
             f'ready: {self._checkpoint.name}, depth {self.estimator.min_depth:g}-{self.estimator.max_depth:g} m, '
@@ -331,7 +328,7 @@ class _StereoDepth:
                     f'{slot} stamp {stamp * 1e-9:.3f} s is more than 1 s before the last set: time went back '
                     '(bag replayed or looped, camera restarted, clock reset); pairing restarts')
             if stereo_set is not None:
-                self._counts['sets_in'] += 1
+                self.stats.count_set_in()
                 self._latest.put(stereo_set)
         return receive
 
@@ -374,7 +371,7 @@ class _StereoDepth:
         if problem:
             raise CalibrationError(problem)
         result = self.estimator.predict(left, right, camera)
-        if self.adaptation is not None and self._counts['published'] % self._params['adaptation.every_n_sets'] == 0:
+        if self.adaptation is not None and self.stats.published % self._params['adaptation.every_n_sets'] == 0:
             self.adaptation.offer(to_rgb8(left), to_rgb8(right), camera)
         header = left_msg.header
         p = self._params
@@ -383,23 +380,14 @@ class _StereoDepth:
         if self.uncertainty_pub.get_subscription_count():
             self.uncertainty_pub.publish(depth_to_image(result.scale_uncertainty, header))
         if self.points_pub.get_subscription_count():
-            colour: np.ndarray[Any, Any] | None = None
-            if p['point_cloud.use_color']:
-                colour = left if left.ndim == 3 else np.repeat(left[..., None], 3, 2)
-                if colour.dtype != np.uint8:
-                    colour = (colour.astype(np.uint16) >> 8).astype(np.uint8)
-                if colour.shape[:2] != result.depth.shape:
-                    colour = cv2.resize(np.asarray(colour, dtype=np.uint8), (result.camera.width, result.camera.height),
-                                        interpolation=cv2.INTER_AREA)
+            colour = cloud_colours(left, result.camera) if p['point_cloud.use_color'] else None
             self.points_pub.publish(depth_to_pointcloud(
                 result.depth, result.camera, header, rgb=colour, stride=p['point_cloud.stride'],
-                max_depth=p['point_cloud.max_depth'] or self.estimator.max_depth))
+                max_depth=p['point_cloud.max_depth'] or result.max_depth))
         if self.disparity_pub.get_subscription_count():
             self.disparity_pub.publish(depth_to_disparity_image(
-                result.depth, result.camera, header, min_depth=self.estimator.min_depth,
-                max_depth=self.estimator.max_depth))
-        self._counts['published'] += 1
-        self._latencies.append(time.perf_counter() - started)
+                result.depth, result.camera, header, min_depth=result.min_depth, max_depth=result.max_depth))
+        self.stats.count_published(time.perf_counter() - started)
 
     def _error_throttled(self, text: str, *, key: str) -> None:
         """Log an error at most once per _THROTTLE_SEC *per kind*, so one bad stream cannot hide another."""
@@ -411,23 +399,10 @@ class _StereoDepth:
     # --- diagnostics -----------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         now = time.monotonic()
-        span = max(now - self._rates['time'], 1e-6)
-        rate_in = (self._counts['sets_in'] - self._rates['sets_in']) / span
-        rate_out = (self._counts['published'] - self._rates['published']) / span
-        self._rates.update(sets_in=self._counts['sets_in'], published=self._counts['published'], time=now)
-        latencies = sorted(self._latencies)
-        p50 = latencies[len(latencies) // 2] * 1000 if latencies else float('nan')
-        p95 = latencies[int(len(latencies) * 0.95)] * 1000 if latencies else float('nan')
         dropped = Counter(self.sync.dropped)
         dropped['superseded'] = self._latest.superseded
         dropped.update({f'error_{k}': v for k, v in self.errors.items()})
-        values = [KeyValue(key='rate_in_hz', value=f'{rate_in:.2f}'),
-                  KeyValue(key='rate_out_hz', value=f'{rate_out:.2f}'),
-                  KeyValue(key='inference_ms_p50', value=f'{p50:.1f}'),
-                  KeyValue(key='inference_ms_p95', value=f'{p95:.1f}'),
-                  KeyValue(key='sets_in', value=str(self._counts['sets_in'])),
-                  KeyValue(key='published', value=str(self._counts['published']))]
-        values += [KeyValue(key=f'dropped_{reason}', value=str(count)) for reason, count in sorted(dropped.items())]
+        values = [KeyValue(key=key, value=value) for key, value in self.stats.report(now, dropped=dropped)]
         values.append(KeyValue(key='time_jumps', value=str(self.sync.time_jumps)))
         if self.adaptation is not None:
             values += [KeyValue(key='adaptation_steps', value=str(self.adaptation.steps)),

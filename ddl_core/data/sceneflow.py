@@ -9,7 +9,7 @@ import numpy.typing as npt
 
 from ddl_core.data.images import read_rgb
 from ddl_core.errors import DDLError
-from ddl_core.geometry import StereoCamera
+from ddl_core.geometry import StereoCamera, disparity_to_depth
 
 __all__ = ['PFMError', 'SceneFlowFrames', 'read_pfm', 'write_pfm']
 
@@ -81,6 +81,5 @@ class SceneFlowFrames:
         height, width = disparity.shape
         camera = StereoCamera(fx=self.focal, fy=self.focal, cx_left=(width - 1) / 2, cx_right=(width - 1) / 2,
                               cy=(height - 1) / 2, baseline=self.baseline, width=width, height=height)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            depth = np.where(disparity > 0, camera.focal_baseline / disparity, np.nan).astype(np.float32)
+        depth = disparity_to_depth(disparity, camera.focal_baseline).astype(np.float32)
         return images[0], images[1], depth, camera

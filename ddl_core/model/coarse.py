@@ -9,6 +9,7 @@ from torch import Tensor, nn
 
 from ddl_core.config import DDLConfig
 from ddl_core.model.layers import Conv3d, conv3d_bn
+from ddl_core.model.planes import soft_argmax
 from ddl_core.model.warping import candidate_columns, sample_columns
 
 __all__ = ['Aggregation', 'CoarseDepthEstimation', 'CoarseOutput', 'Hourglass', 'build_cost_volume',
@@ -114,7 +115,7 @@ class CoarseDepthEstimation(nn.Module):
         # Upsample the score volume spatially (planes stay exact), then normalise over planes.
         scores = F.interpolate(scores, size=output_size, mode='bilinear', align_corners=False)
         probability = torch.softmax(scores, dim=1)
-        value = (probability * plane_values[:, :, None, None]).sum(1, keepdim=True)
+        value = soft_argmax(probability, plane_values[:, :, None, None])                  # eq. 3
         peak = probability.argmax(1, keepdim=True)
         planes = probability.shape[1]
         window = torch.cat((peak - 1, peak, peak + 1), 1).clamp(0, planes - 1)

@@ -16,7 +16,7 @@ from torch import Tensor, nn
 
 from ddl_core.config import DDLConfig
 from ddl_core.model.layers import Conv3d, conv2d_bn, conv3d_bn
-from ddl_core.model.planes import value_to_disparity
+from ddl_core.model.planes import soft_argmax, value_to_disparity
 from ddl_core.model.warping import candidate_columns, sample_columns
 
 __all__ = ['AdaptiveGrainedRefinement', 'FeatureUncertainty', 'RefinementOutput',
@@ -157,5 +157,5 @@ class AdaptiveGrainedRefinement(nn.Module):
         if self.feature_layer is not None and self.learn_feature_uncertainty:
             feature_uncertainty = self.feature_layer(uncertainty_feature, scale / high)
         scores = self.similarity(similarity, feature_uncertainty)
-        value = (candidates * scores).sum(1, keepdim=True)
+        value = soft_argmax(scores, candidates)                                            # eq. 5
         return RefinementOutput(value=value, scale_uncertainty=scale, scores=scores)

@@ -2,8 +2,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
-from ddl_core.geometry import StereoCamera, backproject, depth_planes
+from ddl_core.geometry import StereoCamera, backproject
+from ddl_core.model.planes import make_depth_planes
 
 # DrivingStereo half-size rectified left camera (calibration P_rect_101) with B = |T_103|.
 FX, CX, CY, B = 1003.556, 455.689, 197.6634, 0.5446076
@@ -90,16 +92,17 @@ def test_backprojection_by_hand() -> None:
 
 
 def test_plane_sampling() -> None:
-    np.testing.assert_allclose(depth_planes(1, 81, 5), [1, 21, 41, 61, 81])   # both ends sampled
-    inv = depth_planes(1.0, 4.0, 3, sampling='inverse_depth')
-    np.testing.assert_allclose(1 / inv, [1.0, 0.625, 0.25])
-    disp = depth_planes(1.0, 4.0, 3, sampling='disparity', focal_baseline=100.0)
-    np.testing.assert_allclose(100.0 / disp, [100.0, 62.5, 25.0])          # uniform in disparity
-    np.testing.assert_allclose(disp, inv)                                  # same set, one camera
-    with pytest.raises(ValueError, match='focal_baseline'):
-        depth_planes(1, 80, 8, sampling='disparity')
+    fb = torch.tensor([100.0])
+    planes = make_depth_planes(1.0, 81.0, 5, sampling='depth', focal_baseline=fb)
+    np.testing.assert_allclose(planes[0].numpy(), [1, 21, 41, 61, 81])                 # both ends sampled
+    disparity = make_depth_planes(1.0, 4.0, 3, sampling='disparity', focal_baseline=fb)
+    np.testing.assert_allclose(100.0 / disparity[0].numpy(), [100.0, 62.5, 25.0])      # uniform in disparity
     with pytest.raises(ValueError, match='min_depth'):
-        depth_planes(5, 1, 8)
+        make_depth_planes(5.0, 1.0, 8, sampling='depth', focal_baseline=fb)
+    with pytest.raises(ValueError, match='num_planes'):
+        make_depth_planes(1.0, 5.0, 1, sampling='depth', focal_baseline=fb)
+    with pytest.raises(ValueError, match='sampling'):
+        make_depth_planes(1.0, 5.0, 4, sampling='inverse', focal_baseline=fb)
 
 
 def test_range_problem_names_implausible_calibration() -> None:

@@ -9,7 +9,8 @@ import torch
 from ddl_core.checkpoint import save_checkpoint
 from ddl_core.config import preset
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
-from ddl_core.inference import DepthEstimator
+from ddl_core.geometry import StereoCamera
+from ddl_core.inference import DepthEstimator, no_estimate_mask
 from ddl_core.model import DDLNet
 
 TINY = preset('fast').replace(num_planes=8)
@@ -38,13 +39,38 @@ def test_predict_shapes_types_and_range(model: DDLNet, sample) -> None:
     assert result.camera == CAMERA
 
 
-def test_no_estimate_where_the_match_leaves_the_right_image(model: DDLNet, sample) -> None:
-    result = DepthEstimator(model).predict(sample.left, sample.right, CAMERA)
-    disparity = CAMERA.depth_to_disparity(result.coarse_depth)
-    columns = np.arange(CAMERA.width)[None, :]
-    outside = columns - CAMERA.depth_to_disparity(result.depth) < 0
-    assert np.isnan(result.depth[outside]).all()
-    assert (columns - disparity < 0).any()   # the untrained net does predict some such pixels
+def test_no_estimate_mask_on_hand_made_depths() -> None:
+    # fB = 100 px*m and a cx offset of 2 px: depth Z matches at x - (100 / Z + 2) in the right image.
+    camera = StereoCamera(fx=100, fy=100, cx_left=5, cx_right=3, cy=1, baseline=1.0, width=6, height=2)
+    depth = np.array([[50.0, 50.0, 50.0, 50.0, 50.0, 99.9999],
+                      [np.nan, 50.0, 50.0, 50.0, 50.0, 1.0]], np.float32)
+    scale = np.full((2, 6), 0.1, np.float32)
+    mask = no_estimate_mask(depth, scale, camera, min_depth=1.0, max_depth=100.0)
+    # 50 m matches at x - 4: columns 0-3 leave the right image; 99.9999 m and 1 m are saturated at
+    # the ends of the range; NaN is no estimate.
+    np.testing.assert_array_equal(mask, [[True, True, True, True, False, True],
+                                         [True, True, True, True, False, True]])
+    wide = StereoCamera(fx=100, fy=100, cx_left=5, cx_right=3, cy=1, baseline=1.0, width=20, height=2)
+    depth_wide = np.full((2, 20), 10.0, np.float32)
+    scale_wide = np.full((2, 20), 0.1, np.float32)
+    scale_wide[1, 15] = 9.0
+    textureless = np.zeros((2, 20), bool)
+    textureless[0, 18] = True
+    mask = no_estimate_mask(depth_wide, scale_wide, wide, min_depth=1.0, max_depth=100.0,
+                            max_scale_uncertainty=1.0, textureless=textureless)
+    expected = np.zeros((2, 20), bool)
+    expected[:, :12] = True            # x - 12 < 0
+    expected[1, 15] = True             # SU 9 m > 1 m
+    expected[0, 18] = True             # no texture
+    np.testing.assert_array_equal(mask, expected)
+
+
+def test_result_carries_the_range_and_planes_that_made_it(model: DDLNet, sample) -> None:
+    estimator = DepthEstimator(model, min_depth=2.0, max_depth=30.0, num_planes=6)
+    result = estimator.predict(sample.left, sample.right, CAMERA)
+    assert (result.min_depth, result.max_depth, result.num_planes) == (2.0, 30.0, 6)
+    finite = np.isfinite(result.depth)
+    assert finite.any() and (result.depth[finite] > 2.0).all() and (result.depth[finite] < 30.0).all()
 
 
 def test_mono_input_equals_grey_rgb(model: DDLNet, sample) -> None:

@@ -12,6 +12,7 @@ from ddl_ros.conversions import (
     array_to_image,
     camera_from_infos,
     camera_info_from_camera,
+    cloud_colours,
     depth_image_to_array,
     depth_to_disparity_image,
     depth_to_image,
@@ -197,3 +198,15 @@ def test_non_finite_intrinsics_are_rejected() -> None:
     left.k[0] = float('nan')
     with pytest.raises(CalibrationError, match='non-finite'):
         camera_from_infos(left, right)
+
+
+def test_cloud_colours_from_mono_16_bit_and_other_sizes() -> None:
+    camera = StereoCamera(fx=10, fy=10, cx_left=1, cx_right=1, cy=1, baseline=0.1, width=4, height=2)
+    mono16 = np.full((2, 4), 0x8040, np.uint16)
+    np.testing.assert_array_equal(cloud_colours(mono16, camera), np.full((2, 4, 3), 0x80, np.uint8))
+    rgb = np.zeros((4, 8, 3), np.uint8)
+    rgb[:, :4] = (200, 100, 50)                  # left half coloured, at twice the depth's size
+    colours = cloud_colours(rgb, camera)
+    assert colours.shape == (2, 4, 3) and colours.dtype == np.uint8
+    np.testing.assert_array_equal(colours[:, :2], np.broadcast_to((200, 100, 50), (2, 2, 3)))
+    assert (colours[:, 2:] == 0).all()

@@ -161,7 +161,7 @@ def test_compressed_inputs_give_depth(context: Context, checkpoint: Path) -> Non
         node._process(StereoSet(stamp=7, left=messages['/left/image_rect/compressed'],
                                 right=messages['/right/image_rect/compressed'],
                                 left_info=messages['/left/camera_info'], right_info=messages['/right/camera_info']))
-        assert node._counts['published'] == 1
+        assert node.stats.published == 1
     finally:
         node.shutdown()
         node.destroy_node()
