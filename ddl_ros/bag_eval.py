@@ -11,14 +11,14 @@ from ddl_core.metrics import DepthErrorAccumulator, depth_metrics, format_pmae_t
 from ddl_core.reports import Evaluation, write_report
 from ddl_core.visualize import colorize_depth, colorize_error, write_ply, write_png
 from ddl_ros.bagtools import decode, read_messages
-from ddl_ros.conversions import camera_from_infos, depth_image_to_array
+from ddl_ros.conversions import camera_from_infos, depth_image_to_array, stamp_ns
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['BagEvaluation', 'evaluate_bags']
 
 
 def _stamp(msg: Any) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_ns(msg.header.stamp)
 
 
 @dataclass

@@ -8,14 +8,21 @@ import numpy as np
 
 from ddl_core.geometry import StereoCamera
 from ddl_ros.bagtools import BagMessage, decode, read_messages
-from ddl_ros.conversions import camera_from_infos, compressed_to_array, depth_image_to_array, image_to_array, to_rgb8
+from ddl_ros.conversions import (
+    camera_from_infos,
+    compressed_to_array,
+    depth_image_to_array,
+    image_to_array,
+    stamp_ns,
+    to_rgb8,
+)
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['BagFrames']
 
 
 def _stamp(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return stamp_ns(msg.header.stamp)
 
 
 class BagFrames:

@@ -19,7 +19,7 @@ from std_msgs.msg import Header
 from tqdm import tqdm
 
 from ddl_core.geometry import StereoCamera
-from ddl_ros.conversions import array_to_compressed, array_to_image, camera_info_from_camera, depth_to_image
+from ddl_ros.conversions import array_to_compressed, array_to_image, camera_info_from_camera, depth_to_image, stamp_msg
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'message_class', 'read_messages', 'write_raw_bag', 'write_synthetic_bag',
@@ -72,9 +72,7 @@ def message_class(msgtype: str) -> Any:
 
 
 def _header(stamp_ns: int, frame_id: str) -> Header:
-    header = Header(frame_id=frame_id)
-    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    return header
+    return Header(frame_id=frame_id, stamp=stamp_msg(stamp_ns))
 
 
 def _stereo_messages(frame: StereoFrame, compressed: str | None = None) -> Iterator[tuple[str, Any]]:

@@ -11,6 +11,8 @@ from typing import Any
 import cv2
 import numpy as np
 import numpy.typing as npt
+from builtin_interfaces.msg import Time as TimeMsg
+from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2, PointField
 from std_msgs.msg import Header
 from stereo_msgs.msg import DisparityImage
@@ -22,6 +24,8 @@ __all__ = [
     'SUPPORTED_ENCODINGS',
     'array_to_image',
     'cloud_colours',
+    'stamp_msg',
+    'stamp_ns',
     'camera_from_infos',
     'camera_info_from_camera',
     'depth_to_disparity_image',
@@ -198,6 +202,16 @@ def camera_info_from_camera(camera: StereoCamera, header: Header) -> CameraInfo:
 
 
 _FLOAT32 = PointField.FLOAT32
+
+
+def stamp_ns(stamp: TimeMsg) -> int:
+    """A ``builtin_interfaces/Time`` as integer nanoseconds (rclpy's Time arithmetic)."""
+    return Time.from_msg(stamp).nanoseconds
+
+
+def stamp_msg(nanoseconds: int) -> TimeMsg:
+    """Integer nanoseconds as a ``builtin_interfaces/Time``."""
+    return Time(nanoseconds=int(nanoseconds)).to_msg()
 
 
 def cloud_colours(image: npt.NDArray[Any], camera: StereoCamera) -> npt.NDArray[np.uint8]:

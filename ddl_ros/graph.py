@@ -15,6 +15,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 
 from ddl_ros.bagtools import BagMessage, message_class, read_messages, write_raw_bag
+from ddl_ros.conversions import stamp_msg
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['Recorder', 'replay']
@@ -66,7 +67,7 @@ def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: I
                     time.sleep(delay)
                 if clock_publisher is not None:
                     tick = Clock()
-                    tick.clock.sec, tick.clock.nanosec = divmod(int(message.timestamp), 1_000_000_000)
+                    tick.clock = stamp_msg(message.timestamp)
                     clock_publisher.publish(tick)
                 publishers[message.topic].publish(message.rawdata)
                 published += 1

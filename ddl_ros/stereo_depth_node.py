@@ -42,6 +42,7 @@ from ddl_ros.conversions import (
     depth_to_image,
     depth_to_pointcloud,
     image_to_array,
+    stamp_ns,
     to_rgb8,
 )
 from ddl_ros.errors import CalibrationError, DDLRosError
@@ -154,6 +155,7 @@ class _StereoDepth:
     destroy_publisher: Any
     destroy_timer: Any
     add_on_set_parameters_callback: Any
+    add_post_set_parameters_callback: Any
     resolve_topic_name: Any
     get_clock: Any
     get_fully_qualified_name: Any
@@ -171,7 +173,8 @@ class _StereoDepth:
         self._own_timer: Any = None
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
 
     def _publisher(self, kind: type, topic: str, qos: QoSProfile | int) -> Any:
         publisher = self.create_publisher(kind, topic, qos)
@@ -297,15 +300,19 @@ class _StereoDepth:
             return 'num_planes must be 0 (checkpoint default) or >= 2'
         return None
 
-    def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
-        estimator = self.estimator
-        if estimator is None:        # not configured yet: validated when it is
+    def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
+        """On-set: accept or reject the whole change set; nothing is applied here."""
+        if self.estimator is None:        # not configured yet: validated when it is
             return SetParametersResult(successful=True)
-        proposed = dict(self._params)
-        proposed.update({change.name: change.value for change in changes})
-        problem = self._check(proposed)
-        if problem:
-            return SetParametersResult(successful=False, reason=problem)
+        problem = self._check({**self._params, **{change.name: change.value for change in changes}})
+        return SetParametersResult(successful=problem is None, reason=problem or '')
+
+    def _apply_parameters(self, changes: list[Parameter]) -> None:
+        """Post-set: the accepted values take effect from the next set on."""
+        estimator = self.estimator
+        if estimator is None:
+            return
+        proposed = {**self._params, **{change.name: change.value for change in changes}}
         estimator.min_depth, estimator.max_depth = float(proposed['min_depth']), float(proposed['max_depth'])
         # 0 restores the checkpoint's plane count.
         estimator.num_planes = int(proposed['num_planes']) or self._default_planes
@@ -314,13 +321,12 @@ class _StereoDepth:
         estimator.fill_holes = bool(proposed['fill_holes'])
         estimator.min_texture = proposed['min_texture'] or None
         self._params = proposed
-        return SetParametersResult(successful=True)
 
     # --- input -----------------------------------------------------------------------------------
     def _receiver(self, slot: str) -> Callable[[Image | CameraInfo], None]:
         def receive(msg: Image | CameraInfo) -> None:
             self._last_arrival[slot] = time.monotonic()
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp = stamp_ns(msg.header.stamp)
             jumps = self.sync.time_jumps
             stereo_set = self.sync.add(slot, stamp, msg)
             if self.sync.time_jumps != jumps:

@@ -210,3 +210,10 @@ def test_cloud_colours_from_mono_16_bit_and_other_sizes() -> None:
     assert colours.shape == (2, 4, 3) and colours.dtype == np.uint8
     np.testing.assert_array_equal(colours[:, :2], np.broadcast_to((200, 100, 50), (2, 2, 3)))
     assert (colours[:, 2:] == 0).all()
+
+
+def test_stamps_round_trip_through_builtin_time() -> None:
+    from ddl_ros.conversions import stamp_msg, stamp_ns
+    message = stamp_msg(1_700_000_123_456_789_012)
+    assert (message.sec, message.nanosec) == (1_700_000_123, 456_789_012)
+    assert stamp_ns(message) == 1_700_000_123_456_789_012
