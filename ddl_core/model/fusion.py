@@ -5,6 +5,7 @@ import copy
 
 import torch
 from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from ddl_core.model.ddlnet import DDLNet
 
@@ -12,16 +13,6 @@ __all__ = ['fold_batch_norms', 'optimise_for_inference']
 
 _CONVS = (nn.Conv2d, nn.Conv3d)
 _NORMS = (nn.BatchNorm2d, nn.BatchNorm3d)
-
-
-def _fold(conv: nn.Conv2d | nn.Conv3d, norm: nn.BatchNorm2d | nn.BatchNorm3d) -> None:
-    """conv <- bn(conv): w' = w * g / s, b' = (b - mean) * g / s + beta, s = sqrt(var + eps)."""
-    assert norm.running_mean is not None and norm.running_var is not None
-    scale = norm.weight.detach() / torch.sqrt(norm.running_var + norm.eps)
-    shape = (-1,) + (1,) * (conv.weight.dim() - 1)
-    bias = conv.bias.detach() if conv.bias is not None else torch.zeros_like(norm.running_mean)
-    conv.weight = nn.Parameter(conv.weight.detach() * scale.view(shape))
-    conv.bias = nn.Parameter((bias - norm.running_mean) * scale + norm.bias.detach())
 
 
 def fold_batch_norms(module: nn.Module) -> int:
@@ -33,7 +24,9 @@ def fold_batch_norms(module: nn.Module) -> int:
         for index in range(len(child) - 1):
             conv, norm = child[index], child[index + 1]
             if isinstance(conv, _CONVS) and isinstance(norm, _NORMS) and norm.track_running_stats:
-                _fold(conv, norm)
+                # w' = w * g / s, b' = (b - mean) * g / s + beta, s = sqrt(var + eps); a copy of the
+                # conv (its class kept, e.g. the plane-split Conv3d), so fold in eval mode only.
+                child[index] = fuse_conv_bn_eval(conv.eval(), norm.eval())
                 child[index + 1] = nn.Identity()
                 folded += 1
     return folded
