@@ -28,6 +28,8 @@ class BagEvaluation:
     table: str
     paths: list[Path] = field(default_factory=list)
     node_dropped: dict[str, int] = field(default_factory=dict)
+    #: Every integer value of the node's last recorded /diagnostics (sets_in, published, dropped_*).
+    node_counts: dict[str, int] = field(default_factory=dict)
 
     @property
     def missing(self) -> int:
@@ -74,13 +76,13 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
         single = depth_metrics(prediction, truth, focal_baseline=fb)
         rows.append({'frame': stamp, 'method': 'recorded', 'ms': '', 'mae': round(single.mae, 4),
                      'density': round(single.density, 4)})
-    node_dropped: dict[str, int] = {}
+    node_counts: dict[str, int] = {}
     if diagnostics is not None and diagnostics.status:
-        node_dropped = {kv.key[len('dropped_'):]: int(kv.value) for kv in diagnostics.status[0].values
-                        if kv.key.startswith('dropped_')}
+        node_counts = {kv.key: int(kv.value) for kv in diagnostics.status[0].values if kv.value.isdigit()}
+    node_dropped = {key[len('dropped_'):]: value for key, value in node_counts.items() if key.startswith('dropped_')}
     if not matched:
         return BagEvaluation(frames=len(gt), received=0, table='(no depth frame matched the ground truth)',
-                             node_dropped=node_dropped)
+                             node_dropped=node_dropped, node_counts=node_counts)
     evaluation = Evaluation({'DDL-Net (recorded)': accumulator.result()}, rows)
     title = (f'{len(matched)} of {len(gt)} ground-truth frames received a depth image; errors in metres.')
     paths = write_report(out, evaluation, title=title)
@@ -96,4 +98,4 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     elif camera is not None:
         paths.append(write_ply(out / 'points.ply', camera.backproject(predictions[sample]).reshape(-1, 3)))
     return BagEvaluation(frames=len(gt), received=len(matched), table=format_pmae_table(evaluation.metrics),
-                         paths=paths, node_dropped=node_dropped)
+                         paths=paths, node_dropped=node_dropped, node_counts=node_counts)

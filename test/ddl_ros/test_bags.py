@@ -108,9 +108,13 @@ def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, node_chec
     result = evaluate_bags(tmp_path / 'recorded', synthetic_bag, tmp_path / 'eval')
     assert result.frames == counts['frames'] == 4
     assert result.received >= 1
-    # Every frame got a depth image or was counted as dropped by the node.
-    dropped = sum(result.node_dropped.values())
-    assert result.received + dropped >= result.frames, (result.received, result.node_dropped)
+    # Set by set, by the node's own count: every replayed frame became a set, and every set was
+    # published (and recorded) or superseded by a newer one or failed with a counted error.
+    node = result.node_counts
+    assert node['sets_in'] == result.frames, node
+    failed = sum(value for key, value in node.items() if key.startswith('dropped_error_'))
+    assert node['published'] + node['dropped_superseded'] + failed == node['sets_in'], node
+    assert result.received == node['published'], node
     # Headers match the left images.
     left = {(m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id)
             for m in map(decode, read_messages(synthetic_bag, topics=['/left/image_rect']))}

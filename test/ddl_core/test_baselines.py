@@ -1,0 +1,30 @@
+"""OpenCV SGBM, the classical reference: its disparity count and its depth on a rendered pair."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
+
+
+def test_disparity_count_reaches_the_near_end() -> None:
+    camera = DRIVINGSTEREO_HALF            # f*B = 1003.556 * 0.5446 = 546.5 px*m
+    assert disparities_to_reach(camera, 5.0) == 112     # 109.3 px, rounded up to 16s
+    assert disparities_to_reach(camera, 1.0) == 560     # 546.5 px
+    with pytest.raises(ValueError, match='multiple of 16'):
+        sgbm_depth(np.zeros((8, 8), np.uint8), np.zeros((8, 8), np.uint8), camera, num_disparities=20)
+
+
+@pytest.mark.parametrize('cx_shift', [0.0, 6.0])
+def test_depth_is_right_where_it_answers_also_with_a_principal_point_offset(cx_shift: float) -> None:
+    base = DRIVINGSTEREO_HALF.resized(440, 200)
+    camera = dataclasses.replace(base, cx_right=base.cx_right - cx_shift)     # cx_left - cx_right = shift
+    sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
+    depth = sgbm_depth(sample.left, sample.right, camera, num_disparities=disparities_to_reach(camera, 3.0))
+    both = np.isfinite(depth) & np.isfinite(sample.depth) & (sample.depth < 40)
+    assert both.mean() > 0.3
+    relative = np.abs(depth[both] - sample.depth[both]) / sample.depth[both]
+    assert np.median(relative) < 0.03
