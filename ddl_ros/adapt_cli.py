@@ -24,7 +24,7 @@ from ddl_core.adaptation.offline import adapt_on_frames
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, save_checkpoint
 from ddl_core.cli import run_command
 from ddl_core.data.datasets import StereoFrames
-from ddl_core.data.folder import FolderFrames
+from ddl_core.data.sources import open_frames
 from ddl_core.errors import DDLError
 from ddl_ros.errors import DDLRosError
 
@@ -62,8 +62,8 @@ def _frames(args: argparse.Namespace) -> StereoFrames:
         return BagFrames(args.bag, every=args.every, limit=args.limit)
     if not (args.left_dir and args.right_dir and args.camera_file):
         raise DDLError('give --bag, or --left-dir, --right-dir and --camera-file')
-    return FolderFrames(left_dir=args.left_dir, right_dir=args.right_dir, camera=args.camera_file,
-                        depth_dir=args.depth_dir)
+    return open_frames('folder', ground_truth=False, left_dir=args.left_dir, right_dir=args.right_dir,
+                       camera_file=args.camera_file, depth_dir=args.depth_dir)
 
 
 def _config(args: argparse.Namespace) -> AdaptConfig:

@@ -57,3 +57,11 @@ def test_folder_errors_name_the_file(tmp_path: Path) -> None:
         open_frames('folder', left_dir=fields['left_dir'])
     with pytest.raises(ConfigError, match='unknown data source'):
         open_frames('kitti')
+
+
+def test_adaptation_reads_a_folder_without_ground_truth(tmp_path: Path) -> None:
+    fields = make_folder(tmp_path)
+    frames = open_frames('folder', ground_truth=False, left_dir=fields['left_dir'], right_dir=fields['right_dir'],
+                         camera_file=fields['camera_file'])
+    left, _, depth, _ = frames.read(0)
+    assert depth is None and left.shape == (8, 16, 3)
