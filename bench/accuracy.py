@@ -145,7 +145,8 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
 
 
 def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, threads: int | None,
-                min_texture: float = 0.0) -> dict[str, Predictor]:
+                min_texture: float = 0.0, texture_margin: int = 3,
+                max_photometric_error: float = 0.0) -> dict[str, Predictor]:
     methods: dict[str, Predictor] = {}
 
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
@@ -161,15 +162,19 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
             result = estimator.predict(left, right, camera)
             return result.depth, result.scale_uncertainty
         methods[label] = predict
-        if min_texture:
+        if min_texture or max_photometric_error:
             masked = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
-                                                    max_depth=max_depth, min_texture=min_texture)
+                                                    max_depth=max_depth, min_texture=min_texture or None,
+                                                    texture_margin=texture_margin,
+                                                    max_photometric_error=max_photometric_error or None)
 
             def predict_masked(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
                                estimator: DepthEstimator = masked) -> np.ndarray:
                 result = estimator.predict(left, right, camera)
                 return result.depth, result.scale_uncertainty
-            methods[f'{label} + texture test {min_texture:g}'] = predict_masked
+            tests = ([f'texture {min_texture:g} (margin {texture_margin})'] if min_texture else []) + \
+                ([f'photometric {max_photometric_error:g}'] if max_photometric_error else [])
+            methods[f'{label} + {" + ".join(tests)}'] = predict_masked
     return methods
 
 
@@ -187,14 +192,19 @@ def main() -> int:
     parser.add_argument('--threads', type=int, default=None)
     parser.add_argument('--min-texture', type=float, default=0.0,
                         help='also score each checkpoint with this texture test (grey levels)')
+    parser.add_argument('--texture-margin', type=int, default=3, help='pixels grown around textureless regions')
+    parser.add_argument('--max-photometric-error', type=float, default=0.0,
+                        help='and with this photometric consistency test (grey levels)')
     parser.add_argument('--out', type=Path, default=None, help='also write the tables to this Markdown file')
     args = parser.parse_args()
+    safety = dict(min_texture=args.min_texture, texture_margin=args.texture_margin,
+                  max_photometric_error=args.max_photometric_error)
     reports = []
     if not args.no_motorcycle:
         low, high = args.motorcycle_range
         frames = motorcycle_frames()
         scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=low, max_depth=high,
-                                                           threads=args.threads, min_texture=args.min_texture),
+                                                           threads=args.threads, **safety),
                                        reference='SGBM')
         reports.append(table(f'Middlebury 2014 Motorcycle (scikit-image, 1/4 size), network range '
                              f'{low:g}-{high:g} m; MAE in metres; "dense" = after the background fill '
@@ -202,7 +212,7 @@ def main() -> int:
     if args.road:
         frames = outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed)
         scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=1.0, max_depth=80.0,
-                                                           threads=args.threads, min_texture=args.min_texture),
+                                                           threads=args.threads, **safety),
                                        reference='SGBM')
         reports.append(table(f'{args.road} outside road scenes (bench/outside_scenes.py, seeds {args.road_seed}+, '
                              f'photos from {args.photos}), network range 1-80 m; MAE in metres', scores, seconds,
@@ -212,7 +222,7 @@ def main() -> int:
         rendered = [render_random_pair(seed) for seed in range(2_000_000, 2_000_000 + args.synthetic)]
         frames = [(s.left, s.right, s.depth, s.camera) for s in rendered]
         scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=1.0, max_depth=80.0,
-                                                           threads=args.threads, min_texture=args.min_texture),
+                                                           threads=args.threads, **safety),
                                        reference='SGBM')
         reports.append(table(f'{args.synthetic} held-out pairs of our own renderer (seeds 2000000+), range 1-80 m; '
                              'MAE in metres', scores, seconds, len(frames), far=True))

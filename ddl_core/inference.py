@@ -11,6 +11,7 @@ import numpy.typing as npt
 import torch
 import torch.nn.functional as F
 
+from ddl_core.consistency import photometric_error
 from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
 from ddl_core.model import DDLNet, DepthNetwork
@@ -64,7 +65,10 @@ class DepthEstimator:
     ``fill_holes=True`` gives a dense map: pixels without an estimate take the KITTI background
     fill (``ddl_core.fill``), are marked in ``DepthResult.filled`` and get an infinite SU.
     ``min_texture`` (grey levels, see ``ddl_core.texture``) leaves no estimate where the left image
-    has almost no horizontal detail (plain sky, blank walls), with an infinite SU.
+    has almost no horizontal detail (plain sky, blank walls) and ``texture_margin`` pixels around
+    it, with an infinite SU. ``max_photometric_error`` (grey levels, ``ddl_core.consistency``)
+    leaves none where the right image warped by the depth does not match the left (bad matches,
+    occlusions), also with an infinite SU.
     """
 
     def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
@@ -73,7 +77,8 @@ class DepthEstimator:
                  num_planes: int | None = None,
                  output_resolution: Literal['input', 'network'] = 'input',
                  max_scale_uncertainty: float | None = None, compile: bool = False,
-                 fill_holes: bool = False, min_texture: float | None = None):
+                 fill_holes: bool = False, min_texture: float | None = None, texture_margin: int = 3,
+                 max_photometric_error: float | None = None):
         config = model.config
         self.min_depth = float(config.min_depth if min_depth is None else min_depth)
         self.max_depth = float(config.max_depth if max_depth is None else max_depth)
@@ -107,6 +112,8 @@ class DepthEstimator:
         self.max_scale_uncertainty = max_scale_uncertainty
         self.fill_holes = fill_holes
         self.min_texture = min_texture
+        self.texture_margin = int(texture_margin)
+        self.max_photometric_error = max_photometric_error
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, device: str | torch.device = 'cpu',
@@ -151,15 +158,20 @@ class DepthEstimator:
         net_camera = self.network_camera(camera)
         images = [_network_image(image, camera, net_camera) for image in (left_arr, right_arr)]
         depth, scale, confidence, coarse = self._run_network(images, net_camera)
-        textureless = None
+        unknown: npt.NDArray[np.bool_] | None = None
         if self.min_texture:
             # On the network's input (after input_scale), like the maps.
-            textureless = textureless_mask(images[0].permute(1, 2, 0).numpy(), min_texture=self.min_texture)
+            unknown = textureless_mask(images[0].permute(1, 2, 0).numpy(), min_texture=self.min_texture,
+                                       margin=self.texture_margin)
+        if self.max_photometric_error:
+            inconsistent = photometric_error(images[0].permute(1, 2, 0).numpy(), images[1].permute(1, 2, 0).numpy(),
+                                             depth, net_camera) > self.max_photometric_error
+            unknown = inconsistent if unknown is None else unknown | inconsistent
         invalid = no_estimate_mask(depth, scale, net_camera, min_depth=self.min_depth, max_depth=self.max_depth,
-                                   max_scale_uncertainty=self.max_scale_uncertainty, textureless=textureless)
+                                   max_scale_uncertainty=self.max_scale_uncertainty, unknown=unknown)
         depth = np.where(invalid, np.float32(np.nan), depth).astype(np.float32)
-        if textureless is not None:
-            scale = np.where(textureless, np.float32(np.inf), scale)
+        if unknown is not None:       # unknown: an infinite uncertainty, not the network's
+            scale = np.where(unknown, np.float32(np.inf), scale)
         filled: npt.NDArray[np.bool_] | None = None
         if self.fill_holes:
             depth, filled = background_fill(depth)
@@ -226,14 +238,14 @@ def _network_image(image: npt.NDArray[Any], camera: StereoCamera, net_camera: St
 
 def no_estimate_mask(depth: FloatMap, scale_uncertainty: FloatMap, camera: StereoCamera, *,
                      min_depth: float, max_depth: float, max_scale_uncertainty: float | None = None,
-                     textureless: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.bool_]:
+                     unknown: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.bool_]:
     """True where the network's depth is no estimate (published as NaN, REP 117):
 
     * not finite;
     * its match would lie left of the right image (x - d < 0, d = fB / Z + cx offset);
     * saturated at either end of [min_depth, max_depth] (the truth is there or beyond: unknown);
     * scale uncertainty above ``max_scale_uncertainty`` (m), when given;
-    * ``textureless`` (the texture test), when given.
+    * ``unknown`` (the texture and consistency tests' verdict), when given.
     """
     invalid = ~np.isfinite(depth)
     columns = np.arange(depth.shape[1], dtype=np.float32)[None, :]
@@ -243,6 +255,6 @@ def no_estimate_mask(depth: FloatMap, scale_uncertainty: FloatMap, camera: Stere
         invalid |= (depth <= min_depth + 1e-4 * span) | (depth >= max_depth - 1e-4 * span)
         if max_scale_uncertainty is not None:
             invalid |= scale_uncertainty > max_scale_uncertainty
-    if textureless is not None:
-        invalid |= textureless
+    if unknown is not None:
+        invalid |= unknown
     return invalid

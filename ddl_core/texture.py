@@ -37,7 +37,13 @@ def horizontal_texture(image: npt.NDArray[np.generic], *, window: int = 15) -> n
     return np.sqrt(np.maximum(energy, 0.0)).astype(np.float32)
 
 
-def textureless_mask(image: npt.NDArray[np.generic], *, min_texture: float,
-                     window: int = 15) -> npt.NDArray[np.bool_]:
-    """True where the RMS horizontal gradient over the window is below ``min_texture`` grey levels."""
-    return horizontal_texture(image, window=window) < min_texture
+def textureless_mask(image: npt.NDArray[np.generic], *, min_texture: float, window: int = 15,
+                     margin: int = 0) -> npt.NDArray[np.bool_]:
+    """True where the RMS horizontal gradient over the window is below ``min_texture`` grey levels,
+    grown by ``margin`` pixels: a stereo network spreads a foreground's depth a few pixels into
+    the plain background beside it (edge fattening), and the blur and gradient reach about 2 px."""
+    mask = horizontal_texture(image, window=window) < min_texture
+    if margin > 0:
+        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
+        mask = cv2.dilate(mask.astype(np.uint8), disc) > 0
+    return mask

@@ -83,6 +83,12 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'min_texture': (0.0, 'no depth where the left image has less horizontal detail than this (RMS gradient, '
                     'grey levels; plain sky, blank walls); 0 = off', False,
                     {'floating_point_range': _float_range(0.0, 50.0)}),
+    'texture_margin': (3, 'pixels around a plain region that get no depth either (a network spreads a '
+                       "foreground's depth into the plain background beside it)", False,
+                       {'integer_range': _int_range(0, 32)}),
+    'max_photometric_error': (0.0, 'no depth where the right image warped by the depth differs from the left by '
+                              'more than this (mean grey levels over 5x5; bad matches, occlusions); 0 = off',
+                              False, {'floating_point_range': _float_range(0.0, 255.0)}),
     'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
                          'this many pixels, before decoding them (memory)', False,
                          {'integer_range': _int_range(1024, 100_000_000)}),
@@ -197,7 +203,8 @@ class _StereoDepth:
         options = dict(input_scale=p['input_scale'], min_depth=p['min_depth'], max_depth=p['max_depth'],
                        num_planes=p['num_planes'] or None, output_resolution=p['output_resolution'],
                        max_scale_uncertainty=p['uncertainty_threshold'] or None, fill_holes=p['fill_holes'],
-                       min_texture=p['min_texture'] or None)
+                       min_texture=p['min_texture'] or None, texture_margin=p['texture_margin'],
+                       max_photometric_error=p['max_photometric_error'] or None)
         if p['onnx_model']:
             checkpoint = Path(p['onnx_model'])
             self.estimator = DepthEstimator.from_onnx(checkpoint, num_threads=p['num_threads'] or None,
@@ -320,6 +327,8 @@ class _StereoDepth:
         estimator.max_scale_uncertainty = proposed['uncertainty_threshold'] or None
         estimator.fill_holes = bool(proposed['fill_holes'])
         estimator.min_texture = proposed['min_texture'] or None
+        estimator.texture_margin = int(proposed['texture_margin'])
+        estimator.max_photometric_error = proposed['max_photometric_error'] or None
         self._params = proposed
 
     # --- input -----------------------------------------------------------------------------------

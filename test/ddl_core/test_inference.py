@@ -57,7 +57,7 @@ def test_no_estimate_mask_on_hand_made_depths() -> None:
     textureless = np.zeros((2, 20), bool)
     textureless[0, 18] = True
     mask = no_estimate_mask(depth_wide, scale_wide, wide, min_depth=1.0, max_depth=100.0,
-                            max_scale_uncertainty=1.0, textureless=textureless)
+                            max_scale_uncertainty=1.0, unknown=textureless)
     expected = np.zeros((2, 20), bool)
     expected[:, :12] = True            # x - 12 < 0
     expected[1, 15] = True             # SU 9 m > 1 m

@@ -34,8 +34,13 @@ def test_estimator_publishes_nothing_on_a_blank_sky_and_keeps_textured_surfaces(
     safe = DepthEstimator(model, min_texture=0.5).predict(left, right, camera)
     assert np.isfinite(plain.depth[:12]).mean() > 0.5                        # the raw network guesses
     assert not np.isfinite(safe.depth[:12]).any() and np.isinf(safe.scale_uncertainty[:12]).all()
-    # Clearly textured pixels (4x the threshold) all keep their depth: no halo of the sky's mask.
-    textured = np.isfinite(plain.depth) & (horizontal_texture(left) >= 2.0)
+    # Clearly textured pixels (4x the threshold) keep their depth, except within the 3 px margin
+    # around plain regions (where a network's foreground depth spills into the background).
+    network_input = left.astype(np.float32) / 255.0          # what the estimator tests
+    near_plain = textureless_mask(network_input, min_texture=0.5, margin=3)
+    assert near_plain.sum() > textureless_mask(network_input, min_texture=0.5).sum()
+    assert not np.isfinite(safe.depth[near_plain]).any()
+    textured = np.isfinite(plain.depth) & (horizontal_texture(left) >= 2.0) & ~near_plain
     assert textured[40:].mean() > 0.3 and np.isfinite(safe.depth)[textured].all()
 
 
@@ -49,3 +54,17 @@ def test_a_plain_pixel_beside_an_edge_is_not_credited_with_its_texture() -> None
     assert mask[23:27, 40:80].all() and mask[30:, 33:37].all() and mask[30:, 83:87].all()
     # ... while the board keeps all but its outer rim.
     assert not mask[32:58, 42:78].any()
+
+
+def test_margin_grows_the_mask_by_that_many_pixels() -> None:
+    rng = np.random.default_rng(2)
+    image = rng.integers(0, 256, (40, 60), dtype=np.uint8)
+    image[8:32, 12:48] = 100                                                   # a plain 36x24 patch
+    plain = textureless_mask(image, min_texture=0.5)
+    grown = textureless_mask(image, min_texture=0.5, margin=3)
+    rows, cols = np.nonzero(plain)
+    grown_rows, grown_cols = np.nonzero(grown)
+    assert plain.sum() > 300 and (grown | plain == grown).all()
+    # The bounding box grows by exactly 3 px on every side (a disc of radius 3).
+    assert (grown_rows.min(), grown_rows.max()) == (rows.min() - 3, rows.max() + 3)
+    assert (grown_cols.min(), grown_cols.max()) == (cols.min() - 3, cols.max() + 3)

@@ -60,6 +60,9 @@ def test_runtime_changes_are_validated_and_applied(context: Context, checkpoint:
         assert node.estimator.num_planes == 8           # 0 restores the checkpoint's
         assert node.set_parameters([Parameter('fill_holes', value=True), Parameter('min_texture', value=1.5)])[0].successful
         assert node.estimator.fill_holes and node.estimator.min_texture == 1.5
+        assert node.set_parameters([Parameter('texture_margin', value=5),
+                                    Parameter('max_photometric_error', value=12.0)])[0].successful
+        assert (node.estimator.texture_margin, node.estimator.max_photometric_error) == (5, 12.0)
     finally:
         node.shutdown()
         node.destroy_node()

@@ -1,0 +1,119 @@
+"""Trading density for safety: phantom sky depth, density and error under the "no estimate" tests.
+
+The network runs once per frame; each row then applies one combination of the tests to its output:
+
+* ``texture``/``margin``: ``min_texture`` (grey levels, ``ddl_core.texture``): no depth without
+  horizontal detail, nor within ``texture_margin`` pixels of such regions;
+* ``SU/Z``: no depth where the scale uncertainty exceeds this fraction of the depth;
+* ``photo``: ``max_photometric_error`` (grey levels, ``ddl_core.consistency``): no depth where the
+  right image warped by the depth does not match the left.
+
+Columns: ``sky < 40 m``, the share of sky pixels published nearer than half the 1-80 m range
+(phantom obstacles); ``density``, the share of ground-truth pixels with depth; ``own MAE`` (m) over
+them; ``dense MAE`` after the KITTI background fill; ``err > 2 SU``, calibration of what is left;
+and on the Motorcycle pair its density and own MAE (no sky there: what the tests cost on a real pair).
+
+    python bench/safety.py --checkpoint ddl_core/weights/ddlnet_fast.pt --road 6 --road-seed 7100000
+
+The selection set is seeds 7100000+; the reported one 7000000+ (as bench/accuracy.py).
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
+
+from accuracy import motorcycle_frames
+from outside_scenes import DEFAULT_PHOTOS, outside_road_frames
+
+from ddl_core.consistency import photometric_error
+from ddl_core.fill import background_fill
+from ddl_core.inference import DepthEstimator
+from ddl_core.texture import horizontal_texture
+
+
+def network_maps(estimator: DepthEstimator, frames: list) -> list[dict[str, np.ndarray]]:
+    maps = []
+    for left, right, gt, camera in frames:
+        result = estimator.predict(left, right, camera)
+        maps.append({'gt': gt, 'depth': result.depth, 'su': result.scale_uncertainty,
+                     'texture': horizontal_texture(left),
+                     'photo': photometric_error(left, right, result.depth, camera)})
+    return maps
+
+
+def score(maps: list[dict[str, np.ndarray]], *, texture: float, margin: int, relative_su: float,
+          photo: float) -> dict[str, float]:
+    sums = dict.fromkeys(('sky', 'sky_near', 'gt', 'valid', 'abs', 'dense', 'beyond'), 0.0)
+    for m in maps:
+        gt, depth = m['gt'], m['depth']
+        keep = np.isfinite(depth)
+        if texture:
+            plain = (m['texture'] < texture).astype(np.uint8)
+            if margin:
+                plain = cv2.dilate(plain, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2))
+            keep &= plain == 0
+        if relative_su:
+            with np.errstate(invalid='ignore'):
+                keep &= m['su'] <= relative_su * depth
+        if photo:
+            keep &= m['photo'] <= photo
+        published = np.where(keep, depth, np.nan)
+        has_gt = np.isfinite(gt) & (gt >= 1.0) & (gt < 80.0)
+        sky = ~np.isfinite(gt)
+        error = np.abs(np.nan_to_num(published) - np.nan_to_num(gt))
+        filled, _ = background_fill(published)
+        sums['sky'] += sky.sum()
+        sums['sky_near'] += (sky & keep & (depth < 40.0)).sum()
+        sums['gt'] += has_gt.sum()
+        sums['valid'] += (has_gt & keep).sum()
+        sums['abs'] += error[has_gt & keep].sum()
+        sums['dense'] += np.abs(np.nan_to_num(filled) - np.nan_to_num(gt))[has_gt].sum()
+        sums['beyond'] += (has_gt & keep & (error > 2 * m['su'])).sum()
+    return {'sky_near': sums['sky_near'] / max(sums['sky'], 1), 'density': sums['valid'] / max(sums['gt'], 1),
+            'own': sums['abs'] / max(sums['valid'], 1), 'dense': sums['dense'] / max(sums['gt'], 1),
+            'beyond': sums['beyond'] / max(sums['valid'], 1)}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--checkpoint', type=Path, default=Path('ddl_core/weights/ddlnet_fast.pt'))
+    parser.add_argument('--road', type=int, default=6)
+    parser.add_argument('--road-seed', type=int, default=7_100_000)
+    parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS)
+    parser.add_argument('--texture', type=float, nargs='+', default=[0.0, 0.15, 0.2, 0.3])
+    parser.add_argument('--margin', type=int, nargs='+', default=[0, 3])
+    parser.add_argument('--relative-su', type=float, nargs='+', default=[0.0, 0.3])
+    parser.add_argument('--photo', type=float, nargs='+', default=[0.0, 20.0, 10.0])
+    parser.add_argument('--threads', type=int, default=None)
+    args = parser.parse_args()
+    road = network_maps(DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.0,
+                                                       max_depth=80.0),
+                        outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed))
+    moto = network_maps(DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.5,
+                                                       max_depth=6.0), motorcycle_frames())
+    print(f'{args.checkpoint}: {args.road} road scenes (seeds {args.road_seed}+), range 1-80 m; Motorcycle 1.5-6 m\n')
+    print('| texture | margin | SU/Z | photo | sky < 40 m | density | own MAE | dense MAE | err > 2 SU | '
+          'Motorcycle density | Motorcycle own MAE |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|')
+    for texture, margin, relative_su, photo in itertools.product(args.texture, args.margin, args.relative_su,
+                                                                 args.photo):
+        if margin and not texture:
+            continue
+        tests = dict(texture=texture, margin=margin, relative_su=relative_su, photo=photo)
+        r = score(road, **tests)
+        # The Motorcycle pair's ground truth has no sky: its NaNs are unknown, not sky.
+        m = score(moto, **tests)
+        print(f'| {texture:g} | {margin} | {relative_su:g} | {photo:g} | {r["sky_near"]:.1%} | {r["density"]:.3f} | '
+              f'{r["own"]:.2f} | {r["dense"]:.2f} | {r["beyond"]:.1%} | {m["density"]:.3f} | {m["own"]:.3f} |')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
