@@ -1,6 +1,7 @@
 """Score recorded depth against a bag's ground truth, matched by header stamp."""
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -8,10 +9,17 @@ from typing import Any
 import numpy as np
 
 from ddl_core.metrics import DepthErrorAccumulator, depth_metrics, format_pmae_table
-from ddl_core.reports import Evaluation, write_report
+from ddl_core.reports import Evaluation, frame_sheet, write_report
 from ddl_core.visualize import colorize_depth, colorize_error, write_ply, write_png
 from ddl_ros.bagtools import decode, read_messages
-from ddl_ros.conversions import camera_from_infos, depth_image_to_array, stamp_ns
+from ddl_ros.conversions import (
+    camera_from_infos,
+    compressed_to_array,
+    depth_image_to_array,
+    image_to_array,
+    stamp_ns,
+    to_rgb8,
+)
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['BagEvaluation', 'evaluate_bags']
@@ -34,6 +42,22 @@ class BagEvaluation:
     @property
     def missing(self) -> int:
         return self.frames - self.received
+
+
+def _left_image(bag: str | Path, stamp: int) -> np.ndarray | None:
+    """The left image (RGB) of the frame at ``stamp`` in ``bag``, raw or compressed; None if absent."""
+    for topic in ('/left/image_rect', '/left/image_rect/compressed'):
+        messages = read_messages(bag, topics=[topic])
+        try:
+            first = next(messages)
+        except (DDLRosError, StopIteration):        # the bag has no such topic
+            continue
+        for message in itertools.chain([first], messages):
+            msg = decode(message)
+            if stamp_ns(msg.header.stamp) == stamp:
+                image = compressed_to_array(msg) if topic.endswith('/compressed') else image_to_array(msg)
+                return to_rgb8(image)
+    return None
 
 
 def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Path, *,
@@ -87,6 +111,11 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     title = (f'{len(matched)} of {len(gt)} ground-truth frames received a depth image; errors in metres.')
     paths = write_report(out, evaluation, title=title)
     sample = matched[len(matched) // 2]
+    left = _left_image(ground_truth, sample)
+    if left is not None:
+        paths.append(out / 'sheet.png')
+        frame_sheet(left, gt[sample], {'DDL-Net (recorded)': predictions[sample]}, min_depth=1.0, max_depth=80.0,
+                    title=f'frame at {sample * 1e-9:.3f} s').savefig(paths[-1])
     paths.append(write_png(out / 'depth.png', colorize_depth(predictions[sample], min_depth=1.0, max_depth=80.0)))
     paths.append(write_png(out / 'error.png', colorize_error(predictions[sample], gt[sample])))
     if cloud is not None:

@@ -25,6 +25,7 @@ from ddl_core.geometry import StereoCamera
 Array = npt.NDArray[Any]
 
 __all__ = [
+    'CAMERAS',
     'DRIVINGSTEREO_HALF',
     'SCENEFLOW',
     'Scene',
@@ -43,6 +44,8 @@ DRIVINGSTEREO_HALF = StereoCamera(
 SCENEFLOW = StereoCamera(
     fx=1050.0, fy=1050.0, cx_left=479.5, cx_right=479.5, cy=269.5, baseline=0.27,
     width=960, height=540)
+#: The renderer's cameras by name (training configs' ``data.camera``).
+CAMERAS = {'drivingstereo_half': DRIVINGSTEREO_HALF, 'sceneflow': SCENEFLOW}
 
 # Material kinds. PHOTO: a photograph from a PhotoLibrary (the rectangle's ``photo`` index), ``scale``
 # metres per texel, tinted by ``colour``.

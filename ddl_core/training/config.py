@@ -8,6 +8,7 @@ from typing import Any, TypeVar
 
 from ddl_core.config import DDLConfig, load_yaml_config
 from ddl_core.data.sources import SOURCE_FIELDS, missing_fields
+from ddl_core.data.synthetic import CAMERAS
 from ddl_core.errors import ConfigError
 
 __all__ = ['DataConfig', 'LossConfig', 'OptimizerConfig', 'RunConfig', 'ScheduleConfig', 'TrainConfig',
@@ -51,8 +52,8 @@ class DataConfig:
         missing = [] if self.kind == 'synthetic' else missing_fields(self.kind, vars(self))
         if missing:
             raise ConfigError(f'data.kind {self.kind} needs data.{", data.".join(missing)}')
-        if self.camera not in ('drivingstereo_half', 'sceneflow'):
-            raise ConfigError(f'data.camera must be drivingstereo_half or sceneflow, got {self.camera!r}')
+        if self.camera not in CAMERAS:
+            raise ConfigError(f'data.camera must be one of {", ".join(CAMERAS)}, got {self.camera!r}')
         object.__setattr__(self, 'crop', tuple(self.crop))
         if len(self.crop) != 2 or min(self.crop) <= 0:
             raise ConfigError(f'data.crop must be [height, width] > 0, got {self.crop}')

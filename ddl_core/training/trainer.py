@@ -26,7 +26,7 @@ from ddl_core.checkpoint import load_checkpoint, save_checkpoint
 from ddl_core.data.cache import render_cache
 from ddl_core.data.datasets import CachedFrames, CroppedPairs, StereoFrames
 from ddl_core.data.sources import SOURCE_FIELDS, open_frames
-from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, SCENEFLOW
+from ddl_core.data.synthetic import CAMERAS
 from ddl_core.errors import CheckpointError
 from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
@@ -39,7 +39,6 @@ from ddl_core.training.config import DataConfig, TrainConfig
 __all__ = ['PHASES', 'Trainer', 'build_frames', 'evaluate', 'set_phase']
 
 PHASES = ('fixed SU/FU', '+ SU layer', 'all')
-CAMERAS = {'drivingstereo_half': DRIVINGSTEREO_HALF, 'sceneflow': SCENEFLOW}
 
 
 def set_phase(model: DDLNet, phase: int) -> None:

@@ -122,6 +122,7 @@ def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, node_chec
     assert {(m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) for m in depth} <= left
     assert '| DDL-Net (recorded) |' in result.table
     assert (tmp_path / 'eval' / 'metrics.csv').is_file() and (tmp_path / 'eval' / 'points.ply').is_file()
+    assert (tmp_path / 'eval' / 'sheet.png').is_file()
 
 
 def test_record_matches_best_effort_publishers_and_names_silent_topics() -> None:
