@@ -11,13 +11,12 @@ pair is held out and scored before and after. The output checkpoint loads in the
 from __future__ import annotations
 
 import argparse
-import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import torch
 import yaml
+from tqdm import tqdm
 
 from ddl_core.adaptation import AdaptConfig
 from ddl_core.adaptation.offline import adapt_on_frames
@@ -79,14 +78,6 @@ def _config(args: argparse.Namespace) -> AdaptConfig:
     return AdaptConfig.from_dict(values)
 
 
-def _progress(total_steps: int, minutes: float) -> Callable[[int, float], None]:
-    def show(step: int, loss: float) -> None:
-        goal = f'/{total_steps}' if total_steps else f' ({minutes:g} min budget)'
-        sys.stderr.write(f'\radapting: step {step}{goal}, loss {loss:.4f}   ')
-        sys.stderr.flush()
-    return show
-
-
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
 
@@ -98,9 +89,13 @@ def main(argv: list[str] | None = None) -> int:
         config = _config(args)
         frames = _frames(args)
         model, metadata = load_checkpoint(args.checkpoint)
-        report = adapt_on_frames(model, frames, config, minutes=args.minutes, steps=args.steps,
-                                 held_out=args.held_out, seed=args.seed, on_step=_progress(args.steps, args.minutes))
-        sys.stderr.write('\n')
+        label = f'adapting ({args.minutes:g} min budget)' if args.minutes > 0 else 'adapting'
+        with tqdm(total=args.steps or None, desc=label, unit='step') as bar:
+            def show(step: int, loss: float) -> None:
+                bar.update(step - bar.n)
+                bar.set_postfix(loss=f'{loss:.4f}')
+            report = adapt_on_frames(model, frames, config, minutes=args.minutes, steps=args.steps,
+                                     held_out=args.held_out, seed=args.seed, on_step=show)
         source = str(args.bag) if args.bag is not None else f'{args.left_dir} + {args.right_dir}'
         provenance = {'adapted_from': str(args.checkpoint), 'base_metadata': metadata, 'source': source,
                       'pairs': len(frames), 'steps': report.steps, 'seconds': round(report.seconds, 1),

@@ -11,14 +11,10 @@ from __future__ import annotations
 
 import argparse
 import threading
-from collections.abc import Iterator
 from pathlib import Path
 from typing import TypeVar
 
-from tqdm import tqdm
-
 from ddl_core.cli import run_command
-from ddl_core.errors import DDLError
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['main']
@@ -26,59 +22,18 @@ __all__ = ['main']
 T = TypeVar('T')
 
 
-def _find_calibration(root: Path, sequence: str, size: str) -> Path:
-    candidates = sorted(root.rglob(f'{sequence}.txt'))
-    preferred = [c for c in candidates if size in str(c.parent)]
-    if preferred or candidates:
-        return (preferred or candidates)[0]
-    raise DDLRosError(f'no calibration file {sequence}.txt under {root}; pass --calibration')
-
-
-def convert_drivingstereo(args: argparse.Namespace) -> int:
-    from ddl_core.data.drivingstereo import DrivingStereoFrames, read_disparity_png, sequence_folders
-    from ddl_ros.bagtools import StereoFrame, write_stereo_bag
-    root = Path(args.root)
-    split = args.split
-    folders = sequence_folders(root, args.sequence, split=split)
-    if args.left_dir:
-        folders['left'] = Path(args.left_dir)
-    if args.right_dir:
-        folders['right'] = Path(args.right_dir)
-    if args.depth_dir:
-        folders['depth'] = Path(args.depth_dir)
-    if args.with_disparity and not folders['disparity'].is_dir():
-        raise DDLRosError(f'--with-disparity: no disparity folder {folders["disparity"]}')
-    calibration = Path(args.calibration) if args.calibration else _find_calibration(root, args.sequence, args.size)
-    frames = DrivingStereoFrames(left_dir=folders['left'], right_dir=folders['right'], calibration=calibration,
-                                 depth_dir=folders['depth'] if folders['depth'].is_dir() else None,
-                                 skip_bad=args.skip_bad)
-    indices = range(len(frames) if args.limit is None else min(args.limit, len(frames)))
-    skipped: list[str] = list(frames.skipped)
-
-    def stream() -> Iterator[StereoFrame]:
-        for index in tqdm(indices, desc='converting', unit='frame'):
-            frame = frames.frames[index]
-            try:
-                left, right, depth, camera = frames.read(index)
-                disparity = None
-                if args.with_disparity:
-                    disparity = read_disparity_png(folders['disparity'] / f'{frame.name}.png', size=args.size)
-                    if disparity.shape != left.shape[:2]:
-                        raise DDLRosError(f'{folders["disparity"] / frame.name}.png is not the size of the images')
-            except (DDLError, DDLRosError) as error:
-                if not args.skip_bad:
-                    raise
-                skipped.append(str(error))
-                continue
-            yield StereoFrame(stamp_ns=frame.stamp_ns, left=left, right=right, camera=camera, depth=depth,
-                              disparity=disparity)
-
-    written = write_stereo_bag(args.out, stream(), storage=args.storage, compressed=args.compressed)
-    print(f'wrote {written} frames to {args.out} (camera: fx {frames.camera.fx:.3f} px, '
-          f'B {frames.camera.baseline:.4f} m, from {calibration})')
-    if skipped:
-        print(f'skipped {len(skipped)}:')
-        for reason in skipped:
+def convert_command(args: argparse.Namespace) -> int:
+    from ddl_ros.drivingstereo_bag import convert_drivingstereo
+    done = convert_drivingstereo(args.root, sequence=args.sequence, out=args.out, size=args.size, split=args.split,
+                                 storage=args.storage, compressed=args.compressed, calibration=args.calibration,
+                                 left_dir=args.left_dir, right_dir=args.right_dir, depth_dir=args.depth_dir,
+                                 with_disparity=args.with_disparity, limit=args.limit, skip_bad=args.skip_bad,
+                                 show_progress=True)
+    print(f'wrote {done.written} frames to {args.out} (camera: fx {done.camera.fx:.3f} px, '
+          f'B {done.camera.baseline:.4f} m, from {done.calibration})')
+    if done.skipped:
+        print(f'skipped {len(done.skipped)}:')
+        for reason in done.skipped:
             print(f'  {reason}')
     return 0
 
@@ -151,7 +106,7 @@ def _parser() -> argparse.ArgumentParser:
                          help='also write /disparity_gt (32FC1 px) from <split>-disparity-map')
     for name in ('left-dir', 'right-dir', 'depth-dir'):
         convert.add_argument(f'--{name}', type=Path, default=None, help='explicit folder (other unpacking)')
-    convert.set_defaults(run=convert_drivingstereo)
+    convert.set_defaults(run=convert_command)
     synthetic = verbs.add_parser('synth', help='rendered moving-camera sequence -> rosbag2')
     synthetic.add_argument('--frames', type=int, required=True)
     synthetic.add_argument('--out', type=Path, required=True)
