@@ -139,8 +139,9 @@ def road_scene(seed: int, photos: list[np.ndarray]) -> list[Quad]:
     return quads[:2] + sorted(quads[2:], key=lambda q: -float(q.corners[:, 2].max())) + boards
 
 
-def render(quads: list[Quad], camera: StereoCamera, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(left RGB uint8, right RGB uint8, left depth float32 m, NaN = sky)."""
+def render(quads: list[Quad], camera: StereoCamera, seed: int, *,
+           noise: float = 1.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(left RGB uint8, right RGB uint8, left depth float32 m, NaN = sky); sensor noise σ in grey levels."""
     rng = np.random.default_rng(seed)
     big = (camera.width * _SUPERSAMPLE, camera.height * _SUPERSAMPLE)
     sky = _sky(big[1], big[0], rng)
@@ -152,7 +153,7 @@ def render(quads: list[Quad], camera: StereoCamera, seed: int) -> tuple[np.ndarr
             warped, covered = _warp(quad, intrinsics, eye, big)
             image[covered] = warped[covered]
         small = cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
-        noisy = small + rng.normal(0, 1.5 / 255, small.shape).astype(np.float32)
+        noisy = small + rng.normal(0, noise / 255, small.shape).astype(np.float32)
         views.append(np.clip(noisy * 255 + 0.5, 0, 255).astype(np.uint8))
     depth = np.full((camera.height, camera.width), np.nan, np.float32)
     intrinsics = _intrinsics(camera, camera.cx_left, 1)
@@ -164,13 +165,13 @@ def render(quads: list[Quad], camera: StereoCamera, seed: int) -> tuple[np.ndarr
     return views[0], views[1], depth
 
 
-def outside_road_frames(count: int, *, photos: Path = DEFAULT_PHOTOS, first_seed: int = 7_000_000,
+def outside_road_frames(count: int, *, photos: Path = DEFAULT_PHOTOS, first_seed: int = 7_000_000, noise: float = 1.5,
                         camera: StereoCamera = DRIVINGSTEREO_HALF
                         ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]]:
     textures = load_photos(photos)
     frames = []
     for seed in range(first_seed, first_seed + count):
-        left, right, depth = render(road_scene(seed, textures), camera, seed)
+        left, right, depth = render(road_scene(seed, textures), camera, seed, noise=noise)
         frames.append((left, right, depth, camera))
     return frames
 

@@ -87,6 +87,7 @@ def main() -> int:
     parser.add_argument('--road', type=int, default=6)
     parser.add_argument('--road-seed', type=int, default=7_100_000)
     parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS)
+    parser.add_argument('--noise', type=float, default=1.5, help='sensor noise of the road scenes (grey levels)')
     parser.add_argument('--texture', type=float, nargs='+', default=[0.0, 0.15, 0.2, 0.3])
     parser.add_argument('--margin', type=int, nargs='+', default=[0, 3])
     parser.add_argument('--relative-su', type=float, nargs='+', default=[0.0, 0.3])
@@ -95,10 +96,12 @@ def main() -> int:
     args = parser.parse_args()
     road = network_maps(DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.0,
                                                        max_depth=80.0),
-                        outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed))
+                        outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed,
+                                            noise=args.noise))
     moto = network_maps(DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.5,
                                                        max_depth=6.0), motorcycle_frames())
-    print(f'{args.checkpoint}: {args.road} road scenes (seeds {args.road_seed}+), range 1-80 m; Motorcycle 1.5-6 m\n')
+    print(f'{args.checkpoint}: {args.road} road scenes (seeds {args.road_seed}+, noise {args.noise:g} grey levels), '
+          'range 1-80 m; Motorcycle 1.5-6 m\n')
     print('| texture | margin | SU/Z | photo | sky < 40 m | density | own MAE | dense MAE | err > 2 SU | '
           'Motorcycle density | Motorcycle own MAE |')
     print('|---|---|---|---|---|---|---|---|---|---|---|')
