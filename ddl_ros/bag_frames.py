@@ -1,6 +1,7 @@
 """Stereo frames from a rosbag2 bag: the node's input topics, paired by exact stamp, as StereoFrames."""
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +22,15 @@ from ddl_ros.errors import DDLRosError
 __all__ = ['BagFrames']
 
 
-def _stamp(msg: Any) -> int:
-    return stamp_ns(msg.header.stamp)
+def _header_stamp(message: BagMessage) -> int:
+    """The header stamp (ns) of a message that starts with a std_msgs/Header (Image, CompressedImage),
+    read from the CDR bytes: no deserialising of the pixels, which ``read`` decodes later."""
+    encapsulation = message.rawdata[:2]
+    if encapsulation in (b'\x00\x01', b'\x00\x00') and len(message.rawdata) >= 12:
+        order = '<' if encapsulation == b'\x00\x01' else '>'      # CDR little / big endian
+        sec, nanosec = struct.unpack_from(f'{order}iI', message.rawdata, 4)
+        return sec * 1_000_000_000 + nanosec
+    return stamp_ns(decode(message).header.stamp)
 
 
 class BagFrames:
@@ -42,7 +50,7 @@ class BagFrames:
             for message in read_messages(path):
                 topic = compressed.get(message.topic, message.topic)
                 if topic in images:
-                    images[topic][_stamp(decode(message))] = message
+                    images[topic][_header_stamp(message)] = message
                 elif message.topic in (left_info, right_info) and message.topic not in infos:
                     infos[message.topic] = decode(message)
         except DDLRosError:
