@@ -66,7 +66,11 @@ def split_held_out(count: int, held_out: int) -> tuple[list[int], list[int]]:
     return [i for i in range(count) if i not in set(held)], held
 
 
-def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config: AdaptConfig) -> FrameScores:
+def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config: AdaptConfig, *,
+                 proxies: dict[int, tuple[np.ndarray, np.ndarray]] | None = None) -> FrameScores:
+    """Scores of ``model`` on the frames ``indices``. ``proxies`` caches each frame's SGBM proxy
+    (depth, confidence) across calls (before and after adaptation score the same frames)."""
+    proxies = {} if proxies is None else proxies
     estimator = DepthEstimator(model, min_depth=config.min_depth, max_depth=config.max_depth,
                                num_planes=config.num_planes or None)
     sums = dict.fromkeys(('photometric', 'proxy', 'gt_dense', 'gt_valid'), 0.0)
@@ -83,7 +87,9 @@ def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config
                                               torch.tensor([camera.focal_baseline]), torch.tensor([camera.cx_offset]))
         sums['photometric'] += float(photometric)
         counts['photometric'] += 1
-        proxy, confidence = sgbm_proxy(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
+        if index not in proxies:
+            proxies[index] = sgbm_proxy(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
+        proxy, confidence = proxies[index]
         agree = (confidence > 0) & np.isfinite(depth)
         sums['proxy'] += float(np.abs(depth - proxy)[agree].sum())
         counts['proxy'] += int(agree.sum())
@@ -110,9 +116,9 @@ def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *,
     if minutes <= 0 and steps <= 0:
         raise DDLError('give a time budget (minutes) or a number of steps')
     train, held = split_held_out(len(frames), held_out)
-    before = score_frames(model, frames, held, config)
+    proxies: dict[int, tuple[np.ndarray, np.ndarray]] = {}      # SGBM proxy per frame, computed once
+    before = score_frames(model, frames, held, config, proxies=proxies)
     adapter = Adapter(model, config, seed=seed)
-    proxies: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     started = time.perf_counter()
     deadline = started + minutes * 60 if minutes > 0 else float('inf')
     rng = np.random.default_rng(seed)
@@ -130,6 +136,6 @@ def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *,
         if on_step is not None:
             on_step(adapter.steps, result.total)
     seconds = time.perf_counter() - started
-    after = score_frames(model, frames, held, config)
+    after = score_frames(model, frames, held, config, proxies=proxies)
     return AdaptationReport(steps=adapter.steps, seconds=seconds, rollbacks=adapter.rollbacks, before=before,
                             after=after, losses=losses)
