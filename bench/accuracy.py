@@ -145,7 +145,7 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
 
 
 def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, threads: int | None,
-                min_texture: float = 0.0, texture_margin: int = 3,
+                min_texture: float = 0.0, texture_margin: int = 3, texture_noise_ratio: float = 0.0,
                 max_photometric_error: float = 0.0) -> dict[str, Predictor]:
     methods: dict[str, Predictor] = {}
 
@@ -166,13 +166,15 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
             masked = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
                                                     max_depth=max_depth, min_texture=min_texture or None,
                                                     texture_margin=texture_margin,
+                                                    texture_noise_ratio=texture_noise_ratio,
                                                     max_photometric_error=max_photometric_error or None)
 
             def predict_masked(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
                                estimator: DepthEstimator = masked) -> np.ndarray:
                 result = estimator.predict(left, right, camera)
                 return result.depth, result.scale_uncertainty
-            tests = ([f'texture {min_texture:g} (margin {texture_margin})'] if min_texture else []) + \
+            noise = f', {texture_noise_ratio:g} sigma' if texture_noise_ratio else ''
+            tests = ([f'texture {min_texture:g}{noise} (margin {texture_margin})'] if min_texture else []) + \
                 ([f'photometric {max_photometric_error:g}'] if max_photometric_error else [])
             methods[f'{label} + {" + ".join(tests)}'] = predict_masked
     return methods
@@ -193,11 +195,13 @@ def main() -> int:
     parser.add_argument('--min-texture', type=float, default=0.0,
                         help='also score each checkpoint with this texture test (grey levels)')
     parser.add_argument('--texture-margin', type=int, default=3, help='pixels grown around textureless regions')
+    parser.add_argument('--texture-noise-ratio', type=float, default=0.0, help='threshold at least this x noise sigma')
     parser.add_argument('--max-photometric-error', type=float, default=0.0,
                         help='and with this photometric consistency test (grey levels)')
     parser.add_argument('--out', type=Path, default=None, help='also write the tables to this Markdown file')
     args = parser.parse_args()
     safety = dict(min_texture=args.min_texture, texture_margin=args.texture_margin,
+                  texture_noise_ratio=args.texture_noise_ratio,
                   max_photometric_error=args.max_photometric_error)
     reports = []
     if not args.no_motorcycle:

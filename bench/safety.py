@@ -35,7 +35,7 @@ from outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.consistency import photometric_error
 from ddl_core.fill import background_fill
 from ddl_core.inference import DepthEstimator
-from ddl_core.texture import horizontal_texture
+from ddl_core.texture import horizontal_texture, noise_sigma
 
 
 def network_maps(estimator: DepthEstimator, frames: list) -> list[dict[str, np.ndarray]]:
@@ -43,19 +43,19 @@ def network_maps(estimator: DepthEstimator, frames: list) -> list[dict[str, np.n
     for left, right, gt, camera in frames:
         result = estimator.predict(left, right, camera)
         maps.append({'gt': gt, 'depth': result.depth, 'su': result.scale_uncertainty,
-                     'texture': horizontal_texture(left),
+                     'texture': horizontal_texture(left), 'noise': noise_sigma(left),
                      'photo': photometric_error(left, right, result.depth, camera)})
     return maps
 
 
 def score(maps: list[dict[str, np.ndarray]], *, texture: float, margin: int, relative_su: float,
-          photo: float) -> dict[str, float]:
+          photo: float, noise_ratio: float = 0.0) -> dict[str, float]:
     sums = dict.fromkeys(('sky', 'sky_near', 'gt', 'valid', 'abs', 'dense', 'beyond'), 0.0)
     for m in maps:
         gt, depth = m['gt'], m['depth']
         keep = np.isfinite(depth)
         if texture:
-            plain = (m['texture'] < texture).astype(np.uint8)
+            plain = (m['texture'] < max(texture, noise_ratio * float(m['noise']))).astype(np.uint8)
             if margin:
                 plain = cv2.dilate(plain, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2))
             keep &= plain == 0
@@ -81,6 +81,22 @@ def score(maps: list[dict[str, np.ndarray]], *, texture: float, margin: int, rel
             'beyond': sums['beyond'] / max(sums['valid'], 1)}
 
 
+def reliability(maps: list[dict[str, np.ndarray]], *, bins: int = 10) -> list[tuple[float, float, float, float]]:
+    """Per SU decile of the published pixels with ground truth: (SU from, SU to, mean SU, mean |error|)."""
+    su, error = [], []
+    for m in maps:
+        valid = np.isfinite(m['depth']) & np.isfinite(m['gt']) & np.isfinite(m['su'])
+        su.append(m['su'][valid])
+        error.append(np.abs(m['depth'] - m['gt'])[valid])
+    su_all, error_all = np.concatenate(su), np.concatenate(error)
+    edges = np.quantile(su_all, np.linspace(0, 1, bins + 1))
+    rows = []
+    for low, high in zip(edges[:-1], edges[1:], strict=True):
+        members = (su_all >= low) & (su_all <= high)
+        rows.append((float(low), float(high), float(su_all[members].mean()), float(error_all[members].mean())))
+    return rows
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--checkpoint', type=Path, default=Path('ddl_core/weights/ddlnet_fast.pt'))
@@ -90,6 +106,7 @@ def main() -> int:
     parser.add_argument('--noise', type=float, default=1.5, help='sensor noise of the road scenes (grey levels)')
     parser.add_argument('--texture', type=float, nargs='+', default=[0.0, 0.15, 0.2, 0.3])
     parser.add_argument('--margin', type=int, nargs='+', default=[0, 3])
+    parser.add_argument('--noise-ratio', type=float, nargs='+', default=[0.0])
     parser.add_argument('--relative-su', type=float, nargs='+', default=[0.0, 0.3])
     parser.add_argument('--photo', type=float, nargs='+', default=[0.0, 20.0, 10.0])
     parser.add_argument('--threads', type=int, default=None)
@@ -102,19 +119,26 @@ def main() -> int:
                                                        max_depth=6.0), motorcycle_frames())
     print(f'{args.checkpoint}: {args.road} road scenes (seeds {args.road_seed}+, noise {args.noise:g} grey levels), '
           'range 1-80 m; Motorcycle 1.5-6 m\n')
-    print('| texture | margin | SU/Z | photo | sky < 40 m | density | own MAE | dense MAE | err > 2 SU | '
+    print('| texture | noise ratio | margin | SU/Z | photo | sky < 40 m | density | own MAE | dense MAE | err > 2 SU | '
           'Motorcycle density | Motorcycle own MAE |')
-    print('|---|---|---|---|---|---|---|---|---|---|---|')
-    for texture, margin, relative_su, photo in itertools.product(args.texture, args.margin, args.relative_su,
-                                                                 args.photo):
-        if margin and not texture:
+    print('|---|---|---|---|---|---|---|---|---|---|---|---|')
+    for texture, noise_ratio, margin, relative_su, photo in itertools.product(
+            args.texture, args.noise_ratio, args.margin, args.relative_su, args.photo):
+        if (margin or noise_ratio) and not texture:
             continue
-        tests = dict(texture=texture, margin=margin, relative_su=relative_su, photo=photo)
+        tests = dict(texture=texture, margin=margin, relative_su=relative_su, photo=photo, noise_ratio=noise_ratio)
         r = score(road, **tests)
         # The Motorcycle pair's ground truth has no sky: its NaNs are unknown, not sky.
         m = score(moto, **tests)
-        print(f'| {texture:g} | {margin} | {relative_su:g} | {photo:g} | {r["sky_near"]:.1%} | {r["density"]:.3f} | '
+        print(f'| {texture:g} | {noise_ratio:g} | {margin} | {relative_su:g} | {photo:g} | {r["sky_near"]:.1%} | '
+              f'{r["density"]:.3f} | '
               f'{r["own"]:.2f} | {r["dense"]:.2f} | {r["beyond"]:.1%} | {m["density"]:.3f} | {m["own"]:.3f} |')
+    for name, maps in (('road', road), ('Motorcycle', moto)):
+        print(f'\nReliability on {name} (no tests): mean |error| per SU decile; calibrated means error ~ SU')
+        print('| SU decile (m) | mean SU | mean abs error |')
+        print('|---|---|---|')
+        for low, high, mean_su, mean_error in reliability(maps):
+            print(f'| {low:.2f}-{high:.2f} | {mean_su:.2f} | {mean_error:.2f} |')
     return 0
 
 

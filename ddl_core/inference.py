@@ -66,9 +66,10 @@ class DepthEstimator:
     fill (``ddl_core.fill``), are marked in ``DepthResult.filled`` and get an infinite SU.
     ``min_texture`` (grey levels, see ``ddl_core.texture``) leaves no estimate where the left image
     has almost no horizontal detail (plain sky, blank walls) and ``texture_margin`` pixels around
-    it, with an infinite SU. ``max_photometric_error`` (grey levels, ``ddl_core.consistency``)
-    leaves none where the right image warped by the depth does not match the left (bad matches,
-    occlusions), also with an infinite SU.
+    it, with an infinite SU; ``texture_noise_ratio`` raises the threshold to that multiple of the
+    image's own noise sigma where that is higher (a noisier camera). ``max_photometric_error``
+    (grey levels, ``ddl_core.consistency``) leaves none where the right image warped by the depth
+    does not match the left (bad matches, occlusions), also with an infinite SU.
     """
 
     def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
@@ -78,6 +79,7 @@ class DepthEstimator:
                  output_resolution: Literal['input', 'network'] = 'input',
                  max_scale_uncertainty: float | None = None, compile: bool = False,
                  fill_holes: bool = False, min_texture: float | None = None, texture_margin: int = 3,
+                 texture_noise_ratio: float = 0.0,
                  max_photometric_error: float | None = None):
         config = model.config
         self.min_depth = float(config.min_depth if min_depth is None else min_depth)
@@ -113,6 +115,7 @@ class DepthEstimator:
         self.fill_holes = fill_holes
         self.min_texture = min_texture
         self.texture_margin = int(texture_margin)
+        self.texture_noise_ratio = float(texture_noise_ratio)
         self.max_photometric_error = max_photometric_error
 
     @classmethod
@@ -162,7 +165,7 @@ class DepthEstimator:
         if self.min_texture:
             # On the network's input (after input_scale), like the maps.
             unknown = textureless_mask(images[0].permute(1, 2, 0).numpy(), min_texture=self.min_texture,
-                                       margin=self.texture_margin)
+                                       margin=self.texture_margin, noise_ratio=self.texture_noise_ratio)
         if self.max_photometric_error:
             inconsistent = photometric_error(images[0].permute(1, 2, 0).numpy(), images[1].permute(1, 2, 0).numpy(),
                                              depth, net_camera) > self.max_photometric_error

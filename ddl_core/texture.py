@@ -17,15 +17,40 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ['horizontal_texture', 'textureless_mask']
+__all__ = ['horizontal_texture', 'noise_sigma', 'textureless_mask']
+
+# Immerkaer's noise operator (difference of two Laplacians): zero on linear ramps, sum of squares 36.
+_NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+# The estimate below reads 0.80 x the true sigma on pure Gaussian noise (the flattest tenth of the
+# blocks is picked, and 8-bit rounding): divided out.
+_NOISE_BIAS = 0.80
+
+
+def _grey_levels(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+    grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
+    scale = 255.0 / 65535.0 if grey.dtype == np.uint16 else (255.0 if np.issubdtype(grey.dtype, np.floating) else 1.0)
+    return grey.astype(np.float32) * np.float32(scale)
+
+
+def noise_sigma(image: npt.NDArray[np.generic], *, block: int = 8) -> float:
+    """Sensor noise (grey levels, of the grey image) estimated from the image itself.
+
+    Immerkaer's operator (CVIU 1996) responds to noise but not to smooth shading; its mean absolute
+    response over the flattest tenth of ``block``-square blocks gives sigma = sqrt(pi/2) * mean / 6.
+    Texture in those blocks can only raise the estimate.
+    """
+    response = np.abs(cv2.filter2D(_grey_levels(image), -1, _NOISE_KERNEL, borderType=cv2.BORDER_REFLECT))
+    height, width = (response.shape[0] // block) * block, (response.shape[1] // block) * block
+    if height == 0 or width == 0:
+        return 0.0
+    blocks = response[:height, :width].reshape(height // block, block, width // block, block).mean(axis=(1, 3))
+    return float(np.sqrt(np.pi / 2) * np.percentile(blocks, 10) / 6 / _NOISE_BIAS)
 
 
 def horizontal_texture(image: npt.NDArray[np.generic], *, window: int = 15) -> npt.NDArray[np.float32]:
     """RMS horizontal gradient (grey levels of 0-255 per pixel), per pixel: the least over the four
     half-windows (``window`` long, ``window // 2 + 1`` deep) that end at the pixel."""
-    grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
-    scale = 255.0 / 65535.0 if grey.dtype == np.uint16 else (255.0 if np.issubdtype(grey.dtype, np.floating) else 1.0)
-    grey = cv2.GaussianBlur(grey.astype(np.float32) * np.float32(scale), (0, 0), 1.0)
+    grey = cv2.GaussianBlur(_grey_levels(image), (0, 0), 1.0)
     gradient = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3) * np.float32(1 / 8)   # Sobel's weights sum to 8
     squared = np.square(gradient).astype(np.float32)
     half, centre = window // 2 + 1, window // 2
@@ -38,11 +63,17 @@ def horizontal_texture(image: npt.NDArray[np.generic], *, window: int = 15) -> n
 
 
 def textureless_mask(image: npt.NDArray[np.generic], *, min_texture: float, window: int = 15,
-                     margin: int = 0) -> npt.NDArray[np.bool_]:
-    """True where the RMS horizontal gradient over the window is below ``min_texture`` grey levels,
-    grown by ``margin`` pixels: a stereo network spreads a foreground's depth a few pixels into
-    the plain background beside it (edge fattening), and the blur and gradient reach about 2 px."""
-    mask = horizontal_texture(image, window=window) < min_texture
+                     margin: int = 0, noise_ratio: float = 0.0) -> npt.NDArray[np.bool_]:
+    """True where the RMS horizontal gradient over the window is below the threshold, grown by
+    ``margin`` pixels: a stereo network spreads a foreground's depth a few pixels into the plain
+    background beside it (edge fattening), and the blur and gradient reach about 2 px.
+
+    The threshold is ``min_texture`` grey levels, or ``noise_ratio`` x the image's own noise sigma
+    (``noise_sigma``) where that is higher: noise alone gives plain sky ~0.13 sigma of texture, so a
+    noisier camera needs a higher threshold to find its sky.
+    """
+    threshold = max(min_texture, noise_ratio * noise_sigma(image)) if noise_ratio > 0 else min_texture
+    mask = horizontal_texture(image, window=window) < threshold
     if margin > 0:
         disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
         mask = cv2.dilate(mask.astype(np.uint8), disc) > 0

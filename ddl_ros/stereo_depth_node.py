@@ -86,6 +86,8 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'texture_margin': (3, 'pixels around a plain region that get no depth either (a network spreads a '
                        "foreground's depth into the plain background beside it)", False,
                        {'integer_range': _int_range(0, 32)}),
+    'texture_noise_ratio': (0.0, 'raise min_texture to this multiple of the image noise sigma (estimated per frame) '
+                            'where that is higher; 0 = off', False, {'floating_point_range': _float_range(0.0, 10.0)}),
     'max_photometric_error': (0.0, 'no depth where the right image warped by the depth differs from the left by '
                               'more than this (mean grey levels over 5x5; bad matches, occlusions); 0 = off',
                               False, {'floating_point_range': _float_range(0.0, 255.0)}),
@@ -204,6 +206,7 @@ class _StereoDepth:
                        num_planes=p['num_planes'] or None, output_resolution=p['output_resolution'],
                        max_scale_uncertainty=p['uncertainty_threshold'] or None, fill_holes=p['fill_holes'],
                        min_texture=p['min_texture'] or None, texture_margin=p['texture_margin'],
+                       texture_noise_ratio=p['texture_noise_ratio'],
                        max_photometric_error=p['max_photometric_error'] or None)
         if p['onnx_model']:
             checkpoint = Path(p['onnx_model'])
@@ -328,6 +331,7 @@ class _StereoDepth:
         estimator.fill_holes = bool(proposed['fill_holes'])
         estimator.min_texture = proposed['min_texture'] or None
         estimator.texture_margin = int(proposed['texture_margin'])
+        estimator.texture_noise_ratio = float(proposed['texture_noise_ratio'])
         estimator.max_photometric_error = proposed['max_photometric_error'] or None
         self._params = proposed
 

@@ -68,3 +68,19 @@ def test_margin_grows_the_mask_by_that_many_pixels() -> None:
     # The bounding box grows by exactly 3 px on every side (a disc of radius 3).
     assert (grown_rows.min(), grown_rows.max()) == (rows.min() - 3, rows.max() + 3)
     assert (grown_cols.min(), grown_cols.max()) == (cols.min() - 3, cols.max() + 3)
+
+
+def test_noise_is_estimated_and_raises_the_threshold_for_a_noisier_camera() -> None:
+    from ddl_core.texture import noise_sigma
+    rng = np.random.default_rng(3)
+    for sigma in (1.0, 3.0):
+        noisy = np.clip(np.round(128 + rng.normal(0, sigma, (200, 300))), 0, 255).astype(np.uint8)
+        assert abs(noise_sigma(noisy) - sigma) < 0.15 * sigma
+    # Noise alone gives a plain sky ~0.13 sigma of texture (~0.38 at sigma 3): above a fixed 0.15;
+    # a threshold of 0.2 x the estimated sigma (~0.6) finds it.
+    sky = np.clip(np.round(150 + rng.normal(0, 3.0, (120, 200))), 0, 255).astype(np.uint8)
+    assert textureless_mask(sky, min_texture=0.15).mean() < 0.05
+    assert textureless_mask(sky, min_texture=0.15, noise_ratio=0.2).mean() > 0.95
+    # Shading is not noise: a smooth ramp does not raise the estimate.
+    ramp = np.broadcast_to(np.linspace(40, 200, 300), (200, 300)).astype(np.uint8)
+    assert noise_sigma(ramp) < 0.3
