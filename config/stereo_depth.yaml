@@ -16,9 +16,10 @@
     output_resolution: input    # input: the camera's resolution; network: after input_scale
     depth_encoding: 32FC1       # 32FC1 metres with NaN = no estimate (REP 118), or 16UC1 millimetres, 0 = none
     uncertainty_threshold: 0.0  # metres; depth whose scale uncertainty exceeds this becomes NaN; 0 = off
-    min_texture: 0.0            # grey levels; no depth where the image has less horizontal detail (sky); 0 = off
-    texture_margin: 3           # pixels around such plain regions that get no depth either
-    texture_noise_ratio: 0.0    # raise min_texture to this x the frame's noise sigma where higher; 0 = off
+    # No depth where stereo cannot know (on by default; README "Trading density for safety"):
+    min_texture: 0.15           # grey levels; no depth where the image has less horizontal detail (sky); 0 = off
+    texture_margin: 5           # pixels around such plain regions that get no depth either
+    texture_noise_ratio: 0.13   # raise min_texture to this x the frame's noise sigma where higher; 0 = off
     max_photometric_error: 0.0  # grey levels; no depth where the warped right image differs from the left; 0 = off
     max_input_pixels: 4000000   # sets larger than this (after input_scale) are rejected before decoding
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)

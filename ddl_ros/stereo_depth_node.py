@@ -80,13 +80,13 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres (0 = none)", False, {}),
     'uncertainty_threshold': (0.0, 'mask depth whose scale uncertainty (m) exceeds this; 0 = off', False,
                               {'floating_point_range': _float_range(0.0, 1000.0)}),
-    'min_texture': (0.0, 'no depth where the left image has less horizontal detail than this (RMS gradient, '
+    'min_texture': (0.15, 'no depth where the left image has less horizontal detail than this (RMS gradient, '
                     'grey levels; plain sky, blank walls); 0 = off', False,
                     {'floating_point_range': _float_range(0.0, 50.0)}),
-    'texture_margin': (3, 'pixels around a plain region that get no depth either (a network spreads a '
+    'texture_margin': (5, 'pixels around a plain region that get no depth either (a network spreads a '
                        "foreground's depth into the plain background beside it)", False,
                        {'integer_range': _int_range(0, 32)}),
-    'texture_noise_ratio': (0.0, 'raise min_texture to this multiple of the image noise sigma (estimated per frame) '
+    'texture_noise_ratio': (0.13, 'raise min_texture to this multiple of the image noise sigma (estimated per frame) '
                             'where that is higher; 0 = off', False, {'floating_point_range': _float_range(0.0, 10.0)}),
     'max_photometric_error': (0.0, 'no depth where the right image warped by the depth differs from the left by '
                               'more than this (mean grey levels over 5x5; bad matches, occlusions); 0 = off',

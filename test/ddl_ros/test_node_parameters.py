@@ -241,3 +241,34 @@ def test_lifecycle_node_loads_on_configure_subscribes_on_activate_and_releases_o
     finally:
         broken.shutdown()
         broken.destroy_node()
+
+
+def test_out_of_the_box_no_depth_on_plain_sky_or_a_blank_wall(context: Context) -> None:
+    import numpy as np
+
+    from ddl_core.checkpoint import DEFAULT_CHECKPOINT
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+    from ddl_core.texture import horizontal_texture, textureless_mask
+    node = StereoDepthNode(context=context, parameter_overrides=[Parameter('checkpoint', value=str(DEFAULT_CHECKPOINT))])
+    try:
+        camera = DRIVINGSTEREO_HALF.resized(440, 200)
+        sample = render_random_pair(4, camera)
+        left, right = sample.left.copy(), sample.right.copy()
+        rng = np.random.default_rng(0)
+        for image in (left, right):                           # sky: at infinity, the same in both views
+            image[:40] = np.clip(np.round(np.array([150, 180, 230]) + rng.normal(0, 1.0, (40, 440, 3))), 0, 255)
+        # A blank wall 10 m ahead, in the middle: shifted by its disparity in the right view.
+        shift = int(round(camera.focal_baseline / 10.0))
+        left[80:150, 180:280] = 120
+        right[80:150, 180 - shift:280 - shift] = 120
+        result = node.estimator.predict(left, right, camera)
+        assert not np.isfinite(result.depth[:34]).any()                     # sky (but its bottom margin)
+        assert not np.isfinite(result.depth[95:135, 200:260]).any()          # inside the blank wall
+        # Textured surfaces stay dense: 95 % of the clearly textured pixels outside the margins.
+        near_plain = textureless_mask(left.astype(np.float32) / 255, min_texture=0.15, margin=5, noise_ratio=0.13)
+        textured = (horizontal_texture(left) >= 2.0) & ~near_plain & np.isfinite(sample.depth)
+        textured[80:150, 180:280] = False
+        assert textured.sum() > 10_000 and np.isfinite(result.depth[textured]).mean() > 0.95
+    finally:
+        node.shutdown()
+        node.destroy_node()
