@@ -42,7 +42,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
         def call() -> object:
             return sgbm_depth(sample.left, sample.right, camera, num_disparities=count)
     else:
-        name, _, variant = method.partition(':')      # e.g. fast, fast:onnx, fast:half, fast:compile
+        name, _, variant = method.partition(':')      # e.g. fast, fast:onnx, fast:half, fast:compile, fast:safe
         torch.manual_seed(0)
         model = DDLNet(preset(name))
         if name == 'fast' and DEFAULT_CHECKPOINT.is_file():
@@ -58,8 +58,10 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
             export_onnx(model, path, height=pad(camera.height), width=pad(camera.width))
             estimator = DepthEstimator.from_onnx(path, num_threads=threads)
         else:
+            # safe: the node's default "no estimate" tests (texture with margin and noise ratio).
+            safety = dict(min_texture=0.15, texture_margin=5, texture_noise_ratio=0.13) if variant == 'safe' else {}
             estimator = DepthEstimator(model, input_scale=0.5 if variant == 'half' else 1.0,
-                                       compile=variant == 'compile')
+                                       compile=variant == 'compile', **safety)
 
         def call() -> object:
             return estimator.predict(sample.left, sample.right, camera)
@@ -77,7 +79,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=5)
-    parser.add_argument('--presets', nargs='+', default=['fast', 'fast:onnx', 'fast:half', 'paper'],
+    parser.add_argument('--presets', nargs='+', default=['fast', 'fast:safe', 'fast:onnx', 'fast:half', 'paper'],
                         help='PRESET[:onnx|:half|:compile] (half = input_scale 0.5)')
     parser.add_argument('--size', default='881x400', help='WIDTHxHEIGHT')
     parser.add_argument('--threads', type=int, nargs='+', default=[2])
@@ -115,7 +117,8 @@ def _table(args: argparse.Namespace, width: int, height: int, threads: int) -> N
     for method, value in results.items():
         ratio = f'{value["ms"] / reference:.1f}' if reference else 'n/a'
         preset_name, _, variant = method.partition(':')
-        how = {'onnx': 'onnxruntime', 'half': 'input_scale 0.5', 'compile': 'torch.compile'}.get(variant, 'PyTorch')
+        how = {'onnx': 'onnxruntime', 'half': 'input_scale 0.5', 'compile': 'torch.compile',
+               'safe': 'PyTorch + the node\'s default texture test'}.get(variant, 'PyTorch')
         label = names.get(method, f'DDL-Net `{preset_name}`, {how} (DepthEstimator.predict)')
         print(f'| {label} | {value["ms"]:.0f} | {ratio} | {value["peak_mib"]:.0f} |')
     print()
