@@ -162,13 +162,13 @@ class DepthEstimator:
         images = [_network_image(image, camera, net_camera) for image in (left_arr, right_arr)]
         depth, scale, confidence, coarse = self._run_network(images, net_camera)
         unknown: npt.NDArray[np.bool_] | None = None
+        # The tests look at the network's input (after input_scale), like the maps: (h, w, 3) views.
+        left_rgb, right_rgb = (image.permute(1, 2, 0).numpy() for image in images)
         if self.min_texture:
-            # On the network's input (after input_scale), like the maps.
-            unknown = textureless_mask(images[0].permute(1, 2, 0).numpy(), min_texture=self.min_texture,
+            unknown = textureless_mask(left_rgb, min_texture=self.min_texture,
                                        margin=self.texture_margin, noise_ratio=self.texture_noise_ratio)
         if self.max_photometric_error:
-            inconsistent = photometric_error(images[0].permute(1, 2, 0).numpy(), images[1].permute(1, 2, 0).numpy(),
-                                             depth, net_camera) > self.max_photometric_error
+            inconsistent = photometric_error(left_rgb, right_rgb, depth, net_camera) > self.max_photometric_error
             unknown = inconsistent if unknown is None else unknown | inconsistent
         invalid = no_estimate_mask(depth, scale, net_camera, min_depth=self.min_depth, max_depth=self.max_depth,
                                    max_scale_uncertainty=self.max_scale_uncertainty, unknown=unknown)

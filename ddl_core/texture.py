@@ -9,7 +9,6 @@ estimator publishes no depth (REP 117 NaN) and an infinite uncertainty.
 The energy is the least of four half-windows (left, right, above, below the pixel), the adaptive
 windows of classical matching: a sky pixel beside a textured edge has a plain half on its side, so
 it is not credited with the edge's texture (the edge-fattening halo a full window lets through).
-On 6 outside road scenes this halved the sky published nearer than 40 m at equal density.
 """
 from __future__ import annotations
 

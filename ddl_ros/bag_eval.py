@@ -11,12 +11,10 @@ import numpy as np
 from ddl_core.metrics import DepthErrorAccumulator, depth_metrics, format_pmae_table
 from ddl_core.reports import Evaluation, frame_sheet, write_report
 from ddl_core.visualize import colorize_depth, colorize_error, write_ply, write_png
-from ddl_ros.bagtools import decode, read_messages
+from ddl_ros.bagtools import decode, decode_image, header_stamp, read_messages
 from ddl_ros.conversions import (
     camera_from_infos,
-    compressed_to_array,
     depth_image_to_array,
-    image_to_array,
     stamp_ns,
     to_rgb8,
 )
@@ -53,10 +51,8 @@ def _left_image(bag: str | Path, stamp: int) -> np.ndarray | None:
         except (DDLRosError, StopIteration):        # the bag has no such topic
             continue
         for message in itertools.chain([first], messages):
-            msg = decode(message)
-            if stamp_ns(msg.header.stamp) == stamp:
-                image = compressed_to_array(msg) if topic.endswith('/compressed') else image_to_array(msg)
-                return to_rgb8(image)
+            if header_stamp(message) == stamp:      # only the one frame is decoded
+                return to_rgb8(decode_image(message))
     return None
 
 

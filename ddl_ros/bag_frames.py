@@ -1,36 +1,21 @@
 """Stereo frames from a rosbag2 bag: the node's input topics, paired by exact stamp, as StereoFrames."""
 from __future__ import annotations
 
-import struct
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ddl_core.geometry import StereoCamera
-from ddl_ros.bagtools import BagMessage, decode, read_messages
+from ddl_ros.bagtools import BagMessage, decode, decode_image, header_stamp, read_messages
 from ddl_ros.conversions import (
     camera_from_infos,
-    compressed_to_array,
     depth_image_to_array,
-    image_to_array,
-    stamp_ns,
     to_rgb8,
 )
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['BagFrames']
-
-
-def _header_stamp(message: BagMessage) -> int:
-    """The header stamp (ns) of a message that starts with a std_msgs/Header (Image, CompressedImage),
-    read from the CDR bytes: no deserialising of the pixels, which ``read`` decodes later."""
-    encapsulation = message.rawdata[:2]
-    if encapsulation in (b'\x00\x01', b'\x00\x00') and len(message.rawdata) >= 12:
-        order = '<' if encapsulation == b'\x00\x01' else '>'      # CDR little / big endian
-        sec, nanosec = struct.unpack_from(f'{order}iI', message.rawdata, 4)
-        return sec * 1_000_000_000 + nanosec
-    return stamp_ns(decode(message).header.stamp)
 
 
 class BagFrames:
@@ -50,7 +35,7 @@ class BagFrames:
             for message in read_messages(path):
                 topic = compressed.get(message.topic, message.topic)
                 if topic in images:
-                    images[topic][_header_stamp(message)] = message
+                    images[topic][header_stamp(message)] = message
                 elif message.topic in (left_info, right_info) and message.topic not in infos:
                     infos[message.topic] = decode(message)
         except DDLRosError:
@@ -82,8 +67,8 @@ class BagFrames:
     def read(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, StereoCamera]:
         stamp = self.stamps[index]
         left_topic, right_topic, gt_topic = self._topics
-        left = to_rgb8(_decode_image(self._images[left_topic][stamp]))
-        right = to_rgb8(_decode_image(self._images[right_topic][stamp]))
+        left = to_rgb8(decode_image(self._images[left_topic][stamp]))
+        right = to_rgb8(decode_image(self._images[right_topic][stamp]))
         gt = self._images[gt_topic].get(stamp)
         depth = depth_image_to_array(decode(gt)) if gt is not None else None
         if left.shape[:2] != (self.camera.height, self.camera.width):
@@ -91,7 +76,3 @@ class BagFrames:
                               f'{self.camera.width}x{self.camera.height}')
         return left, right, depth, self.camera
 
-
-def _decode_image(message: BagMessage) -> np.ndarray:
-    msg = decode(message)
-    return compressed_to_array(msg) if message.msgtype.endswith('CompressedImage') else image_to_array(msg)

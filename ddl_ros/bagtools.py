@@ -6,6 +6,7 @@ serialised to CDR with rclpy, so what is written is exactly what a ROS 2 publish
 from __future__ import annotations
 
 import importlib
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,11 +20,20 @@ from std_msgs.msg import Header
 from tqdm import tqdm
 
 from ddl_core.geometry import StereoCamera
-from ddl_ros.conversions import array_to_compressed, array_to_image, camera_info_from_camera, depth_to_image, stamp_msg
+from ddl_ros.conversions import (
+    array_to_compressed,
+    array_to_image,
+    camera_info_from_camera,
+    compressed_to_array,
+    depth_to_image,
+    image_to_array,
+    stamp_msg,
+    stamp_ns,
+)
 from ddl_ros.errors import DDLRosError
 
-__all__ = ['STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'message_class', 'read_messages', 'write_raw_bag', 'write_synthetic_bag',
-           'write_stereo_bag']
+__all__ = ['STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'decode_image', 'header_stamp', 'message_class', 'read_messages',
+           'write_raw_bag', 'write_stereo_bag', 'write_synthetic_bag']
 
 #: Topic -> type of the bags this package writes (absolute names; the node's relative inputs
 #: resolve to these in the root namespace).
@@ -173,3 +183,20 @@ def read_messages(path: str | Path, *, topics: Iterable[str] | None = None) -> I
 def decode(message: BagMessage) -> Any:
     """The rclpy message of a bag message."""
     return deserialize_message(message.rawdata, message_class(message.msgtype))
+
+
+def header_stamp(message: BagMessage) -> int:
+    """The header stamp (ns) of a message that starts with a std_msgs/Header (Image, CompressedImage),
+    read from the CDR bytes: no deserialising of the pixels."""
+    encapsulation = message.rawdata[:2]
+    if encapsulation in (b'\x00\x01', b'\x00\x00') and len(message.rawdata) >= 12:
+        order = '<' if encapsulation == b'\x00\x01' else '>'      # CDR little / big endian
+        sec, nanosec = struct.unpack_from(f'{order}iI', message.rawdata, 4)
+        return sec * 1_000_000_000 + nanosec
+    return stamp_ns(decode(message).header.stamp)
+
+
+def decode_image(message: BagMessage) -> np.ndarray:
+    """An Image or CompressedImage message -> (H, W, 3) RGB or (H, W) array, as recorded."""
+    msg = decode(message)
+    return compressed_to_array(msg) if message.msgtype.endswith('CompressedImage') else image_to_array(msg)

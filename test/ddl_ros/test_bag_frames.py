@@ -1,12 +1,11 @@
-"""BagFrames reads header stamps straight from the CDR bytes; they equal the decoded ones."""
+"""Bag readers take header stamps straight from the CDR bytes; they equal the decoded ones."""
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
 
-from ddl_ros.bag_frames import _header_stamp
-from ddl_ros.bagtools import decode, read_messages, write_synthetic_bag
+from ddl_ros.bagtools import decode, header_stamp, read_messages, write_synthetic_bag
 from ddl_ros.conversions import stamp_ns
 
 
@@ -17,5 +16,5 @@ def test_header_stamps_from_bytes_equal_the_decoded_ones(tmp_path: Path, compres
     images = [m for m in read_messages(bag) if 'image' in m.topic or m.topic == '/depth_gt']
     assert len(images) == 6
     for message in images:
-        assert _header_stamp(message) == stamp_ns(decode(message).header.stamp)
-    assert len({_header_stamp(m) for m in images}) == 2
+        assert header_stamp(message) == stamp_ns(decode(message).header.stamp)
+    assert len({header_stamp(m) for m in images}) == 2
