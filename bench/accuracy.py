@@ -146,37 +146,36 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
 
 def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, threads: int | None,
                 min_texture: float = 0.0, texture_margin: int = 3, texture_noise_ratio: float = 0.0,
-                max_photometric_error: float = 0.0) -> dict[str, Predictor]:
+                max_photometric_error: float = 0.0, subpixel_radius: int = 0) -> dict[str, Predictor]:
+    """SGBM, then per checkpoint: as published; with the safety tests (if any); and with those plus
+    the sub-pixel refinement (if ``subpixel_radius``)."""
     methods: dict[str, Predictor] = {}
 
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
     methods['SGBM'] = sgbm
+    safety = dict(min_texture=min_texture or None, texture_margin=texture_margin,
+                  texture_noise_ratio=texture_noise_ratio, max_photometric_error=max_photometric_error or None)
+    noise = f', {texture_noise_ratio:g} sigma' if texture_noise_ratio else ''
+    tests = ([f'texture {min_texture:g}{noise} (margin {texture_margin})'] if min_texture else []) + \
+        ([f'photometric {max_photometric_error:g}'] if max_photometric_error else [])
+    variants: list[tuple[str, dict[str, Any]]] = [('', {})]
+    if tests:
+        variants.append((' + ' + ' + '.join(tests), safety))
+    if subpixel_radius:
+        variants.append((' + ' + ' + '.join([*tests, f'subpixel {subpixel_radius} px']),
+                         {**safety, 'subpixel_radius': subpixel_radius}))
     for path in checkpoints:
-        estimator = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
-                                                   max_depth=max_depth)
         label = path.stem if path.parent.name == 'weights' else f'{path.parent.name}/{path.stem}'
+        for suffix, options in variants:
+            estimator = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
+                                                       max_depth=max_depth, **options)
 
-        def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
-                    estimator: DepthEstimator = estimator) -> np.ndarray:
-            result = estimator.predict(left, right, camera)
-            return result.depth, result.scale_uncertainty
-        methods[label] = predict
-        if min_texture or max_photometric_error:
-            masked = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
-                                                    max_depth=max_depth, min_texture=min_texture or None,
-                                                    texture_margin=texture_margin,
-                                                    texture_noise_ratio=texture_noise_ratio,
-                                                    max_photometric_error=max_photometric_error or None)
-
-            def predict_masked(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
-                               estimator: DepthEstimator = masked) -> np.ndarray:
+            def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
+                        estimator: DepthEstimator = estimator) -> tuple[np.ndarray, np.ndarray]:
                 result = estimator.predict(left, right, camera)
                 return result.depth, result.scale_uncertainty
-            noise = f', {texture_noise_ratio:g} sigma' if texture_noise_ratio else ''
-            tests = ([f'texture {min_texture:g}{noise} (margin {texture_margin})'] if min_texture else []) + \
-                ([f'photometric {max_photometric_error:g}'] if max_photometric_error else [])
-            methods[f'{label} + {" + ".join(tests)}'] = predict_masked
+            methods[label + suffix] = predict
     return methods
 
 
@@ -198,11 +197,13 @@ def main() -> int:
     parser.add_argument('--texture-noise-ratio', type=float, default=0.0, help='threshold at least this x noise sigma')
     parser.add_argument('--max-photometric-error', type=float, default=0.0,
                         help='and with this photometric consistency test (grey levels)')
+    parser.add_argument('--subpixel-radius', type=int, default=0,
+                        help='and with those tests plus the sub-pixel refinement within this many px')
     parser.add_argument('--out', type=Path, default=None, help='also write the tables to this Markdown file')
     args = parser.parse_args()
     safety = dict(min_texture=args.min_texture, texture_margin=args.texture_margin,
                   texture_noise_ratio=args.texture_noise_ratio,
-                  max_photometric_error=args.max_photometric_error)
+                  max_photometric_error=args.max_photometric_error, subpixel_radius=args.subpixel_radius)
     reports = []
     if not args.no_motorcycle:
         low, high = args.motorcycle_range

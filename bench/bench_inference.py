@@ -18,6 +18,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 
 def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict[str, float]:
@@ -28,7 +29,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
     from ddl_core.checkpoint import DEFAULT_CHECKPOINT
     from ddl_core.config import preset
     from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
-    from ddl_core.inference import DepthEstimator
+    from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
     from ddl_core.model import DDLNet
 
     torch.set_num_threads(threads)
@@ -42,7 +43,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
         def call() -> object:
             return sgbm_depth(sample.left, sample.right, camera, num_disparities=count)
     else:
-        name, _, variant = method.partition(':')      # e.g. fast, fast:onnx, fast:half, fast:compile, fast:safe
+        name, _, variant = method.partition(':')      # e.g. fast, fast:onnx, fast:half, fast:compile, fast:safe, fast:node
         torch.manual_seed(0)
         model = DDLNet(preset(name))
         if name == 'fast' and DEFAULT_CHECKPOINT.is_file():
@@ -58,10 +59,15 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
             export_onnx(model, path, height=pad(camera.height), width=pad(camera.width))
             estimator = DepthEstimator.from_onnx(path, num_threads=threads)
         else:
-            # safe: the node's default "no estimate" tests (texture with margin and noise ratio).
-            safety = dict(min_texture=0.15, texture_margin=5, texture_noise_ratio=0.13) if variant == 'safe' else {}
+            # safe: the node's default "no estimate" tests (texture with margin and noise ratio);
+            # node: all the node's defaults (those tests and the sub-pixel refinement).
+            options: dict[str, Any] = {}
+            if variant == 'safe':
+                options = {key: value for key, value in NODE_DEFAULTS.items() if key != 'subpixel_radius'}
+            elif variant == 'node':
+                options = dict(NODE_DEFAULTS)
             estimator = DepthEstimator(model, input_scale=0.5 if variant == 'half' else 1.0,
-                                       compile=variant == 'compile', **safety)
+                                       compile=variant == 'compile', **options)
 
         def call() -> object:
             return estimator.predict(sample.left, sample.right, camera)
@@ -79,8 +85,9 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=5)
-    parser.add_argument('--presets', nargs='+', default=['fast', 'fast:safe', 'fast:onnx', 'fast:half', 'paper'],
-                        help='PRESET[:onnx|:half|:compile] (half = input_scale 0.5)')
+    parser.add_argument('--presets', nargs='+', default=['fast', 'fast:safe', 'fast:node', 'fast:onnx', 'fast:half', 'paper'],
+                        help='PRESET[:onnx|:half|:compile|:safe|:node] (half = input_scale 0.5; safe = the node\'s '
+                        'texture tests; node = all its defaults: those tests and the sub-pixel refinement)')
     parser.add_argument('--size', default='881x400', help='WIDTHxHEIGHT')
     parser.add_argument('--threads', type=int, nargs='+', default=[2])
     parser.add_argument('--worker', help=argparse.SUPPRESS)
@@ -118,7 +125,8 @@ def _table(args: argparse.Namespace, width: int, height: int, threads: int) -> N
         ratio = f'{value["ms"] / reference:.1f}' if reference else 'n/a'
         preset_name, _, variant = method.partition(':')
         how = {'onnx': 'onnxruntime', 'half': 'input_scale 0.5', 'compile': 'torch.compile',
-               'safe': 'PyTorch + the node\'s default texture test'}.get(variant, 'PyTorch')
+               'safe': 'PyTorch + the node\'s default texture test',
+               'node': 'PyTorch + the node\'s defaults (texture test, sub-pixel refinement)'}.get(variant, 'PyTorch')
         label = names.get(method, f'DDL-Net `{preset_name}`, {how} (DepthEstimator.predict)')
         print(f'| {label} | {value["ms"]:.0f} | {ratio} | {value["peak_mib"]:.0f} |')
     print()

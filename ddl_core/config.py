@@ -46,6 +46,9 @@ class DDLConfig:
     uncertainty_channels: int = 32         # width of the SU and FU layers (3 2D convs each)
     refinement_stride: int = 1             # AGDR at full (1, the paper), 1/2 or 1/4 resolution
     fixed_scale_uncertainty: float = 5.0   # SU when not learned: metres (depth) or px (disparity)
+    # Depth from 1/refinement_stride to full size: 'bilinear', or 'convex' (learned per-pixel
+    # weights over 3x3 coarse neighbours, RAFT-style; sharp depth edges). No effect at stride 1.
+    upsampling: Literal['bilinear', 'convex'] = 'bilinear'
     # Features before matching: 'l2' divides each pixel's feature vector by its norm (times sqrt(C)),
     # a parameter-free normalisation (AdaStereo, CVPR 2021) so the cost does not depend on the
     # contrast or colour statistics of one domain; 'none' as in the paper.
@@ -75,7 +78,8 @@ class DDLConfig:
                 if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
                     raise ConfigError(f'{item.name} must be an integer >= {lowest}, got {value!r}')
         choices = {'plane_sampling': ('depth', 'disparity'), 'refinement': ('gu', 'fixed-su', 'none'),
-                   'supervision': ('depth', 'disparity'), 'feature_normalisation': ('none', 'l2')}
+                   'supervision': ('depth', 'disparity'), 'feature_normalisation': ('none', 'l2'),
+                   'upsampling': ('bilinear', 'convex')}
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
                 raise ConfigError(f'{key} must be one of {allowed}, got {getattr(self, key)!r}')

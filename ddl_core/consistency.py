@@ -10,10 +10,11 @@ import numpy.typing as npt
 
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['photometric_error']
+__all__ = ['grey_levels', 'photometric_error']
 
 
-def _grey(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+def grey_levels(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+    """Grey levels 0-255 (float32) of an RGB or mono image of any depth (floats in [0, 1])."""
     grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
     if grey.dtype == np.uint16:
         return grey.astype(np.float32) * np.float32(255.0 / 65535.0)
@@ -29,7 +30,7 @@ def photometric_error(left: npt.NDArray[np.generic], right: npt.NDArray[np.gener
     The right image is sampled at x - d(Z), d = fB / Z + cx offset (bilinear). +inf where the depth
     is not finite or the match falls outside the right image, so any threshold rejects those.
     """
-    left_grey, right_grey = _grey(left), _grey(right)
+    left_grey, right_grey = grey_levels(left), grey_levels(right)
     height, width = depth.shape
     columns = np.arange(width, dtype=np.float32)[None, :]
     with np.errstate(invalid='ignore', divide='ignore'):

@@ -17,11 +17,17 @@ from ddl_core.geometry import StereoCamera
 from ddl_core.model import DDLNet, DepthNetwork
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
+from ddl_core.subpixel import refine_depth
 from ddl_core.texture import textureless_mask
 
-__all__ = ['DepthEstimator', 'DepthResult', 'no_estimate_mask']
+__all__ = ['NODE_DEFAULTS', 'DepthEstimator', 'DepthResult', 'no_estimate_mask']
 
 FloatMap = npt.NDArray[np.float32]
+
+#: The per-pixel options ``stereo_depth_node`` (and its YAML) defaults to; the estimator's own
+#: defaults leave them off. README "Trading density for safety" and "Sub-pixel refinement" say why.
+NODE_DEFAULTS: dict[str, float] = {'min_texture': 0.15, 'texture_margin': 5, 'texture_noise_ratio': 0.13,
+                                   'subpixel_radius': 3}
 
 
 @dataclass(frozen=True)
@@ -70,6 +76,9 @@ class DepthEstimator:
     image's own noise sigma where that is higher (a noisier camera). ``max_photometric_error``
     (grey levels, ``ddl_core.consistency``) leaves none where the right image warped by the depth
     does not match the left (bad matches, occlusions), also with an infinite SU.
+    ``subpixel_radius`` (px, 0 = off) refines the network's depth by matching at the network
+    input's full resolution within that many pixels of its disparity (``ddl_core.subpixel``),
+    before those tests.
     """
 
     def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
@@ -80,7 +89,7 @@ class DepthEstimator:
                  max_scale_uncertainty: float | None = None, compile: bool = False,
                  fill_holes: bool = False, min_texture: float | None = None, texture_margin: int = 3,
                  texture_noise_ratio: float = 0.0,
-                 max_photometric_error: float | None = None):
+                 max_photometric_error: float | None = None, subpixel_radius: int = 0):
         config = model.config
         self.min_depth = float(config.min_depth if min_depth is None else min_depth)
         self.max_depth = float(config.max_depth if max_depth is None else max_depth)
@@ -91,6 +100,8 @@ class DepthEstimator:
             raise ValueError(f'num_planes must be >= 2, got {self.num_planes}')
         if not (0 < input_scale <= 4):
             raise ValueError(f'input_scale must be in (0, 4], got {input_scale}')
+        if subpixel_radius < 0:
+            raise ValueError(f'subpixel_radius must be >= 0 (0 = off), got {subpixel_radius}')
         if output_resolution not in ('input', 'network'):
             raise ValueError(f"output_resolution must be 'input' or 'network', got {output_resolution!r}")
         if num_threads is not None:
@@ -117,6 +128,7 @@ class DepthEstimator:
         self.texture_margin = int(texture_margin)
         self.texture_noise_ratio = float(texture_noise_ratio)
         self.max_photometric_error = max_photometric_error
+        self.subpixel_radius = int(subpixel_radius)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, device: str | torch.device = 'cpu',
@@ -164,6 +176,8 @@ class DepthEstimator:
         unknown: npt.NDArray[np.bool_] | None = None
         # The tests look at the network's input (after input_scale), like the maps: (h, w, 3) views.
         left_rgb, right_rgb = (image.permute(1, 2, 0).numpy() for image in images)
+        if self.subpixel_radius:
+            depth = refine_depth(left_rgb, right_rgb, depth, net_camera, radius=self.subpixel_radius).depth
         if self.min_texture:
             unknown = textureless_mask(left_rgb, min_texture=self.min_texture,
                                        margin=self.texture_margin, noise_ratio=self.texture_noise_ratio)

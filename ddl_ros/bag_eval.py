@@ -1,7 +1,6 @@
 """Score recorded depth against a bag's ground truth, matched by header stamp."""
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -11,7 +10,7 @@ import numpy as np
 from ddl_core.metrics import DepthErrorAccumulator, depth_metrics, format_pmae_table
 from ddl_core.reports import Evaluation, frame_sheet, write_report
 from ddl_core.visualize import colorize_depth, colorize_error, write_ply, write_png
-from ddl_ros.bagtools import decode, decode_image, header_stamp, read_messages
+from ddl_ros.bagtools import BagMessage, decode, decode_image, header_stamp, read_messages
 from ddl_ros.conversions import (
     camera_from_infos,
     depth_image_to_array,
@@ -42,33 +41,12 @@ class BagEvaluation:
         return self.frames - self.received
 
 
-def _left_image(bag: str | Path, stamp: int) -> np.ndarray | None:
-    """The left image (RGB) of the frame at ``stamp`` in ``bag``, raw or compressed; None if absent."""
-    for topic in ('/left/image_rect', '/left/image_rect/compressed'):
-        messages = read_messages(bag, topics=[topic])
-        try:
-            first = next(messages)
-        except (DDLRosError, StopIteration):        # the bag has no such topic
-            continue
-        for message in itertools.chain([first], messages):
-            if header_stamp(message) == stamp:      # only the one frame is decoded
-                return to_rgb8(decode_image(message))
-    return None
+_LEFT_TOPICS = ('/left/image_rect', '/left/image_rect/compressed')
 
 
 def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Path, *,
                   depth_topic: str = '/depth/image', gt_topic: str = '/depth_gt') -> BagEvaluation:
     out = Path(out)
-    gt: dict[int, np.ndarray] = {}
-    infos: dict[str, object] = {}
-    for message in read_messages(ground_truth):
-        if message.topic == gt_topic:
-            msg = decode(message)
-            gt[_stamp(msg)] = depth_image_to_array(msg)
-        elif message.topic in ('/left/camera_info', '/right/camera_info') and message.topic not in infos:
-            infos[message.topic] = decode(message)
-    if not gt:
-        raise DDLRosError(f'{ground_truth} has no {gt_topic} messages')
     predictions: dict[int, np.ndarray] = {}
     cloud = None
     diagnostics = None
@@ -80,6 +58,23 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
             cloud = decode(message)
         elif message.topic == '/diagnostics':
             diagnostics = decode(message)
+    # The frame shown in the figures: the middle recorded one. Its left image is kept from the one
+    # pass over the ground-truth bag (the others are never decoded).
+    sample = sorted(predictions)[len(predictions) // 2] if predictions else None
+    sample_left: BagMessage | None = None
+    gt: dict[int, np.ndarray] = {}
+    infos: dict[str, object] = {}
+    for message in read_messages(ground_truth):
+        if message.topic == gt_topic:
+            msg = decode(message)
+            gt[_stamp(msg)] = depth_image_to_array(msg)
+        elif message.topic in ('/left/camera_info', '/right/camera_info') and message.topic not in infos:
+            infos[message.topic] = decode(message)
+        elif (message.topic in _LEFT_TOPICS and sample_left is None and sample is not None
+              and header_stamp(message) == sample):
+            sample_left = message
+    if not gt:
+        raise DDLRosError(f'{ground_truth} has no {gt_topic} messages')
     camera = None
     if len(infos) == 2:
         camera = camera_from_infos(infos['/left/camera_info'], infos['/right/camera_info'])
@@ -106,8 +101,9 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     evaluation = Evaluation({'DDL-Net (recorded)': accumulator.result()}, rows)
     title = (f'{len(matched)} of {len(gt)} ground-truth frames received a depth image; errors in metres.')
     paths = write_report(out, evaluation, title=title)
-    sample = matched[len(matched) // 2]
-    left = _left_image(ground_truth, sample)
+    if sample not in gt:           # the middle recorded frame has no ground truth: the middle matched one
+        sample, sample_left = matched[len(matched) // 2], None
+    left = to_rgb8(decode_image(sample_left)) if sample_left is not None else None
     if left is not None:
         paths.append(out / 'sheet.png')
         frame_sheet(left, gt[sample], {'DDL-Net (recorded)': predictions[sample]}, min_depth=1.0, max_depth=80.0,

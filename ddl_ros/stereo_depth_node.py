@@ -32,7 +32,7 @@ from stereo_msgs.msg import DisparityImage
 from ddl_core.adaptation import AdaptConfig
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.geometry import range_problem
-from ddl_core.inference import DepthEstimator
+from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
 from ddl_ros.conversions import (
     camera_from_infos,
     camera_info_from_camera,
@@ -80,17 +80,24 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres (0 = none)", False, {}),
     'uncertainty_threshold': (0.0, 'mask depth whose scale uncertainty (m) exceeds this; 0 = off', False,
                               {'floating_point_range': _float_range(0.0, 1000.0)}),
-    'min_texture': (0.15, 'no depth where the left image has less horizontal detail than this (RMS gradient, '
+    'min_texture': (NODE_DEFAULTS['min_texture'],
+                    'no depth where the left image has less horizontal detail than this (RMS gradient, '
                     'grey levels; plain sky, blank walls); 0 = off', False,
                     {'floating_point_range': _float_range(0.0, 50.0)}),
-    'texture_margin': (5, 'pixels around a plain region that get no depth either (a network spreads a '
+    'texture_margin': (int(NODE_DEFAULTS['texture_margin']),
+                       'pixels around a plain region that get no depth either (a network spreads a '
                        "foreground's depth into the plain background beside it)", False,
                        {'integer_range': _int_range(0, 32)}),
-    'texture_noise_ratio': (0.13, 'raise min_texture to this multiple of the image noise sigma (estimated per frame) '
+    'texture_noise_ratio': (NODE_DEFAULTS['texture_noise_ratio'],
+                            'raise min_texture to this multiple of the image noise sigma (estimated per frame) '
                             'where that is higher; 0 = off', False, {'floating_point_range': _float_range(0.0, 10.0)}),
     'max_photometric_error': (0.0, 'no depth where the right image warped by the depth differs from the left by '
                               'more than this (mean grey levels over 5x5; bad matches, occlusions); 0 = off',
                               False, {'floating_point_range': _float_range(0.0, 255.0)}),
+    'subpixel_radius': (int(NODE_DEFAULTS['subpixel_radius']),
+                        'refine depth by matching at full resolution within this many pixels of the '
+                        "network's disparity (sharper at range; ddl_core.subpixel); 0 = off", False,
+                        {'integer_range': _int_range(0, 16)}),
     'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
                          'this many pixels, before decoding them (memory)', False,
                          {'integer_range': _int_range(1024, 100_000_000)}),
@@ -207,7 +214,8 @@ class _StereoDepth:
                        max_scale_uncertainty=p['uncertainty_threshold'] or None, fill_holes=p['fill_holes'],
                        min_texture=p['min_texture'] or None, texture_margin=p['texture_margin'],
                        texture_noise_ratio=p['texture_noise_ratio'],
-                       max_photometric_error=p['max_photometric_error'] or None)
+                       max_photometric_error=p['max_photometric_error'] or None,
+                       subpixel_radius=p['subpixel_radius'])
         if p['onnx_model']:
             checkpoint = Path(p['onnx_model'])
             self.estimator = DepthEstimator.from_onnx(checkpoint, num_threads=p['num_threads'] or None,
@@ -333,6 +341,7 @@ class _StereoDepth:
         estimator.texture_margin = int(proposed['texture_margin'])
         estimator.texture_noise_ratio = float(proposed['texture_noise_ratio'])
         estimator.max_photometric_error = proposed['max_photometric_error'] or None
+        estimator.subpixel_radius = int(proposed['subpixel_radius'])
         self._params = proposed
 
     # --- input -----------------------------------------------------------------------------------

@@ -12,6 +12,7 @@ from ddl_core.model.coarse import CoarseDepthEstimation
 from ddl_core.model.features import FeatureExtraction
 from ddl_core.model.planes import depth_to_value, make_depth_planes, value_to_depth
 from ddl_core.model.refinement import AdaptiveGrainedRefinement
+from ddl_core.model.upsampling import ConvexUpsampler
 
 __all__ = ['DDLNet', 'DDLOutput']
 
@@ -38,6 +39,9 @@ class DDLNet(nn.Module):
         self.coarse = CoarseDepthEstimation(config)
         self.refinement = (AdaptiveGrainedRefinement(config)
                            if config.refinement != 'none' else None)
+        self.upsampler = (ConvexUpsampler(factor=config.refinement_stride,
+                                          feature_channels=config.fine_feature_channels)
+                          if config.upsampling == 'convex' and config.refinement_stride > 1 else None)
         self.register_buffer('mean', torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1),
                              persistent=False)
         self.register_buffer('std', torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1),
@@ -66,8 +70,8 @@ class DDLNet(nn.Module):
             depth_planes = self.default_planes(focal_baseline)
         depth_planes = depth_planes.to(left.dtype).expand(batch, -1)
 
-        both = torch.cat((left, right), 0)
-        coarse_features, fine_features = self.features((both - self.mean) / self.std)
+        both = (torch.cat((left, right), 0) - self.mean) / self.std
+        coarse_features, fine_features = self.features(both)
         left_coarse, right_coarse = coarse_features[:batch], coarse_features[batch:]
         left_fine, right_fine = fine_features[:batch], fine_features[batch:]
 
@@ -98,5 +102,8 @@ class DDLNet(nn.Module):
         maps = torch.cat((depth, coarse_depth, scale, coarse.confidence), 1)
         if fine_size != (height, width):
             maps = F.interpolate(maps, size=(height, width), mode='bilinear', align_corners=False)
+            if self.upsampler is not None:
+                depth = self.upsampler(depth, both[:batch], left_fine)
+                maps = torch.cat((depth, maps[:, 1:]), 1)
         return DDLOutput(depth=maps[:, 0], coarse_depth=maps[:, 1], scale_uncertainty=maps[:, 2],
                          confidence=maps[:, 3])

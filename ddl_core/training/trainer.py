@@ -121,6 +121,15 @@ def build_frames(data: DataConfig) -> tuple[StereoFrames, StereoFrames]:
     return _Slice(source, 0, len(source) - held_out), _Slice(source, len(source) - held_out, len(source))
 
 
+def load_initial_weights(model: DDLNet, state_dict: dict[str, torch.Tensor]) -> None:
+    """Load a checkpoint's weights to fine-tune from. Only a learned upsampler may be missing from
+    it (one trained with bilinear upsampling): that starts from its bilinear-equivalent init."""
+    missing, unexpected = model.load_state_dict(state_dict, strict=False)
+    foreign = [key for key in missing if not key.startswith('upsampler.')] + list(unexpected)
+    if foreign:
+        raise RuntimeError(f'keys that do not match: {", ".join(foreign[:6])}')
+
+
 @dataclass
 class _Progress:
     epoch: int = 0          # epochs completed
@@ -158,7 +167,7 @@ class Trainer:
         if run.init_checkpoint:
             initial, _ = load_checkpoint(run.init_checkpoint)
             try:
-                self.model.load_state_dict(initial.state_dict())
+                load_initial_weights(self.model, initial.state_dict())
             except RuntimeError as error:
                 raise CheckpointError(f'run.init_checkpoint {run.init_checkpoint} does not fit the model: '
                                       f'{str(error).splitlines()[0]}') from error

@@ -37,3 +37,14 @@ def test_onnx_matches_pytorch_and_runs_as_an_estimator_backend(tmp_path: Path) -
     with pytest.raises(ValueError, match='larger than the ONNX model'):
         DepthEstimator.from_onnx(path).predict(*(np.zeros((70, 130, 3), np.uint8),) * 2,
                                                DRIVINGSTEREO_HALF.resized(130, 70))
+
+
+def test_convex_upsampling_exports(tmp_path: Path) -> None:
+    torch.manual_seed(1)
+    model = DDLNet(preset('fast').replace(num_planes=8, upsampling='convex'))
+    assert model.upsampler is not None
+    for parameter in model.upsampler.parameters():     # weights that are not bilinear
+        parameter.data.normal_(0, 0.5)
+    path = export_onnx(model, tmp_path / 'convex.onnx', height=64, width=128)
+    differences = compare(model, path, height=64, width=128)
+    assert max(differences.values()) < 1e-3, differences
