@@ -51,6 +51,7 @@ Frame = tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]
 #: depth, or (depth, scale uncertainty) for the network
 Predictor = Callable[[np.ndarray, np.ndarray, StereoCamera], Any]
 RANGE = (1.0, 80.0)
+FAR_BINS = ((40.0, 50.0), (50.0, 60.0), (60.0, 70.0), (70.0, 80.0))
 
 
 def motorcycle_frames() -> list[Frame]:
@@ -115,6 +116,10 @@ def score_frames(frames: list[Frame], methods: dict[str, Predictor],
             s.add('far_own', error, far & valid)
             s.add('far_density', np.ones_like(gt), far & valid)
             s.add('far_gt', np.ones_like(gt), far)
+            for low, high in FAR_BINS:      # PMAE bins: SGBM's own pixels thin out with depth
+                in_bin = has_gt & (gt >= low) & (gt < high)
+                s.add(f'bin{low:g}_dense', dense_error, in_bin)
+                s.add(f'bin{low:g}_own', error, in_bin & valid)
             s.add('sky_near', np.ones_like(gt), sky & valid & (depth < gt_range[1] / 2))
             s.add('sky', np.ones_like(gt), sky)
             if uncertainties[name] is not None:
@@ -141,6 +146,20 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
         calibration = (s.sums['beyond_2su'][1] / max(s.sums['su_count'][1], 1)) if 'su_count' in s.sums else None
         row += f' {calibration:.0%} |' if calibration is not None else ' |'
         lines.append(row + f' {1000 * seconds[name] / count:.0f} |')
+    return '\n'.join(lines)
+
+
+def far_bins_table(scores: dict[str, Scores]) -> str:
+    """PMAE per 10 m bin beyond 40 m, dense and on each method's own pixels (with their share)."""
+    head = '| method | ' + ' | '.join(f'[{low:g}, {high:g}) dense / own (density)' for low, high in FAR_BINS) + ' |'
+    lines = [head, '|---|' + '---|' * len(FAR_BINS)]
+    for name, s in scores.items():
+        cells = []
+        for low, _ in FAR_BINS:
+            count = s.sums.get(f'bin{low:g}_dense', [0, 0])[1]
+            own = s.sums.get(f'bin{low:g}_own', [0, 0])[1]
+            cells.append(f'{s.mean(f"bin{low:g}_dense"):.2f} / {s.mean(f"bin{low:g}_own"):.2f} ({own / max(count, 1):.2f})')
+        lines.append(f'| {name} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 
@@ -222,6 +241,7 @@ def main() -> int:
         reports.append(table(f'{args.road} outside road scenes (bench/outside_scenes.py, seeds {args.road_seed}+, '
                              f'photos from {args.photos}), network range 1-80 m; MAE in metres', scores, seconds,
                              len(frames), far=True))
+        reports.append('The same road scenes per depth bin beyond 40 m (metres):\n\n' + far_bins_table(scores))
     if args.synthetic:
         from ddl_core.data.synthetic import render_random_pair
         rendered = [render_random_pair(seed) for seed in range(2_000_000, 2_000_000 + args.synthetic)]

@@ -30,7 +30,7 @@ from ddl_core.adaptation import AdaptConfig, Adapter, sgbm_proxy
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.geometry import StereoCamera
-from ddl_core.inference import DepthEstimator
+from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
 
 
 def main() -> int:
@@ -46,6 +46,9 @@ def main() -> int:
     parser.add_argument('--smoothness', type=float, default=0.0)
     parser.add_argument('--lr', type=float, default=2e-4)
     parser.add_argument('--crop', type=int, nargs=2, default=(256, 512))
+    parser.add_argument('--node-defaults', action='store_true',
+                        help="score before and after with the node's default texture test")
+    parser.add_argument('--subpixel-radius', type=int, default=0, help='and with the sub-pixel refinement (px)')
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -56,7 +59,10 @@ def main() -> int:
                                width=672, height=376)
         frames, (low, high) = outside_road_frames(args.road, camera=compact), (1.0, 40.0)
     model, _ = load_checkpoint(args.checkpoint)
-    before = DepthEstimator(model, min_depth=low, max_depth=high)
+    options: dict[str, float] = dict(NODE_DEFAULTS) if args.node_defaults else {}
+    if args.subpixel_radius:
+        options['subpixel_radius'] = args.subpixel_radius
+    before = DepthEstimator(model, min_depth=low, max_depth=high, **options)
     config = AdaptConfig(proxy_weight=args.proxy, photometric_weight=args.photometric,
                          smoothness_weight=args.smoothness, lr=args.lr, crop=tuple(args.crop),
                          min_depth=low, max_depth=high)
@@ -74,7 +80,7 @@ def main() -> int:
             print(f'step {adapter.steps}: loss {losses.total:.4f} (proxy {losses.proxy:.4f}, photometric '
                   f'{losses.photometric:.4f}, smoothness {losses.smoothness:.4f})', flush=True)
     cpu_minutes = (time.process_time() - started) / 60
-    after = DepthEstimator(model, min_depth=low, max_depth=high)
+    after = DepthEstimator(model, min_depth=low, max_depth=high, **options)
 
     def sgbm(left: np.ndarray, right: np.ndarray, camera) -> np.ndarray:  # type: ignore[no-untyped-def]
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, low))
@@ -85,7 +91,8 @@ def main() -> int:
     print(table(f'{args.set}: adapted on its own unlabeled frames, {adapter.steps} steps, {cpu_minutes:.1f} CPU '
                 f'min ({(time.perf_counter() - wall) / 60:.1f} min wall, {args.threads} threads); losses: proxy '
                 f'{args.proxy:g}, photometric {args.photometric:g}, smoothness {args.smoothness:g}; lr {args.lr:g}; '
-                f'rollbacks {adapter.rollbacks}', scores, seconds, len(frames), far=False))
+                f'rollbacks {adapter.rollbacks}; scored with {options or "no tests"}',
+                scores, seconds, len(frames), far=False))
     return 0
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 
-def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict[str, float]:
+def _worker(method: str, runs: int, size: tuple[int, int], threads: int, checkpoint: str = '') -> dict[str, float]:
     import cv2
     import torch
 
@@ -29,7 +29,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
     from ddl_core.checkpoint import DEFAULT_CHECKPOINT
     from ddl_core.config import preset
     from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
-    from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
+    from ddl_core.inference import NODE_DEFAULTS, PRECISE_SUBPIXEL_RADIUS, DepthEstimator
     from ddl_core.model import DDLNet
 
     torch.set_num_threads(threads)
@@ -43,12 +43,13 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
         def call() -> object:
             return sgbm_depth(sample.left, sample.right, camera, num_disparities=count)
     else:
-        name, _, variant = method.partition(':')      # e.g. fast, fast:onnx, fast:half, fast:compile, fast:safe, fast:node
+        name, _, variant = method.partition(':')      # e.g. fast, fast:onnx, fast:half, fast:compile, fast:safe, fast:precise
         torch.manual_seed(0)
         model = DDLNet(preset(name))
-        if name == 'fast' and DEFAULT_CHECKPOINT.is_file():
+        weights = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
+        if name == 'fast' and weights.is_file():
             from ddl_core.checkpoint import load_checkpoint
-            model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+            model, _ = load_checkpoint(weights)
         if variant == 'onnx':
             import tempfile
 
@@ -60,12 +61,12 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
             estimator = DepthEstimator.from_onnx(path, num_threads=threads)
         else:
             # safe: the node's default "no estimate" tests (texture with margin and noise ratio);
-            # node: all the node's defaults (those tests and the sub-pixel refinement).
+            # precise: those and the sub-pixel refinement (subpixel_radius 3, off by default).
             options: dict[str, Any] = {}
             if variant == 'safe':
-                options = {key: value for key, value in NODE_DEFAULTS.items() if key != 'subpixel_radius'}
-            elif variant == 'node':
                 options = dict(NODE_DEFAULTS)
+            elif variant == 'precise':
+                options = {**NODE_DEFAULTS, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}
             estimator = DepthEstimator(model, input_scale=0.5 if variant == 'half' else 1.0,
                                        compile=variant == 'compile', **options)
 
@@ -85,16 +86,17 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int) -> dict
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=5)
-    parser.add_argument('--presets', nargs='+', default=['fast', 'fast:safe', 'fast:node', 'fast:onnx', 'fast:half', 'paper'],
-                        help='PRESET[:onnx|:half|:compile|:safe|:node] (half = input_scale 0.5; safe = the node\'s '
-                        'texture tests; node = all its defaults: those tests and the sub-pixel refinement)')
+    parser.add_argument('--presets', nargs='+', default=['fast', 'fast:safe', 'fast:precise', 'fast:onnx', 'fast:half', 'paper'],
+                        help='PRESET[:onnx|:half|:compile|:safe|:precise] (half = input_scale 0.5; safe = the node\'s '
+                        'default texture tests; precise = those and the sub-pixel refinement)')
     parser.add_argument('--size', default='881x400', help='WIDTHxHEIGHT')
     parser.add_argument('--threads', type=int, nargs='+', default=[2])
+    parser.add_argument('--checkpoint', default='', help='weights for the fast presets (default: the shipped ones)')
     parser.add_argument('--worker', help=argparse.SUPPRESS)
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.lower().split('x'))
     if args.worker:
-        print(json.dumps(_worker(args.worker, args.runs, (width, height), args.threads[0])))
+        print(json.dumps(_worker(args.worker, args.runs, (width, height), args.threads[0], args.checkpoint)))
         return 0
     for threads in args.threads:
         _table(args, width, height, threads)
@@ -107,7 +109,8 @@ def _table(args: argparse.Namespace, width: int, height: int, threads: int) -> N
     for method in methods:
         runs = args.runs if not method.startswith('paper') else max(1, min(args.runs, 2))
         command = [sys.executable, str(Path(__file__).resolve()), '--worker', method,
-                   '--runs', str(runs), '--size', args.size, '--threads', str(threads)]
+                   '--runs', str(runs), '--size', args.size, '--threads', str(threads),
+                   '--checkpoint', args.checkpoint]
         done = subprocess.run(command, capture_output=True, text=True, check=False)
         if done.returncode != 0:
             print(f'{method}: failed\n{done.stderr}', file=sys.stderr)
@@ -126,7 +129,7 @@ def _table(args: argparse.Namespace, width: int, height: int, threads: int) -> N
         preset_name, _, variant = method.partition(':')
         how = {'onnx': 'onnxruntime', 'half': 'input_scale 0.5', 'compile': 'torch.compile',
                'safe': 'PyTorch + the node\'s default texture test',
-               'node': 'PyTorch + the node\'s defaults (texture test, sub-pixel refinement)'}.get(variant, 'PyTorch')
+               'precise': 'PyTorch + texture test + sub-pixel refinement (3 px)'}.get(variant, 'PyTorch')
         label = names.get(method, f'DDL-Net `{preset_name}`, {how} (DepthEstimator.predict)')
         print(f'| {label} | {value["ms"]:.0f} | {ratio} | {value["peak_mib"]:.0f} |')
     print()

@@ -21,7 +21,7 @@
     texture_margin: 5           # pixels around such plain regions that get no depth either
     texture_noise_ratio: 0.13   # raise min_texture to this x the frame's noise sigma where higher; 0 = off
     max_photometric_error: 0.0  # grey levels; no depth where the warped right image differs from the left; 0 = off
-    subpixel_radius: 3          # px; refine depth by matching at full resolution within this of the network's; 0 = off
+    subpixel_radius: 0          # px; 3: refine depth by matching at full resolution (more accurate at range, slower); 0 = off
     max_input_pixels: 4000000   # sets larger than this (after input_scale) are rejected before decoding
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
     point_cloud.use_color: true # packed rgb from the left image

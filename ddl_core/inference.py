@@ -20,14 +20,16 @@ from ddl_core.model.planes import make_depth_planes
 from ddl_core.subpixel import refine_depth
 from ddl_core.texture import textureless_mask
 
-__all__ = ['NODE_DEFAULTS', 'DepthEstimator', 'DepthResult', 'no_estimate_mask']
+__all__ = ['NODE_DEFAULTS', 'PRECISE_SUBPIXEL_RADIUS', 'DepthEstimator', 'DepthResult', 'no_estimate_mask']
 
 FloatMap = npt.NDArray[np.float32]
 
-#: The per-pixel options ``stereo_depth_node`` (and its YAML) defaults to; the estimator's own
-#: defaults leave them off. README "Trading density for safety" and "Sub-pixel refinement" say why.
-NODE_DEFAULTS: dict[str, float] = {'min_texture': 0.15, 'texture_margin': 5, 'texture_noise_ratio': 0.13,
-                                   'subpixel_radius': 3}
+#: The per-pixel tests ``stereo_depth_node`` (and its YAML) defaults to; the estimator's own
+#: defaults leave them off. README "Trading density for safety" says why.
+NODE_DEFAULTS: dict[str, float] = {'min_texture': 0.15, 'texture_margin': 5, 'texture_noise_ratio': 0.13}
+#: The sub-pixel refinement's radius for the most accurate depth (``subpixel_radius``; off by
+#: default: it costs about as much again as OpenCV SGBM, README "Sub-pixel refinement").
+PRECISE_SUBPIXEL_RADIUS = 3
 
 
 @dataclass(frozen=True)

@@ -94,9 +94,9 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'max_photometric_error': (0.0, 'no depth where the right image warped by the depth differs from the left by '
                               'more than this (mean grey levels over 5x5; bad matches, occlusions); 0 = off',
                               False, {'floating_point_range': _float_range(0.0, 255.0)}),
-    'subpixel_radius': (int(NODE_DEFAULTS['subpixel_radius']),
-                        'refine depth by matching at full resolution within this many pixels of the '
-                        "network's disparity (sharper at range; ddl_core.subpixel); 0 = off", False,
+    'subpixel_radius': (0, 'refine depth by matching at full resolution within this many pixels of the '
+                        "network's disparity (3: more accurate, most at range, for about one SGBM's time more; "
+                        'ddl_core.subpixel); 0 = off', False,
                         {'integer_range': _int_range(0, 16)}),
     'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
                          'this many pixels, before decoding them (memory)', False,

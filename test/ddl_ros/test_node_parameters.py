@@ -63,9 +63,9 @@ def test_runtime_changes_are_validated_and_applied(context: Context, checkpoint:
         assert node.set_parameters([Parameter('texture_margin', value=5),
                                     Parameter('max_photometric_error', value=12.0)])[0].successful
         assert (node.estimator.texture_margin, node.estimator.max_photometric_error) == (5, 12.0)
-        assert node.estimator.subpixel_radius == 3      # on by default
-        assert node.set_parameters([Parameter('subpixel_radius', value=0)])[0].successful
-        assert node.estimator.subpixel_radius == 0
+        assert node.estimator.subpixel_radius == 0      # off by default
+        assert node.set_parameters([Parameter('subpixel_radius', value=3)])[0].successful
+        assert node.estimator.subpixel_radius == 3
         assert not node.set_parameters([Parameter('subpixel_radius', value=-1)])[0].successful
     finally:
         node.shutdown()
