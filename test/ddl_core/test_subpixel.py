@@ -81,3 +81,35 @@ def test_bad_options_are_refused() -> None:
         refine_depth(left, right, _depth_for(5.0), CAMERA, window=4)
     with pytest.raises(ValueError, match='differ in size'):
         refine_depth(left[:, :80], right[:, :80], _depth_for(5.0), CAMERA)
+
+
+class _OffByOneAndAHalf:
+    """A stand-in DepthNetwork: a constant depth 1.45 px of disparity nearer than the truth."""
+
+    def __init__(self, depth: float):
+        from ddl_core.config import preset
+        self.config = preset('fast').replace(min_depth=1.0, max_depth=80.0)
+        self.depth = depth
+
+    def __call__(self, left, right, focal_baseline, cx_offset, depth_planes):  # type: ignore[no-untyped-def]
+        import torch
+
+        from ddl_core.model.ddlnet import DDLOutput
+        shape = (left.shape[0], left.shape[2], left.shape[3])
+        full = torch.full(shape, self.depth)
+        return DDLOutput(depth=full, coarse_depth=full, scale_uncertainty=torch.ones(shape),
+                         confidence=torch.ones(shape))
+
+
+def test_estimator_option_refines_the_networks_depth() -> None:
+    from ddl_core.inference import DepthEstimator
+
+    left, right = _pair(12.3)
+    network = _OffByOneAndAHalf(float(CAMERA.disparity_to_depth(12.3 + 1.45)))
+    plain = DepthEstimator(network).predict(left, right, CAMERA)  # type: ignore[arg-type]
+    refined = DepthEstimator(network, subpixel_radius=3).predict(left, right, CAMERA)  # type: ignore[arg-type]
+    inner = (slice(8, -8), slice(30, -8))
+    assert np.allclose(CAMERA.depth_to_disparity(plain.depth[inner]), 13.75, atol=1e-3)
+    assert np.median(np.abs(CAMERA.depth_to_disparity(refined.depth[inner]) - 12.3)) < 0.1
+    with pytest.raises(ValueError, match='subpixel_radius'):
+        DepthEstimator(network, subpixel_radius=-1)  # type: ignore[arg-type]
