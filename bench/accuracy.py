@@ -208,6 +208,8 @@ def main() -> int:
     parser.add_argument('--no-motorcycle', action='store_true')
     parser.add_argument('--motorcycle-range', type=float, nargs=2, default=(1.5, 6.0),
                         help='network depth range for the motorcycle pair (its GT spans 2.1-5.0 m)')
+    parser.add_argument('--road-max-depth', type=float, default=80.0,
+                        help="the network's far plane on the road scenes (scored over 1-80 m regardless)")
     parser.add_argument('--synthetic', type=int, default=0, help='also N held-out rendered pairs (our renderer)')
     parser.add_argument('--threads', type=int, default=None)
     parser.add_argument('--min-texture', type=float, default=0.0,
@@ -235,11 +237,13 @@ def main() -> int:
                              f'(SGBM dense = SGBM + fill)', scores, seconds, len(frames), far=False))
     if args.road:
         frames = outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed)
-        scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=1.0, max_depth=80.0,
-                                                           threads=args.threads, **safety),
+        scores, seconds = score_frames(frames, methods_for(args.checkpoint, min_depth=1.0,
+                                                           max_depth=args.road_max_depth, threads=args.threads,
+                                                           **safety),
                                        reference='SGBM')
         reports.append(table(f'{args.road} outside road scenes (bench/outside_scenes.py, seeds {args.road_seed}+, '
-                             f'photos from {args.photos}), network range 1-80 m; MAE in metres', scores, seconds,
+                             f'photos from {args.photos}), network range 1-{args.road_max_depth:g} m; MAE in metres',
+                             scores, seconds,
                              len(frames), far=True))
         reports.append('The same road scenes per depth bin beyond 40 m (metres):\n\n' + far_bins_table(scores))
     if args.synthetic:

@@ -8,19 +8,10 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.data.images import grey_levels
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['grey_levels', 'photometric_error']
-
-
-def grey_levels(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
-    """Grey levels 0-255 (float32) of an RGB or mono image of any depth (floats in [0, 1])."""
-    grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
-    if grey.dtype == np.uint16:
-        return grey.astype(np.float32) * np.float32(255.0 / 65535.0)
-    if np.issubdtype(grey.dtype, np.floating):
-        return grey.astype(np.float32) * np.float32(255.0)
-    return grey.astype(np.float32)
+__all__ = ['photometric_error']
 
 
 def photometric_error(left: npt.NDArray[np.generic], right: npt.NDArray[np.generic], depth: npt.NDArray[np.floating],

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from ddl_core.consistency import grey_levels
+from ddl_core.data.images import grey_levels
 from ddl_core.geometry import StereoCamera
 
 __all__ = ['SubpixelRefinement', 'refine_depth']

@@ -16,6 +16,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.data.images import grey_levels
+
 __all__ = ['horizontal_texture', 'noise_sigma', 'textureless_mask']
 
 # Immerkaer's noise operator (difference of two Laplacians): zero on linear ramps, sum of squares 36.
@@ -25,12 +27,6 @@ _NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 _NOISE_BIAS = 0.80
 
 
-def _grey_levels(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
-    grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
-    scale = 255.0 / 65535.0 if grey.dtype == np.uint16 else (255.0 if np.issubdtype(grey.dtype, np.floating) else 1.0)
-    return grey.astype(np.float32) * np.float32(scale)
-
-
 def noise_sigma(image: npt.NDArray[np.generic], *, block: int = 8) -> float:
     """Sensor noise (grey levels, of the grey image) estimated from the image itself.
 
@@ -38,7 +34,7 @@ def noise_sigma(image: npt.NDArray[np.generic], *, block: int = 8) -> float:
     response over the flattest tenth of ``block``-square blocks gives sigma = sqrt(pi/2) * mean / 6.
     Texture in those blocks can only raise the estimate.
     """
-    response = np.abs(cv2.filter2D(_grey_levels(image), -1, _NOISE_KERNEL, borderType=cv2.BORDER_REFLECT))
+    response = np.abs(cv2.filter2D(grey_levels(image), -1, _NOISE_KERNEL, borderType=cv2.BORDER_REFLECT))
     height, width = (response.shape[0] // block) * block, (response.shape[1] // block) * block
     if height == 0 or width == 0:
         return 0.0
@@ -49,7 +45,7 @@ def noise_sigma(image: npt.NDArray[np.generic], *, block: int = 8) -> float:
 def horizontal_texture(image: npt.NDArray[np.generic], *, window: int = 15) -> npt.NDArray[np.float32]:
     """RMS horizontal gradient (grey levels of 0-255 per pixel), per pixel: the least over the four
     half-windows (``window`` long, ``window // 2 + 1`` deep) that end at the pixel."""
-    grey = cv2.GaussianBlur(_grey_levels(image), (0, 0), 1.0)
+    grey = cv2.GaussianBlur(grey_levels(image), (0, 0), 1.0)
     gradient = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3) * np.float32(1 / 8)   # Sobel's weights sum to 8
     squared = np.square(gradient).astype(np.float32)
     half, centre = window // 2 + 1, window // 2

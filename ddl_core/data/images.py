@@ -5,10 +5,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from ddl_core.errors import DDLError
 
-__all__ = ['read_rgb']
+__all__ = ['grey_levels', 'read_rgb']
 
 
 def read_rgb(path: str | Path, *, size: tuple[int, int] | None = None, size_from: str = 'the camera',
@@ -24,3 +25,10 @@ def read_rgb(path: str | Path, *, size: tuple[int, int] | None = None, size_from
     if size is not None and (image.shape[1], image.shape[0]) != size:
         raise error(f'{path} is {image.shape[1]}x{image.shape[0]}, but {size_from} says {size[0]}x{size[1]}')
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def grey_levels(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+    """Grey levels 0-255 (float32) of an RGB or mono image: uint8, uint16 or float in [0, 1]."""
+    grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
+    scale = 255.0 / 65535.0 if grey.dtype == np.uint16 else (255.0 if np.issubdtype(grey.dtype, np.floating) else 1.0)
+    return grey.astype(np.float32) * np.float32(scale)
