@@ -1,8 +1,13 @@
-"""Classical reference: OpenCV semi-global matching, converted to depth with the same camera."""
+"""Classical reference: OpenCV semi-global matching, converted to depth with the same camera.
+
+The configuration is the strongest we found for OpenCV's SGBM on these pairs (3-way mode on the
+colour images, P1/P2 for three channels, left-right check, uniqueness and speckle filter). A
+grey-image SGBM with one channel's P1/P2 is less dense and less accurate: a weaker baseline that
+flatters any method compared against it.
+"""
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import cv2
 import numpy as np
@@ -10,7 +15,7 @@ import numpy.typing as npt
 
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['disparities_to_reach', 'sgbm_depth']
+__all__ = ['disparities_to_reach', 'sgbm_disparity', 'sgbm_depth']
 
 
 def disparities_to_reach(camera: StereoCamera, min_depth: float) -> int:
@@ -18,23 +23,41 @@ def disparities_to_reach(camera: StereoCamera, min_depth: float) -> int:
     return int(math.ceil(camera.focal_baseline / min_depth / 16.0)) * 16
 
 
-def _grey(image: npt.NDArray[np.uint8]) -> npt.NDArray[Any]:
-    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
+                   num_disparities: int = 128, block_size: int = 5, pad: bool = True) -> npt.NDArray[np.float32]:
+    """Disparity x_l - x_r (px, NaN where SGBM has no match) from OpenCV StereoSGBM in 3-way mode.
 
-
-def sgbm_depth(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
-               num_disparities: int = 128, block_size: int = 5) -> npt.NDArray[np.float32]:
-    """Depth (m, NaN where SGBM has no match) from OpenCV StereoSGBM in 3-way mode."""
+    The search starts at the principal-point offset (disparity of a point at infinity) and covers
+    ``num_disparities`` (a positive multiple of 16). OpenCV gives no match in the first
+    minDisparity + numDisparities columns, although most of them see something far enough to have
+    its match inside the right image; ``pad`` (the default) extends both images to the left by that
+    many replicated columns, so those pixels are matched too (the left-right check and uniqueness
+    reject most matches that would need the padding). On the outside road scenes this takes SGBM
+    from 0.38 to 0.97 density at 1-80 m (bench/guided.py).
+    """
     if num_disparities % 16 or num_disparities <= 0:
         raise ValueError(f'num_disparities must be a positive multiple of 16, got {num_disparities}')
-    channels = 1
+    border = num_disparities + max(0, math.floor(camera.cx_offset)) if pad else 0
+    if border:
+        left, right = (np.asarray(cv2.copyMakeBorder(image, 0, 0, border, 0, cv2.BORDER_REPLICATE), np.uint8)
+                       for image in (left, right))
+    channels = left.shape[2] if left.ndim == 3 else 1
     matcher = cv2.StereoSGBM.create(
         minDisparity=int(math.floor(camera.cx_offset)), numDisparities=num_disparities,
         blockSize=block_size, P1=8 * channels * block_size ** 2, P2=32 * channels * block_size ** 2,
         disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
         mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    fixed_point = matcher.compute(_grey(left), _grey(right))      # int16, disparity * 16
-    disparity = fixed_point.astype(np.float32) / 16.0
+    fixed_point = matcher.compute(np.ascontiguousarray(left), np.ascontiguousarray(right))  # disparity * 16
     valid = fixed_point > (matcher.getMinDisparity() - 1) * 16
-    depth = camera.disparity_to_depth(np.where(valid, disparity, np.nan)).astype(np.float32)
-    return depth
+    disparity = np.where(valid, fixed_point.astype(np.float32) / 16.0, np.float32(np.nan)).astype(np.float32)
+    return np.ascontiguousarray(disparity[:, border:])
+
+
+def sgbm_depth(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
+               num_disparities: int = 128, block_size: int = 5, pad: bool = True) -> npt.NDArray[np.float32]:
+    """Depth (m, NaN where SGBM has no match, or none in front of the camera) from ``sgbm_disparity``."""
+    disparity = sgbm_disparity(left, right, camera, num_disparities=num_disparities, block_size=block_size,
+                               pad=pad)
+    with np.errstate(invalid='ignore'):
+        disparity = np.where(disparity - camera.cx_offset > 0, disparity, np.nan)
+    return camera.disparity_to_depth(disparity).astype(np.float32)

@@ -53,6 +53,9 @@ class DDLConfig:
     # a parameter-free normalisation (AdaStereo, CVPR 2021) so the cost does not depend on the
     # contrast or colour statistics of one domain; 'none' as in the paper.
     feature_normalisation: Literal['none', 'l2'] = 'none'
+    # Guided DDL-Net: 'hints' takes depth hints (SGBM on the same pair, a LiDAR) into the depth planes
+    # and AGDR (ddl_core.model.guidance); the same weights run without hints. 'none': the paper.
+    guidance: Literal['none', 'hints'] = 'none'
     # Cost volume defaults (runtime inputs, not weights).
     min_depth: float = 1.0
     max_depth: float = 80.0
@@ -79,7 +82,7 @@ class DDLConfig:
                     raise ConfigError(f'{item.name} must be an integer >= {lowest}, got {value!r}')
         choices = {'plane_sampling': ('depth', 'disparity'), 'refinement': ('gu', 'fixed-su', 'none'),
                    'supervision': ('depth', 'disparity'), 'feature_normalisation': ('none', 'l2'),
-                   'upsampling': ('bilinear', 'convex')}
+                   'upsampling': ('bilinear', 'convex'), 'guidance': ('none', 'hints')}
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
                 raise ConfigError(f'{key} must be one of {allowed}, got {getattr(self, key)!r}')

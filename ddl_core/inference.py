@@ -14,6 +14,7 @@ import torch.nn.functional as F
 from ddl_core.consistency import photometric_error
 from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
+from ddl_core.guidance import GUIDANCE_MODES, Hints, fuse_hints, sgbm_hints
 from ddl_core.model import DDLNet, DepthNetwork
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
@@ -47,6 +48,10 @@ class DepthResult:
     #: With ``fill_holes``: True where ``depth`` was filled in (no estimate of the network's own;
     #: their scale_uncertainty is +inf). Otherwise None.
     filled: npt.NDArray[np.bool_] | None = None
+    #: The share of pixels that had a hint (0 without guidance), and where a hint's value was kept
+    #: (the network agreed with it; their SU is the hint's precision), or None without hints.
+    hint_density: float = 0.0
+    hinted: npt.NDArray[np.bool_] | None = None
 
 
 def _as_rgb_float(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
@@ -80,7 +85,11 @@ class DepthEstimator:
     does not match the left (bad matches, occlusions), also with an infinite SU.
     ``subpixel_radius`` (px, 0 = off) refines the network's depth by matching at the network
     input's full resolution within that many pixels of its disparity (``ddl_core.subpixel``),
-    before those tests.
+    before those tests. ``guidance`` says where depth hints come from: ``none``; ``sgbm``
+    (``ddl_core.guidance.sgbm_hints`` on the same pair, matched at ``hint_scale`` of the size);
+    ``topic`` (only those passed to ``predict``). A guided checkpoint takes them into its planes;
+    with any checkpoint, where the network's disparity is within ``hint_agreement`` px of a hint's
+    the hint's value is kept (0 = never).
     """
 
     def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
@@ -91,7 +100,8 @@ class DepthEstimator:
                  max_scale_uncertainty: float | None = None, compile: bool = False,
                  fill_holes: bool = False, min_texture: float | None = None, texture_margin: int = 3,
                  texture_noise_ratio: float = 0.0,
-                 max_photometric_error: float | None = None, subpixel_radius: int = 0):
+                 max_photometric_error: float | None = None, subpixel_radius: int = 0,
+                 guidance: str = 'none', hint_scale: float = 0.5, hint_agreement: float = 1.0):
         config = model.config
         self.min_depth = float(config.min_depth if min_depth is None else min_depth)
         self.max_depth = float(config.max_depth if max_depth is None else max_depth)
@@ -104,6 +114,12 @@ class DepthEstimator:
             raise ValueError(f'input_scale must be in (0, 4], got {input_scale}')
         if subpixel_radius < 0:
             raise ValueError(f'subpixel_radius must be >= 0 (0 = off), got {subpixel_radius}')
+        if guidance not in GUIDANCE_MODES:
+            raise ValueError(f'guidance must be one of {", ".join(GUIDANCE_MODES)}, got {guidance!r}')
+        if not 0 < hint_scale <= 1:
+            raise ValueError(f'hint_scale must be in (0, 1], got {hint_scale}')
+        if hint_agreement < 0:
+            raise ValueError(f'hint_agreement must be >= 0 px (0 = never keep a hint), got {hint_agreement}')
         if output_resolution not in ('input', 'network'):
             raise ValueError(f"output_resolution must be 'input' or 'network', got {output_resolution!r}")
         if num_threads is not None:
@@ -131,6 +147,9 @@ class DepthEstimator:
         self.texture_noise_ratio = float(texture_noise_ratio)
         self.max_photometric_error = max_photometric_error
         self.subpixel_radius = int(subpixel_radius)
+        self.guidance = guidance
+        self.hint_scale = float(hint_scale)
+        self.hint_agreement = float(hint_agreement)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, device: str | torch.device = 'cpu',
@@ -168,18 +187,41 @@ class DepthEstimator:
         return make_depth_planes(self.min_depth, self.max_depth, self.num_planes,
                                  sampling=self.model.config.plane_sampling, focal_baseline=focal_baseline)
 
+    def make_hints(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
+                   camera: StereoCamera) -> Hints:
+        """The estimator's own hints for a pair (``guidance: sgbm``), at ``camera``'s resolution."""
+        pair: list[npt.NDArray[np.uint8]] = [
+            image.astype(np.uint8, copy=False) if image.dtype == np.uint8 else
+            np.clip(_as_rgb_float(image) * 255.0 + 0.5, 0, 255).astype(np.uint8) for image in (left, right)]
+        return sgbm_hints(pair[0], pair[1], camera, min_depth=self.min_depth, max_depth=self.max_depth,
+                          scale=self.hint_scale)
+
     def predict(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
-                camera: StereoCamera) -> DepthResult:
-        """Depth of the left image. left/right: (H, W, 3) RGB or (H, W) mono, same size as camera."""
+                camera: StereoCamera, hints: Hints | None = None) -> DepthResult:
+        """Depth of the left image. left/right: (H, W, 3) RGB or (H, W) mono, same size as camera.
+
+        ``hints``: depth hints registered to the left image (e.g. ``ddl_core.guidance.depth_hints``
+        of a LiDAR); without them, ``guidance: sgbm`` makes its own.
+        """
         left_arr, right_arr = _checked_pair(left, right, camera)
+        if hints is not None and hints.depth.shape != left_arr.shape[:2]:
+            raise ValueError(f'hints are {hints.depth.shape[1]}x{hints.depth.shape[0]}, the images '
+                             f'{left_arr.shape[1]}x{left_arr.shape[0]}')
+        if hints is None and self.guidance == 'sgbm':
+            hints = self.make_hints(left_arr, right_arr, camera)
         net_camera = self.network_camera(camera)
+        if hints is not None:
+            hints = hints.resized(net_camera.width, net_camera.height)
         images = [_network_image(image, camera, net_camera) for image in (left_arr, right_arr)]
-        depth, scale, confidence, coarse = self._run_network(images, net_camera)
+        depth, scale, confidence, coarse = self._run_network(images, net_camera, hints)
         unknown: npt.NDArray[np.bool_] | None = None
         # The tests look at the network's input (after input_scale), like the maps: (h, w, 3) views.
         left_rgb, right_rgb = (image.permute(1, 2, 0).numpy() for image in images)
         if self.subpixel_radius:
             depth = refine_depth(left_rgb, right_rgb, depth, net_camera, radius=self.subpixel_radius).depth
+        hinted: npt.NDArray[np.bool_] | None = None
+        if hints is not None and self.hint_agreement > 0:
+            depth, scale, hinted = fuse_hints(depth, scale, hints, net_camera, agreement=self.hint_agreement)
         if self.min_texture:
             unknown = textureless_mask(left_rgb, min_texture=self.min_texture,
                                        margin=self.texture_margin, noise_ratio=self.texture_noise_ratio)
@@ -203,14 +245,21 @@ class DepthEstimator:
                 for m in (depth, scale, confidence, coarse))
             if filled is not None:
                 filled = cv2.resize(filled.astype(np.uint8), out_size, interpolation=cv2.INTER_NEAREST) > 0
+            if hinted is not None:
+                hinted = cv2.resize(hinted.astype(np.uint8), out_size, interpolation=cv2.INTER_NEAREST) > 0
             out_camera = camera
+        if hinted is not None:
+            hinted &= np.isfinite(depth)
         return DepthResult(depth=depth.astype(np.float32), scale_uncertainty=scale.astype(np.float32),
                            confidence=confidence.astype(np.float32),
                            coarse_depth=coarse.astype(np.float32), camera=out_camera, filled=filled,
-                           min_depth=self.min_depth, max_depth=self.max_depth, num_planes=self.num_planes)
+                           min_depth=self.min_depth, max_depth=self.max_depth, num_planes=self.num_planes,
+                           hint_density=0.0 if hints is None else hints.density, hinted=hinted)
 
-    def _run_network(self, images: list[torch.Tensor], camera: StereoCamera) -> list[npt.NDArray[Any]]:
-        """(depth, SU, confidence, coarse depth) maps of the network for (3, h, w) images of ``camera``."""
+    def _run_network(self, images: list[torch.Tensor], camera: StereoCamera,
+                     hints: Hints | None = None) -> list[npt.NDArray[Any]]:
+        """(depth, SU, confidence, coarse depth) maps of the network for (3, h, w) images of ``camera``
+        (and hints of that size, for a guided network)."""
         batch = torch.stack(images).to(self.device)                # (2, 3, h, w)
         height, width = batch.shape[-2:]
         if self.fixed_input_size is None:
@@ -226,8 +275,13 @@ class DepthEstimator:
         batch = batch.contiguous(memory_format=torch.channels_last)
         focal_baseline = torch.tensor([camera.focal_baseline], dtype=torch.float32, device=self.device)
         cx_offset = torch.tensor([camera.cx_offset], dtype=torch.float32, device=self.device)
+        hint_inputs: tuple[torch.Tensor, ...] = ()
+        if hints is not None and getattr(self.model, 'guided', False):
+            hint_inputs = tuple(F.pad(torch.from_numpy(m)[None, None], (0, pad_w, 0, pad_h), value=fill).to(self.device)
+                                for m, fill in ((hints.depth, float('nan')), (hints.confidence, 0.0)))
         with torch.inference_mode():
-            out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset, self.depth_planes(camera))
+            out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset, self.depth_planes(camera),
+                             *hint_inputs)
         return [tensor[0, :height, :width].float().cpu().numpy()
                 for tensor in (out.depth, out.scale_uncertainty, out.confidence, out.coarse_depth)]
 

@@ -20,7 +20,8 @@ def sgbm_proxy(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     cluster at the borders of what it rejects: occlusion edges, texture edges). The confidence
     grows with local texture (gradient energy in a 5x5 window), 0 on flat areas where any match is luck.
     """
-    depth = sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
+    # Unpadded: labels only where OpenCV's own search fits inside the image (no left-border guesses).
+    depth = sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth), pad=False)
     valid = np.isfinite(depth) & (depth >= min_depth) & (depth <= max_depth)
     kept = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     grey = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY) if left.ndim == 3 else left

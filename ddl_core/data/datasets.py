@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -11,9 +12,12 @@ import torch
 from torch.utils.data import Dataset
 
 from ddl_core.data.cache import load_cached, load_cached_range
+from ddl_core.errors import ConfigError
 from ddl_core.geometry import StereoCamera
+from ddl_core.guidance import Hints, lidar_like_hints, sgbm_hints
 
-__all__ = ['AUGMENTATIONS', 'CachedFrames', 'CroppedPairs', 'StereoFrames', 'per_view_photometric', 'to_sample']
+__all__ = ['AUGMENTATIONS', 'CachedFrames', 'CroppedPairs', 'HintSampling', 'StereoFrames', 'per_view_photometric',
+           'sample_hints', 'to_sample']
 
 #: ``basic``: brightness/contrast shared, small per-view gain (the first recipe). ``strong``: per-view
 #: colour, gamma, brightness, contrast, blur, sensor noise and JPEG (plus grey pairs now and then),
@@ -43,6 +47,50 @@ class CachedFrames:
 
     def depth_range_of(self, index: int) -> tuple[float, float] | None:
         return load_cached_range(self.paths[index])
+
+
+@dataclass(frozen=True)
+class HintSampling:
+    """Which hints a guided network trains with, per sample (the rest of the time: none, so the
+    same weights run without hints). SGBM hints are made on the augmented crop exactly as the
+    estimator makes them, so the network sees SGBM's real failures (occlusion edges, repetitive
+    texture, the left border, confident sky)."""
+
+    sgbm: float = 0.0                           # probability of SGBM hints
+    lidar: float = 0.0                          # probability of LiDAR-like hints from the ground truth
+    sgbm_full_resolution: float = 0.3           # share of SGBM hints matched at full size (else half)
+    lidar_density: tuple[float, float] = (0.01, 0.10)
+    lidar_noise: tuple[float, float] = (0.02, 0.05)   # metres, 1 sigma
+
+    def __post_init__(self) -> None:
+        for name in ('lidar_density', 'lidar_noise'):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        if min(self.sgbm, self.lidar) < 0 or self.sgbm + self.lidar > 1 or not 0 <= self.sgbm_full_resolution <= 1:
+            raise ConfigError('hints: sgbm, lidar >= 0 with sgbm + lidar <= 1, and sgbm_full_resolution in [0, 1]')
+        low, high = self.lidar_density
+        if not 0 < low <= high <= 1 or min(self.lidar_noise) < 0:
+            raise ConfigError('hints: lidar_density within (0, 1], ascending, and lidar_noise >= 0')
+
+    @property
+    def active(self) -> bool:
+        return self.sgbm + self.lidar > 0
+
+
+def sample_hints(left: np.ndarray, right: np.ndarray, depth: np.ndarray, camera: StereoCamera,
+                 depth_range: tuple[float, float], sampling: HintSampling, rng: np.random.Generator) -> Hints | None:
+    """One training sample's hints (or None, no hints), drawn as ``sampling`` says. ``camera`` may
+    be the uncropped frame's (a crop keeps fx, B and the cx offset)."""
+    camera = replace(camera, width=depth.shape[1], height=depth.shape[0])
+    draw = rng.random()
+    if draw < sampling.sgbm:
+        scale = 1.0 if rng.random() < sampling.sgbm_full_resolution else 0.5
+        # Capped: a random object scene's near end can need thousands of disparities.
+        return sgbm_hints(left, right, camera, min_depth=depth_range[0], max_depth=depth_range[1], scale=scale,
+                          max_disparities=256)
+    if draw < sampling.sgbm + sampling.lidar:
+        return lidar_like_hints(depth, rng, density=float(rng.uniform(*sampling.lidar_density)),
+                                noise=float(rng.uniform(*sampling.lidar_noise)))
+    return None
 
 
 def per_view_photometric(left: np.ndarray, right: np.ndarray,
@@ -76,7 +124,8 @@ def to_sample(left: np.ndarray, right: np.ndarray, depth: np.ndarray,
     def image(array: np.ndarray) -> torch.Tensor:
         if array.ndim == 2:
             array = np.repeat(array[:, :, None], 3, 2)
-        return torch.from_numpy(np.ascontiguousarray(array)).permute(2, 0, 1).float() / 255.0
+        # Contiguous NCHW: PyTorch 2.13's oneDNN backward can crash on channels-last batches.
+        return (torch.from_numpy(np.ascontiguousarray(array)).permute(2, 0, 1).float() / 255.0).contiguous()
     return {'left': image(left), 'right': image(right),
             'depth': torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32)),
             'focal_baseline': torch.tensor(camera.focal_baseline, dtype=torch.float32),
@@ -93,8 +142,9 @@ class CroppedPairs(Dataset[dict[str, torch.Tensor]]):
 
     def __init__(self, frames: StereoFrames, *, crop: tuple[int, int] | None = (256, 512),
                  jitter: bool = True, seed: int = 0, augmentation: str | None = None,
-                 depth_range: tuple[float, float] = (1.0, 80.0)):
+                 depth_range: tuple[float, float] = (1.0, 80.0), hints: HintSampling | None = None):
         self.frames = frames
+        self.hints = hints
         self.crop = crop
         self.augmentation = augmentation if augmentation is not None else ('basic' if jitter else 'none')
         if self.augmentation not in AUGMENTATIONS:
@@ -130,6 +180,14 @@ class CroppedPairs(Dataset[dict[str, torch.Tensor]]):
         ranged = getattr(self.frames, 'depth_range_of', None)
         depth_range = (ranged(index) if ranged is not None else None) or self.depth_range
         sample['depth_range'] = torch.tensor(depth_range, dtype=torch.float32)
+        if self.hints is not None and self.hints.active:
+            # Always both keys (a batch stacks them); no hints = NaN depth, zero confidence.
+            hints = sample_hints(left, right, depth, camera, depth_range, self.hints, rng)
+            shape = depth.shape
+            sample['hint_depth'] = torch.from_numpy(
+                hints.depth if hints is not None else np.full(shape, np.nan, np.float32)).unsqueeze(0)
+            sample['hint_confidence'] = torch.from_numpy(
+                hints.confidence if hints is not None else np.zeros(shape, np.float32)).unsqueeze(0)
         if self.augmentation == 'basic':
             brightness, contrast = rng.uniform(-0.1, 0.1), rng.uniform(0.8, 1.2)
             for key in ('left', 'right'):

@@ -8,6 +8,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ddl_core.config import DDLConfig
+from ddl_core.model.guidance import hint_bump
 from ddl_core.model.layers import Conv3d, conv3d_bn
 from ddl_core.model.planes import soft_argmax
 from ddl_core.model.warping import candidate_columns, sample_columns
@@ -71,9 +72,15 @@ class Aggregation(nn.Module):
     The first conv takes the volume's two halves (``Conv3d.forward_concat``, the same function).
     """
 
-    def __init__(self, in_channels: int, channels: int, hourglasses: int, *, blocks: int = 1):
+    def __init__(self, in_channels: int, channels: int, hourglasses: int, *, blocks: int = 1,
+                 guided: bool = False):
         super().__init__()
         self.entry = nn.Sequential(conv3d_bn(in_channels, channels), conv3d_bn(channels, channels))
+        # Guided: the hint volume v G (B, 1, D, h, w) joins after the entry; zero init = unguided.
+        self.hint_conv: Conv3d | None = None
+        if guided:
+            self.hint_conv = Conv3d(1, channels, 3, padding=1, bias=False)
+            nn.init.zeros_(self.hint_conv.weight)
         self.residuals = nn.ModuleList(
             nn.Sequential(conv3d_bn(channels, channels), conv3d_bn(channels, channels, relu=False))
             for _ in range(blocks))
@@ -81,11 +88,14 @@ class Aggregation(nn.Module):
         self.classifier = nn.Sequential(conv3d_bn(channels, channels),
                                         Conv3d(channels, 1, 3, padding=1, bias=False))
 
-    def forward(self, left: Tensor, warped_right: Tensor) -> Tensor:
-        """left (B, C, h, w), warped_right (B, C, D, h, w) -> scores (B, D, h, w)."""
+    def forward(self, left: Tensor, warped_right: Tensor, hint_volume: Tensor | None = None) -> Tensor:
+        """left (B, C, h, w), warped_right (B, C, D, h, w), hint_volume (B, 1, D, h, w) or None
+        -> scores (B, D, h, w)."""
         first = cast(nn.Sequential, self.entry[0])                       # conv -> BN -> ReLU
         x = first[1:](cast(Conv3d, first[0]).forward_concat(left, warped_right))
         x = self.entry[1](x)
+        if self.hint_conv is not None and hint_volume is not None:
+            x = x + self.hint_conv(hint_volume)
         for residual in self.residuals:
             x = F.relu(residual(x) + x)
         for hourglass in self.hourglasses:
@@ -104,14 +114,23 @@ class CoarseDepthEstimation(nn.Module):
 
     def __init__(self, config: DDLConfig):
         super().__init__()
+        guided = config.guidance == 'hints'
         self.aggregation = Aggregation(2 * config.coarse_feature_channels,
                                        config.aggregation_channels, config.hourglasses,
-                                       blocks=config.aggregation_blocks)
+                                       blocks=config.aggregation_blocks, guided=guided)
+        # Weight of log(1 + 9 v G) on the scores; 1 at init, the form that helped untrained weights.
+        self.hint_gain = nn.Parameter(torch.ones(())) if guided else None
 
     def forward(self, left: Tensor, right: Tensor, plane_disparity: Tensor, plane_values: Tensor,
-                output_size: tuple[int, int]) -> CoarseOutput:
-        """plane_disparity at the resolution of f_c (B, D); plane_values (B, D) in the regression space."""
-        scores = self.aggregation(left, warp_right_features(right, plane_disparity))
+                output_size: tuple[int, int], hint_gaussian: Tensor | None = None) -> CoarseOutput:
+        """plane_disparity at the resolution of f_c (B, D); plane_values (B, D) in the regression space;
+        hint_gaussian (B, D, h, w) ``v G`` at the resolution of f_c (guided networks), or None."""
+        if self.hint_gain is None:
+            hint_gaussian = None
+        volume = None if hint_gaussian is None else hint_gaussian.unsqueeze(1)
+        scores = self.aggregation(left, warp_right_features(right, plane_disparity), volume)
+        if self.hint_gain is not None and hint_gaussian is not None:
+            scores = scores + self.hint_gain * hint_bump(hint_gaussian)
         # Upsample the score volume spatially (planes stay exact), then normalise over planes.
         scores = F.interpolate(scores, size=output_size, mode='bilinear', align_corners=False)
         probability = torch.softmax(scores, dim=1)

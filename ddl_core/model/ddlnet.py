@@ -10,6 +10,7 @@ from torch import Tensor, nn
 from ddl_core.config import DDLConfig
 from ddl_core.model.coarse import CoarseDepthEstimation
 from ddl_core.model.features import FeatureExtraction
+from ddl_core.model.guidance import PooledHints, plane_gaussian, pool_hints
 from ddl_core.model.planes import depth_to_value, make_depth_planes, value_to_depth
 from ddl_core.model.refinement import AdaptiveGrainedRefinement
 from ddl_core.model.upsampling import ConvexUpsampler
@@ -53,13 +54,21 @@ class DDLNet(nn.Module):
         return make_depth_planes(cfg.min_depth, cfg.max_depth, cfg.num_planes,
                                  sampling=cfg.plane_sampling, focal_baseline=focal_baseline)
 
+    @property
+    def guided(self) -> bool:
+        """True when the network takes depth hints (``config.guidance == 'hints'``)."""
+        return self.config.guidance == 'hints'
+
     def forward(self, left: Tensor, right: Tensor, focal_baseline: Tensor, cx_offset: Tensor,
-                depth_planes: Tensor | None = None) -> DDLOutput:
+                depth_planes: Tensor | None = None, hint_depth: Tensor | None = None,
+                hint_confidence: Tensor | None = None) -> DDLOutput:
         """Depth of the left view.
 
         left, right: (B, 3, H, W) RGB in [0, 1]. focal_baseline: (B,) fx*B in px*m and
         cx_offset: (B,) cx_left - cx_right in px, both at the input resolution. depth_planes:
-        (B, D) or (D,) ascending plane depths in metres (default: the config's).
+        (B, D) or (D,) ascending plane depths in metres (default: the config's). hint_depth,
+        hint_confidence: (B, 1, H, W) depth hints in metres (NaN or 0 where none) and their
+        confidence in [0, 1] (guided networks; ignored otherwise; None = no hints).
         """
         space = self.config.supervision
         batch = left.shape[0]
@@ -85,12 +94,24 @@ class DDLNet(nn.Module):
         coarse_ratio = left_coarse.shape[-1] / width          # 1 / cost_volume_stride
         plane_disparity = (focal_baseline.view(batch, 1) / depth_planes
                            + cx_offset.view(batch, 1)) * coarse_ratio
-        coarse = self.coarse(left_coarse, right_coarse, plane_disparity, plane_values, fine_size)
-        value_range = torch.stack((plane_values.amin(1), plane_values.amax(1)), 1)
         fb_map = fb.view(batch, 1, 1, 1)
+        coarse_hints: Tensor | None = None
+        fine_hints: PooledHints | None = None
+        if self.guided and hint_depth is not None:
+            if hint_confidence is None:
+                hint_confidence = torch.isfinite(hint_depth).to(left.dtype)
+            pooled = pool_hints(hint_depth, hint_confidence, height // left_coarse.shape[-2], focal_baseline)
+            coarse_hints = plane_gaussian(pooled, depth_planes)
+            fine = pool_hints(hint_depth, hint_confidence, height // fine_size[0], focal_baseline)
+            has = fine.weight > 0
+            fine_value = depth_to_value(torch.where(has, fine.depth, torch.ones_like(fine.depth)), fb_map, space)
+            fine_hints = PooledHints(depth=torch.where(has, fine_value, torch.zeros_like(fine_value)),
+                                     weight=fine.weight)
+        coarse = self.coarse(left_coarse, right_coarse, plane_disparity, plane_values, fine_size, coarse_hints)
+        value_range = torch.stack((plane_values.amin(1), plane_values.amax(1)), 1)
         if self.refinement is not None:
             refined = self.refinement(left_fine, right_fine, coarse.value, fb.view(batch),
-                                      cx_offset * ratio, value_range)
+                                      cx_offset * ratio, value_range, fine_hints)
             value, scale = refined.value, refined.scale_uncertainty
         else:
             value, scale = coarse.value, torch.zeros_like(coarse.value)

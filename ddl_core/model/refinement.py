@@ -8,13 +8,14 @@ eq. 7) weights the unfolded similarity features. With SU/FU not learned, SU is a
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ddl_core.config import DDLConfig
+from ddl_core.model.guidance import PooledHints, hint_bump
 from ddl_core.model.layers import Conv3d, conv2d_bn, conv3d_bn
 from ddl_core.model.planes import soft_argmax, value_to_disparity
 from ddl_core.model.warping import candidate_columns, sample_columns
@@ -43,15 +44,24 @@ def _three_convs(in_channels: int, channels: int, out_channels: int) -> nn.Seque
 
 
 class ScaleUncertainty(nn.Module):
-    """SU layer: [f_u, coarse / value scale] -> SU > 0 in regression units (m or px)."""
+    """SU layer: [f_u, coarse / value scale (, hint weight, hint weight * (hint - coarse) / value scale)]
+    -> SU > 0 in regression units (m or px). A guided network's two hint channels start with zero
+    weights (``ddl_core.training.trainer.load_initial_weights`` pads an unguided checkpoint so)."""
 
-    def __init__(self, feature_channels: int, channels: int, fixed_value: float):
+    def __init__(self, feature_channels: int, channels: int, fixed_value: float, *, hint_channels: int = 0):
         super().__init__()
         self.fixed_value = fixed_value
-        self.layers = _three_convs(feature_channels + 1, channels, 1)
+        self.layers = _three_convs(feature_channels + 1 + hint_channels, channels, 1)
+        if hint_channels:
+            first = cast(nn.Sequential, self.layers[0])[0]
+            assert isinstance(first, nn.Conv2d)
+            with torch.no_grad():
+                first.weight[:, feature_channels + 1:] = 0.0
 
-    def forward(self, uncertainty_feature: Tensor, normalised_coarse: Tensor) -> Tensor:
-        x = self.layers(torch.cat((uncertainty_feature, normalised_coarse), 1))
+    def forward(self, uncertainty_feature: Tensor, normalised_coarse: Tensor,
+                hint_channels: Tensor | None = None) -> Tensor:
+        inputs = [uncertainty_feature, normalised_coarse] + ([] if hint_channels is None else [hint_channels])
+        x = self.layers(torch.cat(inputs, 1))
         return self.fixed_value * _positive_unit(x)
 
 
@@ -93,11 +103,16 @@ class SimilarityEstimation(nn.Module):
         return torch.cat((padded[:, :, 0:count], padded[:, :, 1:count + 1],
                           padded[:, :, 2:count + 2]), 1)
 
-    def forward(self, similarity: Tensor, feature_uncertainty: Tensor | None) -> Tensor:
+    def forward(self, similarity: Tensor, feature_uncertainty: Tensor | None,
+                score_bias: Tensor | None = None) -> Tensor:
+        """``score_bias`` (B, K, H, W), added to the scores before the softmax (the hints' bump)."""
         unfolded = self.unfold(self.context(similarity))
         if feature_uncertainty is not None:
             unfolded = unfolded * feature_uncertainty
-        return torch.softmax(self.compress(unfolded).sum(1), dim=1)   # (B, K, H, W)
+        scores = self.compress(unfolded).sum(1)
+        if score_bias is not None:
+            scores = scores + score_bias
+        return torch.softmax(scores, dim=1)   # (B, K, H, W)
 
 
 class RefinementOutput(NamedTuple):
@@ -120,11 +135,15 @@ class AdaptiveGrainedRefinement(nn.Module):
         self.reference_span = (config.max_depth - config.min_depth) if self.space == 'depth' else None
         self.scale_layer: ScaleUncertainty | None = None
         self.feature_layer: FeatureUncertainty | None = None
+        guided = config.guidance == 'hints'
         if config.refinement == 'gu':
             self.scale_layer = ScaleUncertainty(channels, config.uncertainty_channels,
-                                                config.fixed_scale_uncertainty)
+                                                config.fixed_scale_uncertainty, hint_channels=2 * guided)
             self.feature_layer = FeatureUncertainty(channels, config.uncertainty_channels)
         self.similarity = SimilarityEstimation(channels)
+        # Weight of log(1 + 9 v G_k) on the candidates' scores (G_k: the hint within one SU of
+        # candidate k); 0 at init, so a fine-tune starts from the unguided refinement.
+        self.hint_gain = nn.Parameter(torch.zeros(())) if guided else None
         # Training phases switch these (paper: phase 1 fixed SU and FU, phase 2 learned SU).
         self.learn_scale_uncertainty = self.scale_layer is not None
         self.learn_feature_uncertainty = self.feature_layer is not None
@@ -132,8 +151,9 @@ class AdaptiveGrainedRefinement(nn.Module):
                              persistent=False)
 
     def forward(self, left: Tensor, right: Tensor, coarse_value: Tensor, focal_baseline: Tensor,
-                cx_offset: Tensor, value_range: Tensor) -> RefinementOutput:
-        """left/right f_o (B, C, H, W); focal_baseline, cx_offset (B,); value_range (B, 2) lo, hi."""
+                cx_offset: Tensor, value_range: Tensor, hints: PooledHints | None = None) -> RefinementOutput:
+        """left/right f_o (B, C, H, W); focal_baseline, cx_offset (B,); value_range (B, 2) lo, hi;
+        hints at f_o's resolution with ``depth`` *in the regression space* (guided networks)."""
         width = left.shape[-1]
         fb = focal_baseline.view(-1, 1, 1, 1)
         offset = cx_offset.view(-1, 1, 1, 1)
@@ -145,8 +165,16 @@ class AdaptiveGrainedRefinement(nn.Module):
 
         warped = sample_columns(right, columns(coarse_value))[:, :, 0]
         uncertainty_feature = left - warped                                   # f_u
+        if self.hint_gain is None:
+            hints = None
+        elif hints is None:        # a guided network run without hints: their channels are zero
+            zeros = torch.zeros_like(coarse_value)
+            hints = PooledHints(depth=zeros, weight=zeros)
+        hint_channels = None
+        if hints is not None and self.scale_layer is not None:
+            hint_channels = torch.cat((hints.weight, hints.weight * (hints.depth - coarse_value) / high), 1)
         if self.scale_layer is not None and self.learn_scale_uncertainty:
-            scale = self.scale_layer(uncertainty_feature, coarse_value / high) * span_ratio
+            scale = self.scale_layer(uncertainty_feature, coarse_value / high, hint_channels) * span_ratio
         else:
             scale = torch.full_like(coarse_value, self.fixed_scale_uncertainty) * span_ratio
         # Candidates stay inside the value range (both ends are planes), so every column is
@@ -156,6 +184,10 @@ class AdaptiveGrainedRefinement(nn.Module):
         feature_uncertainty = None
         if self.feature_layer is not None and self.learn_feature_uncertainty:
             feature_uncertainty = self.feature_layer(uncertainty_feature, scale / high)
-        scores = self.similarity(similarity, feature_uncertainty)
+        score_bias = None
+        if hints is not None and self.hint_gain is not None:
+            distance = (candidates - hints.depth) / scale
+            score_bias = self.hint_gain * hint_bump(hints.weight * torch.exp(-0.5 * distance * distance))
+        scores = self.similarity(similarity, feature_uncertainty, score_bias)
         value = soft_argmax(scores, candidates)                                            # eq. 5
         return RefinementOutput(value=value, scale_uncertainty=scale, scores=scores)

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from ddl_core.config import DDLConfig, load_yaml_config
+from ddl_core.data.datasets import HintSampling
 from ddl_core.data.sources import SOURCE_FIELDS, missing_fields
 from ddl_core.data.synthetic import CAMERAS
 from ddl_core.errors import ConfigError
@@ -140,9 +141,15 @@ class TrainConfig:
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
     run: RunConfig = field(default_factory=RunConfig)
     loss: LossConfig = field(default_factory=LossConfig)
+    hints: HintSampling = field(default_factory=HintSampling)
+
+    def __post_init__(self) -> None:
+        if self.hints.active and self.model.guidance != 'hints':
+            raise ConfigError("hints: training with hints needs model.guidance: hints")
 
     def to_dict(self) -> dict[str, Any]:
-        out = {name: dataclasses.asdict(getattr(self, name)) for name in ('data', 'schedule', 'optimizer', 'run', 'loss')}
+        sections = ('data', 'schedule', 'optimizer', 'run', 'loss', 'hints')
+        out = {name: dataclasses.asdict(getattr(self, name)) for name in sections}
         for section in out.values():
             for key, value in section.items():
                 if isinstance(value, tuple):
@@ -153,7 +160,7 @@ class TrainConfig:
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         if not isinstance(data, dict):
             raise ConfigError('a training config must be a mapping')
-        unknown = sorted(set(data) - {'model', 'data', 'schedule', 'optimizer', 'run', 'loss'})
+        unknown = sorted(set(data) - {'model', 'data', 'schedule', 'optimizer', 'run', 'loss', 'hints'})
         if unknown:
             raise ConfigError(f'unknown training config sections: {", ".join(unknown)}')
         return cls(model=DDLConfig.from_dict(data.get('model') or {}),
@@ -161,7 +168,8 @@ class TrainConfig:
                    schedule=_section(ScheduleConfig, data, 'schedule'),
                    optimizer=_section(OptimizerConfig, data, 'optimizer'),
                    run=_section(RunConfig, data, 'run'),
-                   loss=_section(LossConfig, data, 'loss'))
+                   loss=_section(LossConfig, data, 'loss'),
+                   hints=_section(HintSampling, data, 'hints'))
 
 
 def _section(kind: type[T], data: dict[str, Any], name: str) -> T:

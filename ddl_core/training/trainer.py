@@ -59,8 +59,9 @@ def set_phase(model: DDLNet, phase: int) -> None:
 
 
 def evaluate(model: DDLNet, frames: StereoFrames) -> DepthMetrics:
-    """PMAE etc. of ``model`` on whole frames, through the DepthEstimator users run."""
-    estimator = DepthEstimator(model)
+    """PMAE etc. of ``model`` on whole frames, through the DepthEstimator users run (a guided
+    network with its SGBM hints)."""
+    estimator = DepthEstimator(model, guidance='sgbm' if model.guided else 'none')
     accumulator = DepthErrorAccumulator()
     for index in range(len(frames)):
         left, right, depth, camera = frames.read(index)
@@ -122,10 +123,26 @@ def build_frames(data: DataConfig) -> tuple[StereoFrames, StereoFrames]:
 
 
 def load_initial_weights(model: DDLNet, state_dict: dict[str, torch.Tensor]) -> None:
-    """Load a checkpoint's weights to fine-tune from. Only a learned upsampler may be missing from
-    it (one trained with bilinear upsampling): that starts from its bilinear-equivalent init."""
-    missing, unexpected = model.load_state_dict(state_dict, strict=False)
-    foreign = [key for key in missing if not key.startswith('upsampler.')] + list(unexpected)
+    """Load a checkpoint's weights to fine-tune from. Only parts the checkpoint's network did not
+    have may be missing from it, and each starts where it changes nothing: a learned upsampler
+    (its bilinear-equivalent init) and a guided network's hint layers (zero weights; ``hint_gain``
+    at its init). An input layer that gained hint channels keeps the checkpoint's weights for its
+    first input channels, zeros for the new ones."""
+    own = model.state_dict()
+    state = dict(state_dict)
+    widened = []
+    for key, value in state_dict.items():
+        target = own.get(key)
+        if (target is not None and target.ndim == value.ndim >= 2 and target.shape[0] == value.shape[0]
+                and target.shape[2:] == value.shape[2:] and target.shape[1] > value.shape[1]
+                and model.config.guidance == 'hints'):
+            padded = torch.zeros_like(target)
+            padded[:, :value.shape[1]] = value
+            state[key] = padded
+            widened.append(key)
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    new_parts = ('upsampler.', 'coarse.aggregation.hint_conv.', 'coarse.hint_gain', 'refinement.hint_gain')
+    foreign = [key for key in missing if not key.startswith(new_parts)] + list(unexpected)
     if foreign:
         raise RuntimeError(f'keys that do not match: {", ".join(foreign[:6])}')
 
@@ -178,7 +195,8 @@ class Trainer:
         train_frames, self.val_frames = build_frames(config.data)
         self.dataset = CroppedPairs(train_frames, crop=config.data.crop, seed=run.seed,
                                     augmentation=config.data.augmentation,
-                                    depth_range=(config.model.min_depth, config.model.max_depth))
+                                    depth_range=(config.model.min_depth, config.model.max_depth),
+                                    hints=config.hints)
         opt = config.optimizer
         if opt.name == 'sgd':
             self.optimiser: torch.optim.Optimizer = torch.optim.SGD(
@@ -317,11 +335,13 @@ class Trainer:
         running = [0.0, 0.0, 0]
         batches = self._batches(epoch)
         for _ in range(self.steps_per_epoch):
-            batch = {k: v.to(self.device) for k, v in next(batches).items()}
+            # Contiguous NCHW: PyTorch 2.13's oneDNN backward can crash on channels-last batches.
+            batch = {k: v.to(self.device).contiguous() for k, v in next(batches).items()}
             low, high = batch['depth_range'][:, 0], batch['depth_range'][:, 1]
             planes = make_depth_planes(low, high, config.model.num_planes, sampling=config.model.plane_sampling,
                                        focal_baseline=batch['focal_baseline'])
-            out = network(batch['left'], batch['right'], batch['focal_baseline'], batch['cx_offset'], planes)
+            out = network(batch['left'], batch['right'], batch['focal_baseline'], batch['cx_offset'], planes,
+                          batch.get('hint_depth'), batch.get('hint_confidence'))
             # L1 in metres: a 0.5-5 m sample would weigh ~1/20 of a 1-80 m one, so each sample's
             # errors are weighed by the config's span over its own (1 for the config's range).
             weight = None

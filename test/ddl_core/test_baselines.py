@@ -28,3 +28,20 @@ def test_depth_is_right_where_it_answers_also_with_a_principal_point_offset(cx_s
     assert both.mean() > 0.3
     relative = np.abs(depth[both] - sample.depth[both]) / sample.depth[both]
     assert np.median(relative) < 0.03
+
+
+def test_padding_matches_the_left_border_as_accurately() -> None:
+    camera = DRIVINGSTEREO_HALF.resized(440, 200)
+    sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
+    count = disparities_to_reach(camera, 3.0)                  # 96 columns OpenCV leaves unmatched
+    plain = sgbm_depth(sample.left, sample.right, camera, num_disparities=count, pad=False)
+    padded = sgbm_depth(sample.left, sample.right, camera, num_disparities=count)
+    assert not np.isfinite(plain[:, :count]).any()
+    border = np.isfinite(padded[:, :count]) & np.isfinite(sample.depth[:, :count]) & (sample.depth[:, :count] < 40)
+    assert border.mean() > 0.3
+    truth = sample.depth[:, :count][border]
+    assert np.median(np.abs(padded[:, :count][border] - truth) / truth) < 0.03
+    both = np.isfinite(plain) & np.isfinite(padded)
+    # Elsewhere nearly the same matches (SGM's left-to-right paths now start in the padding).
+    assert both.sum() > 0.9 * np.isfinite(plain).sum()
+    assert np.mean(np.isclose(padded[both], plain[both], rtol=1e-5)) > 0.9

@@ -137,3 +137,34 @@ def test_fill_holes_gives_a_dense_map_and_flags_the_filled_pixels(model: DDLNet,
     np.testing.assert_array_equal(dense.depth[~holes], sparse.depth[~holes])
     assert np.isinf(dense.scale_uncertainty[holes]).all()
     assert np.isfinite(dense.scale_uncertainty[~holes]).all()
+
+
+def test_guidance_makes_hints_and_keeps_those_the_network_agrees_with(sample) -> None:
+    from ddl_core.guidance import depth_hints
+    torch.manual_seed(0)
+    guided = DDLNet(TINY.replace(guidance='hints')).eval()
+    estimator = DepthEstimator(guided, guidance='sgbm', hint_scale=1.0, hint_agreement=50.0)
+    result = estimator.predict(sample.left, sample.right, CAMERA)
+    hints = estimator.make_hints(sample.left, sample.right, CAMERA)
+    assert result.hint_density == pytest.approx(hints.density) and result.hint_density > 0.1
+    assert result.hinted is not None and result.hinted.any()
+    np.testing.assert_array_equal(result.depth[result.hinted], hints.depth[result.hinted])
+    np.testing.assert_array_equal(result.scale_uncertainty[result.hinted], hints.sigma[result.hinted])
+    # Given hints win over the estimator's own; 0 px agreement never keeps one.
+    truth = depth_hints(np.where(np.isfinite(sample.depth), sample.depth, np.nan))
+    given = DepthEstimator(guided, guidance='sgbm', hint_agreement=50.0).predict(
+        sample.left, sample.right, CAMERA, hints=truth)
+    assert given.hint_density == pytest.approx(truth.density)
+    never = DepthEstimator(guided, guidance='topic', hint_agreement=0.0).predict(
+        sample.left, sample.right, CAMERA, hints=truth)
+    assert never.hinted is None
+
+
+def test_guidance_options_and_hint_sizes_are_checked(model: DDLNet, sample) -> None:
+    from ddl_core.guidance import depth_hints
+    with pytest.raises(ValueError, match='guidance'):
+        DepthEstimator(model, guidance='lidar')
+    with pytest.raises(ValueError, match='hint_scale'):
+        DepthEstimator(model, hint_scale=1.5)
+    with pytest.raises(ValueError, match='hints are 10x10'):
+        DepthEstimator(model).predict(sample.left, sample.right, CAMERA, hints=depth_hints(np.ones((10, 10))))

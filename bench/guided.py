@@ -1,0 +1,199 @@
+"""Guided DDL-Net against the strongest classical configuration, on data the project did not render.
+
+Scene sets as in ``bench/accuracy.py`` (the real Middlebury Motorcycle pair; road scenes from
+``bench/outside_scenes.py``). Methods, side by side on the same frames:
+
+* ``SGBM``: OpenCV SGBM 3-way on the colour images (``ddl_core.baselines``) reaching the network's
+  near end; its ``dense`` column is SGBM + the KITTI background fill. ``SGBM (scene range)``
+  reaches only the nearest ground truth of each frame: fewer left-border columns lost, the
+  strongest SGBM + fill we found.
+* each checkpoint with the node's defaults (texture test), for each ``--guidance`` mode; ``sgbm``
+  with hints matched at half size (the default) and, with ``--full-size-hints``, at full size.
+* ``--lidar D``: the first guided checkpoint with LiDAR-like hints (``lidar_like_hints``, density D,
+  3 cm noise) from the ground truth, and without hints, on the road scenes.
+
+Besides accuracy.py's columns it prints, per 10 m bin beyond 40 m and overall, the method's error
+on the pixels where it and SGBM both answer next to SGBM's error on the same pixels.
+
+    python bench/guided.py --checkpoint ddl_core/weights/ddlnet_fast.pt out/train/guided/best.pt --road 3
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
+
+from accuracy import FAR_BINS, RANGE, Frame, Predictor, Scores, motorcycle_frames, table
+from outside_scenes import DEFAULT_PHOTOS, outside_road_frames
+
+from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.checkpoint import load_checkpoint
+from ddl_core.fill import background_fill
+from ddl_core.geometry import StereoCamera
+from ddl_core.guidance import lidar_like_hints
+from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
+
+
+def score(frames: list[Frame], methods: dict[str, Predictor], *, reference: str) -> tuple[dict[str, Scores], dict[str, float]]:
+    """accuracy.py's sums plus, per bin, the method's and the reference's error where both answer."""
+    scores = {name: Scores() for name in methods}
+    seconds = dict.fromkeys(methods, 0.0)
+    for index, (left, right, gt, camera) in enumerate(frames):
+        has_gt = np.isfinite(gt) & (gt >= RANGE[0]) & (gt < RANGE[1])
+        sky = ~np.isfinite(gt)
+        outputs: dict[str, np.ndarray] = {}
+        uncertainty: dict[str, np.ndarray | None] = {}
+        for name, predict in methods.items():
+            started = time.perf_counter()
+            output = predict(left, right, camera, index)
+            seconds[name] += time.perf_counter() - started
+            outputs[name], uncertainty[name] = output if isinstance(output, tuple) else (output, None)
+        ref = outputs[reference]
+        ref_valid = np.isfinite(ref)
+        ref_error = np.abs(np.nan_to_num(ref) - np.nan_to_num(gt))
+        for name, depth in outputs.items():
+            valid = np.isfinite(depth) & (depth > 0)
+            filled, _ = background_fill(depth)
+            error = np.abs(np.where(valid, depth, 0) - np.nan_to_num(gt))
+            dense_error = np.abs(np.nan_to_num(filled, nan=0.0) - np.nan_to_num(gt))
+            s = scores[name]
+            both = has_gt & valid & ref_valid
+            s.add('dense', dense_error, has_gt)
+            s.add('own', error, has_gt & valid)
+            s.add('density', np.ones_like(gt), has_gt & valid)
+            s.add('gt', np.ones_like(gt), has_gt)
+            s.add('both', error, both)
+            s.add('ref_both', ref_error, both)
+            s.add('ref_count', np.ones_like(gt), has_gt & ref_valid)
+            far = has_gt & (gt >= 40.0)
+            s.add('far_dense', dense_error, far)
+            s.add('far_own', error, far & valid)
+            s.add('far_density', np.ones_like(gt), far & valid)
+            s.add('far_gt', np.ones_like(gt), far)
+            for low, high in FAR_BINS:
+                in_bin = has_gt & (gt >= low) & (gt < high)
+                s.add(f'bin{low:g}_dense', dense_error, in_bin)
+                s.add(f'bin{low:g}_both', error, in_bin & both)
+                s.add(f'bin{low:g}_ref', ref_error, in_bin & both)
+            s.add('sky_near', np.ones_like(gt), sky & valid & (depth < 40.0))
+            s.add('sky', np.ones_like(gt), sky)
+            if uncertainty[name] is not None:
+                s.add('beyond_2su', np.ones_like(gt), has_gt & valid & (error > 2 * uncertainty[name]))
+                s.add('su_count', np.ones_like(gt), has_gt & valid)
+    return scores, seconds
+
+
+def versus_table(scores: dict[str, Scores], *, reference: str) -> str:
+    """Where the method and SGBM both answer: method / SGBM error, and the share of SGBM's pixels kept."""
+    bins = [('all', 'both', 'ref_both')] + [(f'[{low:g}, {high:g})', f'bin{low:g}_both', f'bin{low:g}_ref')
+                                            for low, high in FAR_BINS]
+    head = '| method | ' + ' | '.join(f'{label} method / SGBM' for label, _, _ in bins) + ' | share of SGBM px |'
+    lines = [head, '|---|' + '---|' * (len(bins) + 1)]
+    for name, s in scores.items():
+        if name == reference:
+            continue
+        cells = [f'{s.mean(a):.3f} / {s.mean(b):.3f}' for _, a, b in bins]
+        share = s.sums.get('both', [0, 0])[1] / max(s.sums.get('ref_count', [0, 1])[1], 1)
+        lines.append(f'| {name} | ' + ' | '.join(cells) + f' | {share:.2f} |')
+    return '\n'.join(lines)
+
+
+def dense_bins_table(scores: dict[str, Scores]) -> str:
+    head = '| method | ' + ' | '.join(f'[{low:g}, {high:g}) dense' for low, high in FAR_BINS) + ' |'
+    lines = [head, '|---|' + '---|' * len(FAR_BINS)]
+    for name, s in scores.items():
+        lines.append(f'| {name} | ' + ' | '.join(f'{s.mean(f"bin{low:g}_dense"):.2f}' for low, _ in FAR_BINS) + ' |')
+    return '\n'.join(lines)
+
+
+def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: float, max_depth: float,
+                guidance: list[str], full_size_hints: bool, lidar: float, threads: int | None,
+                agreement: float) -> dict[str, Predictor]:
+    def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
+        return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
+
+    def sgbm_scene(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
+        nearest = float(np.nanmin(np.where(frames[index][2] >= RANGE[0], frames[index][2], np.nan)))
+        return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, max(nearest, min_depth)))
+
+    methods: dict[str, Predictor] = {'SGBM': sgbm, 'SGBM (scene range)': sgbm_scene}
+    options = dict(NODE_DEFAULTS, num_threads=threads, min_depth=min_depth, max_depth=max_depth,
+                   hint_agreement=agreement)
+
+    def network(estimator: DepthEstimator, lidar_density: float = 0.0) -> Predictor:
+        def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> tuple[np.ndarray, np.ndarray]:
+            hints = None
+            if lidar_density:
+                hints = lidar_like_hints(frames[index][2], np.random.default_rng(index), density=lidar_density,
+                                         noise=0.03)
+            result = estimator.predict(left, right, camera, hints=hints)
+            return result.depth, result.scale_uncertainty
+        return predict
+
+    first_guided: Path | None = None
+    for path in checkpoints:
+        label = path.stem if path.parent.name == 'weights' else f'{path.parent.name}/{path.stem}'
+        guided = load_checkpoint(path)[0].guided
+        if guided and first_guided is None:
+            first_guided = path
+        for mode in guidance:
+            variants = [('', 0.5)] + ([(' full-size hints', 1.0)] if full_size_hints and mode == 'sgbm' else [])
+            for suffix, scale in variants:
+                estimator = DepthEstimator.from_checkpoint(path, guidance=mode, hint_scale=scale,
+                                                           **options)  # type: ignore[arg-type]
+                methods[f'{label} guidance {mode}{suffix}'] = network(estimator)
+    if lidar and first_guided is not None:
+        estimator = DepthEstimator.from_checkpoint(first_guided, guidance='topic', **options)  # type: ignore[arg-type]
+        methods[f'{first_guided.parent.name}/{first_guided.stem} LiDAR {lidar:.0%}'] = network(estimator, lidar)
+    return methods
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--checkpoint', type=Path, nargs='+', default=[Path('ddl_core/weights/ddlnet_fast.pt')])
+    parser.add_argument('--guidance', nargs='+', default=['none', 'sgbm'], choices=['none', 'sgbm'])
+    parser.add_argument('--full-size-hints', action='store_true', help='also SGBM hints matched at full size')
+    parser.add_argument('--agreement', type=float, default=1.0, help="estimator's hint_agreement (px)")
+    parser.add_argument('--lidar', type=float, default=0.0, help='also LiDAR-like hints of this density (road)')
+    parser.add_argument('--road', type=int, default=3)
+    parser.add_argument('--road-seed', type=int, default=7_000_000)
+    parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS)
+    parser.add_argument('--no-motorcycle', action='store_true')
+    parser.add_argument('--motorcycle-range', type=float, nargs=2, default=(2.0, 6.0),
+                        help='depth range for the motorcycle pair (its GT spans 2.1-5.0 m)')
+    parser.add_argument('--threads', type=int, default=None)
+    parser.add_argument('--out', type=Path, default=None, help='also write the tables to this Markdown file')
+    args = parser.parse_args()
+    reports = []
+    sets: list[tuple[str, list[Frame], tuple[float, float], bool]] = []
+    if not args.no_motorcycle:
+        sets.append(('Middlebury 2014 Motorcycle (scikit-image, 1/4 size)', motorcycle_frames(),
+                     tuple(args.motorcycle_range), False))
+    if args.road:
+        sets.append((f'{args.road} outside road scenes (seeds {args.road_seed}+)',
+                     outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed), (1.0, 80.0), True))
+    for title, frames, (low, high), far in sets:
+        methods = methods_for(args.checkpoint, frames, min_depth=low, max_depth=high, guidance=args.guidance,
+                              full_size_hints=args.full_size_hints, lidar=args.lidar if far else 0.0,
+                              threads=args.threads, agreement=args.agreement)
+        scores, seconds = score(frames, methods, reference='SGBM')
+        reports.append(table(f'{title}, range {low:g}-{high:g} m; MAE in metres; "dense" = after the background '
+                             f'fill (SGBM dense = SGBM + fill)', scores, seconds, len(frames), far=far))
+        reports.append('Where the method and SGBM both answer (metres):\n\n' + versus_table(scores, reference='SGBM'))
+        if far:
+            reports.append('Dense MAE per bin beyond 40 m (metres):\n\n' + dense_bins_table(scores))
+    text = '\n\n'.join(reports)
+    print(text)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

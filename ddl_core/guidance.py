@@ -1,0 +1,188 @@
+"""Depth hints for guided DDL-Net: classical matches on the same pair, or external sparse depth.
+
+A hint source gives ``Hints``: a depth map registered to the left camera (NaN where there is no
+hint), a confidence in [0, 1] per pixel and the hint's own precision (metres, 1 sigma). The network
+takes them into its depth planes (``ddl_core.model.guidance``); the estimator keeps a hint's value
+where the network agrees with it (``fuse_hints``).
+
+* ``sgbm_hints``: OpenCV SGBM on the same pair (``ddl_core.baselines``), by default at half
+  resolution: 1/4 of the pixels and half the disparities cost ~1/7 of the full-size matcher, which
+  keeps the guided node within its speed budget (README, "Speed").
+* ``depth_hints``: an external depth image (e.g. a LiDAR projected into the left camera).
+* ``points_to_hints``: points in the left camera's optical frame, projected and z-buffered.
+* ``lidar_like_hints``: scan-line samples of a ground-truth depth map with noise and dropout,
+  for training and benchmarks.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from ddl_core.baselines import disparities_to_reach, sgbm_disparity
+from ddl_core.geometry import StereoCamera
+
+__all__ = ['GUIDANCE_MODES', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints', 'fuse_hints', 'lidar_like_hints',
+           'points_to_hints', 'sgbm_hints']
+
+FloatMap = npt.NDArray[np.float32]
+
+#: Where hints come from: none, SGBM on the same pair, or the caller (a topic, a LiDAR).
+GUIDANCE_MODES = ('none', 'sgbm', 'topic')
+#: SGBM's disparity error (px, 1 sigma, at the resolution it matched at) on its surviving pixels:
+#: OpenCV's 1/16-px output is good to about a quarter pixel on textured surfaces.
+SGBM_DISPARITY_SIGMA = 0.25
+
+
+@dataclass(frozen=True)
+class Hints:
+    """Maps (H, W) float32 at the left camera's resolution."""
+
+    depth: FloatMap        # metres along z; NaN where there is no hint
+    confidence: FloatMap   # [0, 1]; 0 where there is no hint
+    sigma: FloatMap        # the hint's own depth error, metres (1 sigma); inf where there is none
+
+    def __post_init__(self) -> None:
+        shapes = {self.depth.shape, self.confidence.shape, self.sigma.shape}
+        if len(shapes) != 1 or self.depth.ndim != 2:
+            raise ValueError(f'hint maps must be (H, W) of one size, got {sorted(shapes)}')
+
+    @property
+    def valid(self) -> npt.NDArray[np.bool_]:
+        return np.isfinite(self.depth) & (self.confidence > 0)
+
+    @property
+    def density(self) -> float:
+        """The share of pixels with a hint."""
+        return float(self.valid.mean()) if self.depth.size else 0.0
+
+    def resized(self, width: int, height: int) -> Hints:
+        """The hints at another image size (nearest neighbour: no depth mixed across edges)."""
+        if (width, height) == (self.depth.shape[1], self.depth.shape[0]):
+            return self
+        depth, confidence, sigma = (
+            np.asarray(cv2.resize(m, (width, height), interpolation=cv2.INTER_NEAREST), np.float32)
+            for m in (self.depth, self.confidence, self.sigma))
+        return Hints(depth=depth, confidence=confidence, sigma=sigma)
+
+
+def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike) -> Hints:
+    depth_map = np.asarray(depth, dtype=np.float32)
+    with np.errstate(invalid='ignore'):
+        valid = np.isfinite(depth_map) & (depth_map > 0)
+    confidence_map = np.where(valid, np.clip(np.asarray(confidence, np.float32), 0.0, 1.0), 0.0)
+    valid &= confidence_map > 0
+    return Hints(depth=np.where(valid, depth_map, np.nan).astype(np.float32),
+                 confidence=np.where(valid, confidence_map, 0.0).astype(np.float32),
+                 sigma=np.where(valid, np.asarray(sigma, np.float32), np.inf).astype(np.float32))
+
+
+def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
+               min_depth: float, max_depth: float, scale: float = 0.5,
+               max_disparities: int | None = None) -> Hints:
+    """SGBM's surviving matches (left-right check, uniqueness, speckle filter) within the depth range.
+
+    ``scale`` resizes the pair first (area filter; 0.5 = half size). The search covers
+    ``min_depth`` (at most ``max_disparities``, a multiple of 16). Matches within 2 px (at the
+    matching resolution) of a rejected pixel get confidence 0.5: SGBM's errors cluster there
+    (occlusion edges, texture edges). ``sigma`` = Z^2 / fB * SGBM_DISPARITY_SIGMA / scale.
+    """
+    if not 0 < scale <= 1:
+        raise ValueError(f'scale must be in (0, 1], got {scale}')
+    if left.dtype != np.uint8 or right.dtype != np.uint8:
+        raise ValueError(f'sgbm_hints needs uint8 images, got {left.dtype} and {right.dtype}')
+    height, width = left.shape[:2]
+    if (width, height) != (camera.width, camera.height) or right.shape != left.shape:
+        raise ValueError(f'images {left.shape} / {right.shape} do not match the camera ({camera.width}x{camera.height})')
+    small = camera
+    if scale != 1.0:
+        size = (max(16, int(round(width * scale))), max(16, int(round(height * scale))))
+        small = camera.resized(*size)
+        left, right = (np.asarray(cv2.resize(image, size, interpolation=cv2.INTER_AREA), np.uint8)
+                       for image in (left, right))
+    count = disparities_to_reach(small, min_depth)
+    if max_disparities is not None:
+        count = min(count, max(16, max_disparities // 16 * 16))
+    disparity = sgbm_disparity(left, right, small, num_disparities=count)
+    depth = small.disparity_to_depth(disparity)
+    with np.errstate(invalid='ignore'):
+        valid = np.isfinite(depth) & (depth >= min_depth) & (depth <= max_depth)
+    interior = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    confidence = np.where(interior, 1.0, 0.5) * valid
+    sigma = depth * depth / small.focal_baseline * SGBM_DISPARITY_SIGMA
+    hints = _hints(np.where(valid, depth, np.nan), confidence, sigma)
+    return hints.resized(width, height)
+
+
+def depth_hints(depth: npt.ArrayLike, *, confidence: npt.ArrayLike | float = 1.0,
+                sigma: npt.ArrayLike | float = 0.05) -> Hints:
+    """Hints from a depth image registered to the left camera (metres; NaN, inf or <= 0 = none)."""
+    depth_map = np.asarray(depth, dtype=np.float32)
+    if depth_map.ndim != 2:
+        raise ValueError(f'a hint depth image must be (H, W), got shape {depth_map.shape}')
+    return _hints(depth_map, np.broadcast_to(np.asarray(confidence, np.float32), depth_map.shape),
+                  np.broadcast_to(np.asarray(sigma, np.float32), depth_map.shape))
+
+
+def points_to_hints(points: npt.ArrayLike, camera: StereoCamera, *, sigma: float = 0.05) -> Hints:
+    """Hints from (N, 3) points x, y, z in the left camera's optical frame (x right, y down, z forward).
+
+    Each point lands on its nearest pixel; where several do, the nearest point wins (z-buffer).
+    Points behind the camera, outside the image or not finite are dropped.
+    """
+    xyz = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        keep = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] > 0)
+        xyz = xyz[keep]
+        u = np.round(camera.fx * xyz[:, 0] / xyz[:, 2] + camera.cx_left).astype(np.int64)
+        v = np.round(camera.fy * xyz[:, 1] / xyz[:, 2] + camera.cy).astype(np.int64)
+    inside = (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    u, v, z = u[inside], v[inside], xyz[inside, 2].astype(np.float32)
+    depth = np.full((camera.height, camera.width), np.inf, np.float32)
+    np.minimum.at(depth, (v, u), z)
+    depth[~np.isfinite(depth)] = np.nan
+    return depth_hints(depth, sigma=sigma)
+
+
+def lidar_like_hints(depth: npt.ArrayLike, rng: np.random.Generator, *, density: float = 0.05,
+                     noise: float = 0.03, dropout: float = 0.1) -> Hints:
+    """A LiDAR-like sample of a ground-truth depth map: scan lines, noise, dropout.
+
+    Rows are chosen as a spinning LiDAR's rings would be (evenly spaced with jitter) and every
+    k-th pixel along them, so that about ``density`` of the pixels carry a hint; each gets Gaussian
+    noise of ``noise`` metres and ``dropout`` of them are lost (dark or specular surfaces).
+    """
+    truth = np.asarray(depth, dtype=np.float32)
+    height, width = truth.shape
+    if not 0 < density <= 1:
+        raise ValueError(f'density must be in (0, 1], got {density}')
+    rings = max(1, int(round(height * min(1.0, np.sqrt(density) * 1.5))))
+    rows = np.unique(np.clip((np.linspace(0, height - 1, rings) + rng.uniform(-1, 1, rings)).round(), 0,
+                             height - 1).astype(np.int64))
+    step = max(1, int(round(len(rows) * width / (density * height * width))))
+    mask = np.zeros((height, width), bool)
+    mask[np.ix_(rows, np.arange(int(rng.integers(0, step)), width, step))] = True
+    mask &= rng.random((height, width)) >= dropout
+    with np.errstate(invalid='ignore'):
+        mask &= np.isfinite(truth) & (truth > 0)
+    noisy = truth + rng.normal(0.0, noise, truth.shape).astype(np.float32)
+    return depth_hints(np.where(mask, np.maximum(noisy, 1e-3), np.nan), sigma=noise)
+
+
+def fuse_hints(depth: FloatMap, scale_uncertainty: FloatMap, hints: Hints, camera: StereoCamera, *,
+               agreement: float) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_]]:
+    """(depth, SU, kept): the hint's value where the network's depth agrees with it within
+    ``agreement`` px of disparity, and its precision as the SU there; the network's elsewhere.
+
+    The network has seen the hints, so where it moved away from one it had a reason (a bad match
+    at an occlusion edge, a repetitive texture); where it agrees, the full-resolution match is the
+    more precise of the two.
+    """
+    with np.errstate(invalid='ignore'):
+        gap = np.abs(camera.depth_to_disparity(depth) - camera.depth_to_disparity(hints.depth))
+        kept = hints.valid & np.isfinite(depth) & (gap <= agreement)
+    fused = np.where(kept, hints.depth, depth).astype(np.float32)
+    scale = np.where(kept, hints.sigma, scale_uncertainty).astype(np.float32)
+    return fused, scale, kept
