@@ -5,8 +5,11 @@
 ``bench_inference.py`` runs each method in its own process (for its peak memory); on a machine whose
 speed drifts that compares methods measured minutes apart. This one times every method once per
 round, round after round, on one rendered 881x400 pair, so drift hits all alike; ratios are of
-medians to SGBM-128's. Variants per checkpoint: the network alone, with the node's default texture
-test, and with that plus the sub-pixel refinement (``subpixel_radius`` 3).
+medians to SGBM-128's: OpenCV SGBM 3-way on the grey images, 128 disparities, unpadded (the unit
+the speed budget has always been stated in). The strongest SGBM (colour, left-padded, reaching 1 m)
+is timed beside it. Variants per checkpoint: the network alone, with the node's default texture
+test, with that plus the sub-pixel refinement (``subpixel_radius`` 3), and with SGBM hints
+(``guidance: sgbm``) matched at half and at full size, hint computation included.
 """
 from __future__ import annotations
 
@@ -19,10 +22,12 @@ from pathlib import Path
 import cv2
 import torch
 
-from ddl_core.baselines import sgbm_depth
+from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.inference import NODE_DEFAULTS, PRECISE_SUBPIXEL_RADIUS, DepthEstimator
+
+REFERENCE = 'OpenCV SGBM 3-way, grey, 128 disp. (SGBM-128)'
 
 
 def main() -> int:
@@ -34,10 +39,16 @@ def main() -> int:
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
     sample = render_random_pair(0, DRIVINGSTEREO_HALF)
+    grey = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (sample.left, sample.right)]
+    reach = disparities_to_reach(sample.camera, 1.0)
     methods: dict[str, Callable[[], object]] = {
-        'OpenCV SGBM 3-way, 128 disp.': lambda: sgbm_depth(sample.left, sample.right, sample.camera, num_disparities=128)}
+        REFERENCE: lambda: sgbm_depth(grey[0], grey[1], sample.camera, num_disparities=128, pad=False),
+        f'OpenCV SGBM 3-way, colour, padded, {reach} disp. (1-80 m)':
+            lambda: sgbm_depth(sample.left, sample.right, sample.camera, num_disparities=reach)}
     variants = (('network', {}), ('+ texture test', dict(NODE_DEFAULTS)),
-                ('+ texture test + sub-pixel 3 px', {**NODE_DEFAULTS, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}))
+                ('+ texture test + sub-pixel 3 px', {**NODE_DEFAULTS, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}),
+                ('+ texture test + SGBM hints (half size)', {**NODE_DEFAULTS, 'guidance': 'sgbm'}),
+                ('+ texture test + SGBM hints (full size)', {**NODE_DEFAULTS, 'guidance': 'sgbm', 'hint_scale': 1.0}))
     for path in args.checkpoint:
         model, _ = load_checkpoint(path)
         for label, options in variants:
@@ -52,7 +63,7 @@ def main() -> int:
             started = time.perf_counter()
             call()
             times[name].append(time.perf_counter() - started)
-    reference = statistics.median(times['OpenCV SGBM 3-way, 128 disp.'])
+    reference = statistics.median(times[REFERENCE])
     print(f'881x400, {args.threads} threads, median of {args.rounds} interleaved rounds')
     print('| method | ms/frame | x SGBM-128 |')
     print('|---|---|---|')

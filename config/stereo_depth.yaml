@@ -22,11 +22,23 @@
     texture_noise_ratio: 0.13   # raise min_texture to this x the frame's noise sigma where higher; 0 = off
     max_photometric_error: 0.0  # grey levels; no depth where the warped right image differs from the left; 0 = off
     subpixel_radius: 0          # px; 3: refine depth by matching at full resolution (more accurate at range, slower); 0 = off
+    # Depth hints (changeable at run time; README "Guided DDL-Net"):
+    guidance: none              # none; sgbm: OpenCV SGBM on the same pair; topic: hints/depth or hints/points
+    guidance_scale: 0.5         # size at which sgbm hints are matched (1.0: full size, more precise, slower)
+    hint_agreement: 1.0         # px; keep a hint's value where the network's disparity is this close; 0 = never
     max_input_pixels: 4000000   # sets larger than this (after input_scale) are rejected before decoding
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
     point_cloud.use_color: true # packed rgb from the left image
     point_cloud.stride: 1       # keep every stride-th row and column
     point_cloud.max_depth: 0.0  # metres; farther points become NaN; 0 = max_depth
+    # Live adaptation to this camera (read-only)
+    adaptation.enabled: false           # adapt the network while running (SGBM proxy labels); not with onnx_model
+    adaptation.every_n_sets: 10         # offer every n-th set to the adaptation thread
+    adaptation.learning_rate: 0.0001    # Adam
+    adaptation.crop_height: 192         # px, crop of each adaptation step
+    adaptation.crop_width: 384
+    adaptation.save_path: ""            # where adapted weights are saved (periodically, on shutdown); "" = not saved
+    adaptation.save_period_sec: 60.0
     # Synchronisation and input QoS (read-only)
     image_transport: raw        # raw: Image on left|right/image_rect; compressed: CompressedImage on .../compressed
     approximate_sync: false     # false: exact stamps; true: nearest within sync_tolerance_sec

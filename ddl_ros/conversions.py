@@ -35,6 +35,7 @@ __all__ = [
     'array_to_compressed',
     'compressed_to_array',
     'image_to_array',
+    'pointcloud_to_xyz',
     'to_rgb8',
 ]
 
@@ -262,6 +263,41 @@ def depth_to_pointcloud(depth: npt.NDArray[np.float32], camera: StereoCamera, he
     msg.is_dense = bool(np.isfinite(z).all())
     msg.data = np.ascontiguousarray(points).tobytes()
     return msg
+
+
+_POINT_TYPES = {PointField.FLOAT32: np.float32, PointField.FLOAT64: np.float64}
+
+
+def pointcloud_to_xyz(msg: PointCloud2) -> npt.NDArray[np.float32]:
+    """(N, 3) x, y, z of a PointCloud2 (organised or not; FLOAT32 or FLOAT64 fields, either endianness).
+
+    Raises ConversionError for a cloud without float x, y, z fields or whose data does not match
+    its declared size.
+    """
+    fields = {field.name: field for field in msg.fields}
+    missing = [name for name in 'xyz' if name not in fields]
+    if missing:
+        raise ConversionError(f'point cloud has no {", ".join(missing)} field (fields: '
+                              f'{", ".join(fields) or "none"})')
+    count = int(msg.width) * int(msg.height)
+    step, row_step = int(msg.point_step), int(msg.row_step)
+    if row_step < int(msg.width) * step or len(msg.data) != row_step * int(msg.height):
+        raise ConversionError(f'point cloud data is {len(msg.data)} bytes, expected row_step * height = '
+                              f'{row_step * int(msg.height)} with row_step >= width * point_step')
+    rows = np.frombuffer(bytes(msg.data), np.uint8).reshape(int(msg.height), row_step)[:, :int(msg.width) * step]
+    points = np.ascontiguousarray(rows).reshape(count, step)
+    columns = []
+    for name in 'xyz':
+        field = fields[name]
+        kind = _POINT_TYPES.get(field.datatype)
+        if kind is None:
+            raise ConversionError(f'point cloud field {name} has datatype {field.datatype}, not FLOAT32 or FLOAT64')
+        size = np.dtype(kind).itemsize
+        if field.offset + size > step:
+            raise ConversionError(f'point cloud field {name} at offset {field.offset} lies outside point_step {step}')
+        wire = np.dtype(kind).newbyteorder('>' if msg.is_bigendian else '<')
+        columns.append(np.ascontiguousarray(points[:, field.offset:field.offset + size]).view(wire)[:, 0])
+    return np.stack(columns, axis=1).astype(np.float32)
 
 
 def depth_to_disparity_image(depth: npt.NDArray[np.float32], camera: StereoCamera, header: Header, *,

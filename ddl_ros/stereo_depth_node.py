@@ -31,21 +31,25 @@ from stereo_msgs.msg import DisparityImage
 
 from ddl_core.adaptation import AdaptConfig
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
-from ddl_core.geometry import range_problem
+from ddl_core.geometry import StereoCamera, range_problem
+from ddl_core.guidance import GUIDANCE_MODES, Hints, depth_hints, points_to_hints
 from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
 from ddl_ros.conversions import (
     camera_from_infos,
     camera_info_from_camera,
     cloud_colours,
     compressed_to_array,
+    depth_image_to_array,
     depth_to_disparity_image,
     depth_to_image,
     depth_to_pointcloud,
     image_to_array,
+    pointcloud_to_xyz,
     stamp_ns,
     to_rgb8,
 )
-from ddl_ros.errors import CalibrationError, DDLRosError
+from ddl_ros.errors import CalibrationError, ConversionError, DDLRosError
+from ddl_ros.hint_buffer import HintBuffer
 from ddl_ros.live_adaptation import LiveAdaptation
 from ddl_ros.node_stats import NodeStats
 from ddl_ros.sync import StereoSet, StereoSynchronizer
@@ -98,6 +102,15 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                         "network's disparity (3: more accurate, most at range, for about one SGBM's time more; "
                         'ddl_core.subpixel); 0 = off', False,
                         {'integer_range': _int_range(0, 16)}),
+    'guidance': (str(NODE_DEFAULTS.get('guidance', 'none')),
+                 "depth hints for the network: 'none'; 'sgbm' (OpenCV SGBM on the same pair, each set); "
+                 "'topic' (hints/depth 32FC1 metres registered to the left image, or hints/points in the left "
+                 'optical frame, paired by stamp like the images)', False, {}),
+    'guidance_scale': (0.5, "size at which 'sgbm' hints are matched (1 = full size: more precise, slower)", False,
+                       {'floating_point_range': _float_range(0.1, 1.0)}),
+    'hint_agreement': (1.0, "keep a hint's own value where the network's disparity is within this many px of it "
+                       '(its uncertainty is then the hint\'s precision); 0 = never', False,
+                       {'floating_point_range': _float_range(0.0, 64.0)}),
     'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
                          'this many pixels, before decoding them (memory)', False,
                          {'integer_range': _int_range(1024, 100_000_000)}),
@@ -128,7 +141,7 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                               {'floating_point_range': _float_range(0.0, 5000.0)}),
 }
 _CHOICES = {'output_resolution': ('input', 'network'), 'depth_encoding': ('32FC1', '16UC1'),
-            'image_transport': ('raw', 'compressed'),
+            'image_transport': ('raw', 'compressed'), 'guidance': GUIDANCE_MODES,
             }
 
 
@@ -215,7 +228,8 @@ class _StereoDepth:
                        min_texture=p['min_texture'] or None, texture_margin=p['texture_margin'],
                        texture_noise_ratio=p['texture_noise_ratio'],
                        max_photometric_error=p['max_photometric_error'] or None,
-                       subpixel_radius=p['subpixel_radius'])
+                       subpixel_radius=p['subpixel_radius'], guidance=p['guidance'],
+                       hint_scale=p['guidance_scale'], hint_agreement=p['hint_agreement'])
         if p['onnx_model']:
             checkpoint = Path(p['onnx_model'])
             self.estimator = DepthEstimator.from_onnx(checkpoint, num_threads=p['num_threads'] or None,
@@ -258,6 +272,11 @@ class _StereoDepth:
         self._last_arrival: dict[str, float] = {}
         self._topics = {'left': f'left/image_rect{suffix}', 'right': f'right/image_rect{suffix}',
                         'left_info': 'left/camera_info', 'right_info': 'right/camera_info'}
+        tolerance = int(p['sync_tolerance_sec'] * 1e9) if p['approximate_sync'] else 0
+        self._hints = {name: HintBuffer(capacity=p['queue_size'] * 2, tolerance_ns=tolerance)
+                       for name in ('depth', 'points')}
+        self.hints_missing = 0
+        self.last_hint_density = 0.0
 
     def _activate(self) -> None:
         """Subscribe and start the inference worker and the diagnostics timer."""
@@ -273,6 +292,12 @@ class _StereoDepth:
             qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
             self._own_subscriptions.append(self.create_subscription(
                 kind, topic, self._receiver(slot), qos_in, qos_overriding_options=overridable))
+        for name, kind in (('depth', Image), ('points', PointCloud2)):
+            qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+            buffer = self._hints[name]
+            self._own_subscriptions.append(self.create_subscription(
+                kind, f'hints/{name}', lambda msg, buffer=buffer: buffer.add(stamp_ns(msg.header.stamp), msg),
+                qos_in, qos_overriding_options=overridable))
         self._stop.clear()
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker.start()
@@ -342,6 +367,9 @@ class _StereoDepth:
         estimator.texture_noise_ratio = float(proposed['texture_noise_ratio'])
         estimator.max_photometric_error = proposed['max_photometric_error'] or None
         estimator.subpixel_radius = int(proposed['subpixel_radius'])
+        estimator.guidance = proposed['guidance']
+        estimator.hint_scale = float(proposed['guidance_scale'])
+        estimator.hint_agreement = float(proposed['hint_agreement'])
         self._params = proposed
 
     # --- input -----------------------------------------------------------------------------------
@@ -398,7 +426,10 @@ class _StereoDepth:
         problem = range_problem(camera, min_depth=self.estimator.min_depth, max_depth=self.estimator.max_depth)
         if problem:
             raise CalibrationError(problem)
-        result = self.estimator.predict(left, right, camera)
+        hints = self._topic_hints(stereo_set.stamp, left_msg.header.frame_id, camera) \
+            if self._params['guidance'] == 'topic' else None
+        result = self.estimator.predict(left, right, camera, hints=hints)
+        self.last_hint_density = result.hint_density
         if self.adaptation is not None and self.stats.published % self._params['adaptation.every_n_sets'] == 0:
             self.adaptation.offer(to_rgb8(left), to_rgb8(right), camera)
         header = left_msg.header
@@ -417,6 +448,33 @@ class _StereoDepth:
                 result.depth, result.camera, header, min_depth=result.min_depth, max_depth=result.max_depth))
         self.stats.count_published(time.perf_counter() - started)
 
+    def _topic_hints(self, stamp: int, frame_id: str, camera: StereoCamera) -> Hints | None:
+        """The hints published for this set (hints/depth first, then hints/points), or None.
+
+        A hint that does not fit (size, frame, encoding) is a throttled error and the set runs
+        without hints: never a guess at a transform.
+        """
+        depth_msg = self._hints['depth'].find(stamp)
+        points_msg = None if depth_msg is not None else self._hints['points'].find(stamp)
+        try:
+            if depth_msg is not None:
+                depth = depth_image_to_array(depth_msg)
+                if depth.shape != (camera.height, camera.width):
+                    raise ConversionError(f'hints/depth is {depth.shape[1]}x{depth.shape[0]}, the images '
+                                          f'{camera.width}x{camera.height}: register it to the left image')
+                return depth_hints(depth)
+            if points_msg is not None:
+                if points_msg.header.frame_id != frame_id:
+                    raise ConversionError(f'hints/points is in frame {points_msg.header.frame_id!r}, not the left '
+                                          f"camera's optical frame {frame_id!r}: transform it first")
+                return points_to_hints(pointcloud_to_xyz(points_msg), camera)
+        except ConversionError as error:
+            self.errors['hints_' + type(error).__name__] += 1
+            self._error_throttled(f'hints for {stamp} not used: {error}', key=f'hints:{str(error)[:32]}')
+            return None
+        self.hints_missing += 1
+        return None
+
     def _error_throttled(self, text: str, *, key: str) -> None:
         """Log an error at most once per _THROTTLE_SEC *per kind*, so one bad stream cannot hide another."""
         now = time.monotonic()
@@ -432,6 +490,11 @@ class _StereoDepth:
         dropped.update({f'error_{k}': v for k, v in self.errors.items()})
         values = [KeyValue(key=key, value=value) for key, value in self.stats.report(now, dropped=dropped)]
         values.append(KeyValue(key='time_jumps', value=str(self.sync.time_jumps)))
+        ages = [age for age in (buffer.age(now) for buffer in self._hints.values()) if age is not None]
+        values += [KeyValue(key='guidance', value=str(self._params['guidance'])),
+                   KeyValue(key='hint_density', value=f'{self.last_hint_density:.3f}'),
+                   KeyValue(key='hint_age_sec', value=f'{min(ages):.2f}' if ages else 'none'),
+                   KeyValue(key='hints_missing', value=str(self.hints_missing))]
         if self.adaptation is not None:
             values += [KeyValue(key='adaptation_steps', value=str(self.adaptation.steps)),
                        KeyValue(key='adaptation_loss', value=f'{self.adaptation.last_loss:.4f}'),

@@ -217,3 +217,28 @@ def test_stamps_round_trip_through_builtin_time() -> None:
     message = stamp_msg(1_700_000_123_456_789_012)
     assert (message.sec, message.nanosec) == (1_700_000_123, 456_789_012)
     assert stamp_ns(message) == 1_700_000_123_456_789_012
+
+
+@pytest.mark.parametrize('big_endian', [False, True])
+def test_pointcloud_to_xyz_reads_any_layout(big_endian: bool) -> None:
+    from sensor_msgs.msg import PointCloud2
+
+    from ddl_ros.conversions import pointcloud_to_xyz
+    points = RNG.normal(size=(5, 3))
+    order = '>' if big_endian else '<'
+    # x as float64 at offset 0, an intensity float32 at 8, z float32 at 12, y float64 at 16; 4 junk bytes.
+    data = b''.join(struct.pack(f'{order}dffd', x, 7.0, z, y) + b'\x00' * 4 for x, y, z in points)
+    fields = [PointField(name='x', offset=0, datatype=PointField.FLOAT64, count=1),
+              PointField(name='intensity', offset=8, datatype=PointField.FLOAT32, count=1),
+              PointField(name='z', offset=12, datatype=PointField.FLOAT32, count=1),
+              PointField(name='y', offset=16, datatype=PointField.FLOAT64, count=1)]
+    msg = PointCloud2(height=1, width=5, fields=fields, is_bigendian=big_endian, point_step=28, row_step=140, data=data)
+    np.testing.assert_allclose(pointcloud_to_xyz(msg), points, rtol=1e-6)
+    organised = depth_to_pointcloud(np.full((2, 3), 4.0, np.float32), StereoCamera(
+        fx=10, fy=10, cx_left=1, cx_right=1, cy=1, baseline=0.1, width=3, height=2), Header())
+    np.testing.assert_allclose(pointcloud_to_xyz(organised)[:, 2], 4.0)
+    with pytest.raises(ConversionError, match='no y field'):
+        pointcloud_to_xyz(PointCloud2(height=1, width=5, fields=fields[:1] + fields[2:3], point_step=28,
+                                      row_step=140, data=data))
+    with pytest.raises(ConversionError, match='expected row_step'):
+        pointcloud_to_xyz(PointCloud2(height=1, width=5, fields=fields, point_step=28, row_step=140, data=data[:-1]))

@@ -276,3 +276,52 @@ def test_out_of_the_box_no_depth_on_plain_sky_or_a_blank_wall(context: Context) 
     finally:
         node.shutdown()
         node.destroy_node()
+
+
+def test_the_shipped_yaml_lists_every_parameter_with_its_default() -> None:
+    import yaml
+
+    from ddl_ros.stereo_depth_node import _PARAMETERS
+    root = Path(__file__).resolve().parents[2]
+    listed = yaml.safe_load((root / 'config' / 'stereo_depth.yaml').read_text())['/**']['ros__parameters']
+    assert sorted(listed) == sorted(_PARAMETERS)
+    wrong = {name: (listed[name], default) for name, (default, *_rest) in _PARAMETERS.items()
+             if listed[name] != default or type(listed[name]) is not type(default)}
+    assert wrong == {}
+
+
+def test_guidance_switches_at_run_time_and_topic_hints_pair_by_stamp(context: Context, checkpoint: Path) -> None:
+    import numpy as np
+    from sensor_msgs.msg import PointCloud2, PointField
+    from std_msgs.msg import Header
+
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF
+    from ddl_ros.conversions import depth_to_image, stamp_msg
+    node = make_node(context, checkpoint)
+    try:
+        assert node.estimator.guidance == 'none'
+        assert not node.set_parameters([Parameter('guidance', value='lidar')])[0].successful
+        assert node.set_parameters([Parameter('guidance', value='topic'), Parameter('guidance_scale', value=1.0),
+                                    Parameter('hint_agreement', value=2.0)])[0].successful
+        assert (node.estimator.guidance, node.estimator.hint_scale, node.estimator.hint_agreement) == ('topic', 1.0, 2.0)
+        camera = DRIVINGSTEREO_HALF.resized(64, 32)
+        depth = np.full((32, 64), 9.0, np.float32)
+        node._hints['depth'].add(5_000, depth_to_image(depth, Header(stamp=stamp_msg(5_000), frame_id='cam')))
+        hints = node._topic_hints(5_000, 'cam', camera)
+        assert hints is not None and hints.density == 1.0 and float(hints.depth[0, 0]) == 9.0
+        assert node._topic_hints(6_000, 'cam', camera) is None and node.hints_missing == 1   # exact stamps
+        # Points in another frame: a named error, and no hints rather than a guess.
+        cloud = PointCloud2(header=Header(stamp=stamp_msg(7_000), frame_id='lidar'), height=1, width=1,
+                            fields=[PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+                                    for i, n in enumerate('xyz')], point_step=12, row_step=12,
+                            data=np.array([0.0, 0.0, 5.0], np.float32).tobytes())
+        node._hints['points'].add(7_000, cloud)
+        assert node._topic_hints(7_000, 'cam', camera) is None
+        assert node.errors['hints_ConversionError'] == 1
+        cloud.header.frame_id = 'cam'
+        from_points = node._topic_hints(7_000, 'cam', camera)
+        assert from_points is not None and from_points.valid.sum() == 1
+        assert float(np.nanmax(from_points.depth)) == 5.0
+    finally:
+        node.shutdown()
+        node.destroy_node()
