@@ -48,7 +48,8 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         payload = torch.load(path, map_location='cpu', weights_only=True)
     except Exception as error:  # torch.load raises many types on garbage; all mean 'unreadable'
-        raise CheckpointError(f'{path} is not a readable checkpoint: {error}') from error
+        raise CheckpointError(f'{path} is not a readable checkpoint: expected a PyTorch zip file of tensors '
+                              f'(ddl-train writes them), found {_describe(path, error)}') from error
     if not isinstance(payload, dict) or payload.get('format') != FORMAT:
         raise CheckpointError(f'{path} is not a DDL-Net checkpoint (no format {FORMAT!r})')
     version = payload.get('format_version')
@@ -59,6 +60,22 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
         if not isinstance(payload.get(key), dict):
             raise CheckpointError(f'{path} has no {key} mapping')
     return payload
+
+
+def _describe(path: Path, error: Exception) -> str:
+    """What a file that torch.load cannot read is, in words."""
+    with path.open('rb') as stream:
+        head = stream.read(16)
+    size = path.stat().st_size
+    if not head:
+        return 'an empty file'
+    if head.startswith(b'PK'):
+        reason = str(error).strip().splitlines()[0][:120] if str(error).strip() else type(error).__name__
+        return f'a zip archive of {size} bytes that torch cannot read ({reason})'
+    if head[:1] == b'\x80':
+        return (f'a bare pickle of {size} bytes (an old torch.save or a pickled module; save a state_dict '
+                'with ddl_core.checkpoint.save_checkpoint instead)')
+    return f'{size} bytes of something else, starting {head!r}'
 
 
 def load_checkpoint(path: str | Path, *, device: str | torch.device = 'cpu') -> tuple[DDLNet, dict[str, Any]]:

@@ -344,10 +344,11 @@ class _StereoDepth:
         return None
 
     def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
-        """On-set: accept or reject the whole change set; nothing is applied here."""
-        if self.estimator is None:        # not configured yet: validated when it is
-            return SetParametersResult(successful=True)
-        problem = self._check({**self._params, **{change.name: change.value for change in changes}})
+        """On-set: accept or reject the whole change set; nothing is applied here. Also while a
+        lifecycle node is unconfigured: a value configure would reject is rejected now."""
+        current = self._params if self.estimator is not None else \
+            {name: self.get_parameter(name).value for name in _PARAMETERS}
+        problem = self._check({**current, **{change.name: change.value for change in changes}})
         return SetParametersResult(successful=problem is None, reason=problem or '')
 
     def _apply_parameters(self, changes: list[Parameter]) -> None:
@@ -377,8 +378,11 @@ class _StereoDepth:
         def receive(msg: Image | CameraInfo) -> None:
             self._last_arrival[slot] = time.monotonic()
             stamp = stamp_ns(msg.header.stamp)
-            jumps = self.sync.time_jumps
+            jumps, stale = self.sync.time_jumps, self.sync.dropped['stale']
             stereo_set = self.sync.add(slot, stamp, msg)
+            if self.sync.dropped['stale'] != stale:
+                self._warn_throttled(f'{slot} stamp {stamp * 1e-9:.3f} s is older than the last processed set: '
+                                     'dropped as stale (a late message, or a second publisher)', key=f'stale:{slot}')
             if self.sync.time_jumps != jumps:
                 self.get_logger().warning(
                     f'{slot} stamp {stamp * 1e-9:.3f} s is more than 1 s before the last set: time went back '
@@ -477,10 +481,20 @@ class _StereoDepth:
 
     def _error_throttled(self, text: str, *, key: str) -> None:
         """Log an error at most once per _THROTTLE_SEC *per kind*, so one bad stream cannot hide another."""
-        now = time.monotonic()
-        if now - self._last_logged.get(key, -math.inf) >= _THROTTLE_SEC:
-            self._last_logged[key] = now
+        if self._due(key):
             self.get_logger().error(text)
+
+    def _warn_throttled(self, text: str, *, key: str) -> None:
+        """A warning, throttled like ``_error_throttled``."""
+        if self._due(key):
+            self.get_logger().warning(text)
+
+    def _due(self, key: str) -> bool:
+        now = time.monotonic()
+        if now - self._last_logged.get(key, -math.inf) < _THROTTLE_SEC:
+            return False
+        self._last_logged[key] = now
+        return True
 
     # --- diagnostics -----------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

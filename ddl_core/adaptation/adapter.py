@@ -14,6 +14,7 @@ from ddl_core.adaptation.losses import edge_aware_smoothness, photometric_loss, 
 from ddl_core.adaptation.proxy import sgbm_proxy
 from ddl_core.errors import ConfigError
 from ddl_core.geometry import StereoCamera
+from ddl_core.guidance import sgbm_hints
 from ddl_core.model import DDLNet
 from ddl_core.model.planes import make_depth_planes
 
@@ -116,14 +117,22 @@ class Adapter:
         rows, cols = self._crop(camera.height, camera.width, first_column)
 
         def tensor(image: npt.NDArray[Any]) -> torch.Tensor:
-            return torch.from_numpy(np.ascontiguousarray(image[rows, cols])).permute(2, 0, 1)[None].float() / 255.0
+            # Contiguous NCHW: PyTorch 2.13's oneDNN backward can crash on channels-last input.
+            return (torch.from_numpy(np.ascontiguousarray(image[rows, cols])).permute(2, 0, 1)[None].float()
+                    / 255.0).contiguous()
         left_t, right_t = tensor(left), tensor(right)
+        hint_inputs: tuple[torch.Tensor, ...] = ()
+        if self.model.guided:
+            # A guided network adapts as it runs: with the SGBM hints the estimator would give it.
+            hints = sgbm_hints(left, right, camera, min_depth=cfg.min_depth, max_depth=cfg.max_depth)
+            hint_inputs = tuple(torch.from_numpy(np.ascontiguousarray(m[rows, cols]))[None, None]
+                                for m in (hints.depth, hints.confidence))
         fb = torch.tensor([camera.focal_baseline], dtype=torch.float32)
         offset = torch.tensor([camera.cx_offset], dtype=torch.float32)
         planes = make_depth_planes(cfg.min_depth, cfg.max_depth, cfg.num_planes or self.model.config.num_planes,
                                    sampling=self.model.config.plane_sampling, focal_baseline=fb)
         self.model.eval()                      # frozen BatchNorm statistics
-        out = self.model(left_t, right_t, fb, offset, planes)
+        out = self.model(left_t, right_t, fb, offset, planes, *hint_inputs)
         total = torch.zeros(())
         losses = StepLosses(total=0.0)
         if proxy is not None and cfg.proxy_weight > 0:

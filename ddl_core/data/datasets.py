@@ -16,8 +16,8 @@ from ddl_core.errors import ConfigError
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import Hints, lidar_like_hints, sgbm_hints
 
-__all__ = ['AUGMENTATIONS', 'CachedFrames', 'CroppedPairs', 'HintSampling', 'StereoFrames', 'per_view_photometric',
-           'sample_hints', 'to_sample']
+__all__ = ['AUGMENTATIONS', 'CachedFrames', 'CroppedPairs', 'HintSampling', 'StereoFrames', 'network_batch',
+           'per_view_photometric', 'sample_hints', 'to_sample']
 
 #: ``basic``: brightness/contrast shared, small per-view gain (the first recipe). ``strong``: per-view
 #: colour, gamma, brightness, contrast, blur, sensor noise and JPEG (plus grey pairs now and then),
@@ -116,6 +116,16 @@ def per_view_photometric(left: np.ndarray, right: np.ndarray,
                 out = cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED)
         views.append(out)
     return views[0], views[1]
+
+
+def network_batch(batch: dict[str, torch.Tensor], device: torch.device | str = 'cpu') -> dict[str, torch.Tensor]:
+    """A batch on ``device`` as the network must get it for training: every tensor contiguous (NCHW).
+
+    PyTorch 2.13's CPU backward (oneDNN) through Conv-BN-ReLU with a residual can free memory twice
+    or segfault on a channels-last batch, e.g. one stacked from permuted HWC arrays; contiguous
+    tensors train the same and never crash (test/ddl_core/training/test_channels_last.py).
+    """
+    return {key: value.to(device).contiguous() for key, value in batch.items()}
 
 
 def to_sample(left: np.ndarray, right: np.ndarray, depth: np.ndarray,

@@ -24,7 +24,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 
 from ddl_core.checkpoint import load_checkpoint, save_checkpoint
 from ddl_core.data.cache import render_cache
-from ddl_core.data.datasets import CachedFrames, CroppedPairs, StereoFrames
+from ddl_core.data.datasets import CachedFrames, CroppedPairs, StereoFrames, network_batch
 from ddl_core.data.sources import SOURCE_FIELDS, open_frames
 from ddl_core.data.synthetic import CAMERAS
 from ddl_core.errors import CheckpointError
@@ -335,8 +335,7 @@ class Trainer:
         running = [0.0, 0.0, 0]
         batches = self._batches(epoch)
         for _ in range(self.steps_per_epoch):
-            # Contiguous NCHW: PyTorch 2.13's oneDNN backward can crash on channels-last batches.
-            batch = {k: v.to(self.device).contiguous() for k, v in next(batches).items()}
+            batch = network_batch(next(batches), self.device)
             low, high = batch['depth_range'][:, 0], batch['depth_range'][:, 1]
             planes = make_depth_planes(low, high, config.model.num_planes, sampling=config.model.plane_sampling,
                                        focal_baseline=batch['focal_baseline'])

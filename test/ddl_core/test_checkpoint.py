@@ -36,7 +36,15 @@ def test_round_trip_is_bit_exact(tmp_path: Path) -> None:
 def test_corrupt_file_gives_clear_error(tmp_path: Path) -> None:
     path = tmp_path / 'broken.pt'
     path.write_bytes(b'this is not a checkpoint')
-    with pytest.raises(CheckpointError, match='not a readable checkpoint'):
+    with pytest.raises(CheckpointError, match="not a readable checkpoint: expected a PyTorch zip file of tensors "
+                                             r"\(ddl-train writes them\), found 24 bytes of something else, "
+                                             "starting b'this is not a ch'"):
+        load_checkpoint(path)
+    path.write_bytes(b'')
+    with pytest.raises(CheckpointError, match='found an empty file'):
+        load_checkpoint(path)
+    path.write_bytes(b'PK\x03\x04' + b'\x00' * 40)
+    with pytest.raises(CheckpointError, match='found a zip archive of 44 bytes that torch cannot read'):
         load_checkpoint(path)
     with pytest.raises(CheckpointError, match='does not exist'):
         load_checkpoint(tmp_path / 'missing.pt')

@@ -8,6 +8,7 @@ import rclpy
 import torch
 from rclpy.context import Context
 from rclpy.parameter import Parameter
+from std_msgs.msg import Header
 
 from ddl_core.checkpoint import save_checkpoint
 from ddl_core.config import preset
@@ -223,7 +224,12 @@ def test_lifecycle_node_loads_on_configure_subscribes_on_activate_and_releases_o
         return {s.topic_name for s in node.subscriptions}
     try:
         assert node.estimator is None and '/left/image_rect' not in subscribed()
+        # Unconfigured, a value configure would reject is rejected when it is set.
+        refused = node.set_parameters([Parameter('min_depth', value=90.0)])[0]
+        assert not refused.successful and 'min_depth' in refused.reason
+        assert node.set_parameters([Parameter('min_depth', value=2.0)])[0].successful
         assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.estimator.min_depth == 2.0
         assert node.estimator is not None and node.estimator.num_planes == 8
         assert '/left/image_rect' not in subscribed()                # configured, not yet active
         assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
@@ -322,6 +328,26 @@ def test_guidance_switches_at_run_time_and_topic_hints_pair_by_stamp(context: Co
         from_points = node._topic_hints(7_000, 'cam', camera)
         assert from_points is not None and from_points.valid.sum() == 1
         assert float(np.nanmax(from_points.depth)) == 5.0
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_a_stale_set_is_logged_once_per_kind(context: Context, checkpoint: Path) -> None:
+    from sensor_msgs.msg import CameraInfo
+
+    from ddl_ros.conversions import stamp_msg
+    node = make_node(context, checkpoint)
+    warnings: list[str] = []
+    try:
+        node.get_logger().warning = lambda text, **_: warnings.append(text)  # type: ignore[method-assign]
+        receive = node._receiver('left_info')
+        node.sync._last_emitted = 5_000_000_000      # a set at 5 s was processed
+        for stamp in (4_500_000_000, 4_600_000_000):
+            receive(CameraInfo(header=Header(stamp=stamp_msg(stamp))))
+        assert node.sync.dropped['stale'] == 2
+        stale = [w for w in warnings if 'stale' in w]
+        assert len(stale) == 1 and 'left_info stamp 4.500 s' in stale[0]
     finally:
         node.shutdown()
         node.destroy_node()
