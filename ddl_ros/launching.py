@@ -62,7 +62,7 @@ def node_command(parameters: Sequence[str] = (), *, params_file: Path | None = N
                  extra: Sequence[str] = ()) -> list[str]:
     """argv that runs the node from this Python: the shipped parameter file (or ``params_file``),
     then ``parameters`` (``name:=value`` each) and ``extra`` ROS arguments."""
-    command = [sys.executable, '-m', 'ddl_ros.stereo_depth_node', '--ros-args',
+    command = [sys.executable, '-m', 'ddl_ros.node_main', '--ros-args',
                '--params-file', str(params_file or config_file())]
     for parameter in parameters:
         command += ['-p', parameter]

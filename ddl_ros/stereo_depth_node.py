@@ -9,6 +9,7 @@ synchronised set wins, so there is never a backlog.
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import threading
 import time
@@ -20,12 +21,13 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from stereo_msgs.msg import DisparityImage
 
@@ -602,13 +604,27 @@ class StereoDepthLifecycleNode(_StereoDepth, LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
 
-def main(args: list[str] | None = None, *, lifecycle: bool = False) -> int:
+def main(args: list[str] | None = None, *, lifecycle: bool = False, stop: threading.Event | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM (any number of them, at any moment): exit 0, no traceback.
+
+    rclpy's own handlers are off: they invalidate the context while the worker may still publish
+    (an ERROR line) and turn a second SIGINT (a terminal Ctrl-C under ``ros2 launch``) into a
+    KeyboardInterrupt wherever the main thread is. Here a signal only sets a flag; the spin loop
+    sees it, the worker finishes its frame and stops, adapted weights are saved, then the context
+    shuts down. ``stop``: an event the caller's own handlers already set (``ddl_ros.node_main``
+    installs them before this module's imports, so even a signal during start-up is clean).
+    """
+    stop = stop or threading.Event()
+    previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in (signal.SIGINT, signal.SIGTERM)}
     node: StereoDepthNode | StereoDepthLifecycleNode | None = None
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = StereoDepthLifecycleNode() if lifecycle else StereoDepthNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
         pass
     except Exception as error:
         reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
@@ -619,12 +635,14 @@ def main(args: list[str] | None = None, *, lifecycle: bool = False) -> int:
             node.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     return 0
 
 
-def main_lifecycle(args: list[str] | None = None) -> int:
+def main_lifecycle(args: list[str] | None = None, *, stop: threading.Event | None = None) -> int:
     """``stereo_depth_lifecycle_node``: starts unconfigured; drive it with lifecycle transitions."""
-    return main(args, lifecycle=True)
+    return main(args, lifecycle=True, stop=stop)
 
 
 if __name__ == '__main__':

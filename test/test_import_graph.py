@@ -7,7 +7,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 #: Modules that are commands (a main for a console script or ros2 run); nothing may import them.
 COMMANDS = {'ddl_core.demo', 'ddl_core.eval_cli', 'ddl_core.export_cli', 'ddl_core.training.cli',
-            'ddl_ros.bag_cli', 'ddl_ros.adapt_cli', 'ddl_ros.demo', 'ddl_ros.stereo_depth_node'}
+            'ddl_ros.bag_cli', 'ddl_ros.adapt_cli', 'ddl_ros.demo', 'ddl_ros.node_main'}
 
 
 def imports() -> dict[str, set[str]]:
