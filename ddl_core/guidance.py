@@ -7,7 +7,7 @@ where the network agrees with it (``fuse_hints``).
 
 * ``sgbm_hints``: OpenCV SGBM on the same pair (``ddl_core.baselines``), by default at half
   resolution: 1/4 of the pixels and half the disparities cost ~1/7 of the full-size matcher, which
-  keeps the guided node within its speed budget (README, "Speed").
+  keeps the guided node within its speed budget (docs/benchmarks.md, "Speed").
 * ``depth_hints``: an external depth image (e.g. a LiDAR projected into the left camera).
 * ``points_to_hints``: points in the left camera's optical frame, projected and z-buffered.
 * ``lidar_like_hints``: scan-line samples of a ground-truth depth map with noise and dropout,

@@ -26,10 +26,10 @@ __all__ = ['NODE_DEFAULTS', 'PRECISE_SUBPIXEL_RADIUS', 'DepthEstimator', 'DepthR
 FloatMap = npt.NDArray[np.float32]
 
 #: The per-pixel tests ``stereo_depth_node`` (and its YAML) defaults to; the estimator's own
-#: defaults leave them off. README "Trading density for safety" says why.
+#: defaults leave them off. docs/history.md "No phantom obstacles" says why.
 NODE_DEFAULTS: dict[str, float] = {'min_texture': 0.15, 'texture_margin': 5, 'texture_noise_ratio': 0.13}
 #: The sub-pixel refinement's radius for the most accurate depth (``subpixel_radius``; off by
-#: default: it costs about as much again as OpenCV SGBM, README "Sub-pixel refinement").
+#: default: it costs about as much again as OpenCV SGBM, docs/node.md, "Sharper at range").
 PRECISE_SUBPIXEL_RADIUS = 3
 
 

@@ -36,7 +36,8 @@ __all__ = [
     'render_sequence',
 ]
 
-#: DrivingStereo half-size rectified camera (calibration P_rect_101, B = |T_103|; the README's dataset section).
+#: DrivingStereo half-size rectified camera (calibration P_rect_101, B = |T_103|: the half-size
+#: P_rect_103 carries the full-size fx*B, ddl_core.data.drivingstereo).
 DRIVINGSTEREO_HALF = StereoCamera(
     fx=1003.556, fy=1003.556, cx_left=455.689, cx_right=455.689, cy=197.6634,
     baseline=0.5446, width=881, height=400)
