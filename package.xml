@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>ddl_ros</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>Metric depth from a rectified stereo camera with DDL-Net (Direct Depth Learning Network, CVPR 2021).</description>
   <maintainer email="ddl-ros@example.com">ddl_ros developers</maintainer>
   <license>Apache-2.0</license>
@@ -13,6 +13,9 @@
   <exec_depend>stereo_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>launch</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

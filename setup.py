@@ -1,13 +1,17 @@
 """ament_python package: `colcon build` and `pip install .` both work."""
+import re
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'ddl_ros'
+#: One version source: package.xml (what ROS tools read).
+VERSION = re.search(r'<version>([^<]+)</version>', (Path(__file__).parent / 'package.xml').read_text()).group(1)
 
 setup(
     name=PACKAGE,
-    version='0.1.0',
+    version=VERSION,
     packages=find_packages(include=['ddl_core', 'ddl_core.*', 'ddl_ros', 'ddl_ros.*']),
     package_data={'ddl_core': ['weights/*.pt']},
     data_files=[
