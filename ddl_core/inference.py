@@ -87,9 +87,10 @@ class DepthEstimator:
     input's full resolution within that many pixels of its disparity (``ddl_core.subpixel``),
     before those tests. ``guidance`` says where depth hints come from: ``none``; ``sgbm``
     (``ddl_core.guidance.sgbm_hints`` on the same pair, matched at ``hint_scale`` of the size);
-    ``topic`` (only those passed to ``predict``). A guided checkpoint takes them into its planes;
-    with any checkpoint, where the network's disparity is within ``hint_agreement`` px of a hint's
-    the hint's value is kept (0 = never).
+    ``topic`` (only those passed to ``predict``). A guided checkpoint takes them into its planes
+    and publishes a hint's own value where its trust head prefers the hint to its own depth; an
+    unguided one keeps a hint's value where its disparity is within ``hint_agreement`` px of the
+    hint's (0 = never).
     """
 
     def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
@@ -213,14 +214,19 @@ class DepthEstimator:
         if hints is not None:
             hints = hints.resized(net_camera.width, net_camera.height)
         images = [_network_image(image, camera, net_camera) for image in (left_arr, right_arr)]
-        depth, scale, confidence, coarse = self._run_network(images, net_camera, hints)
+        (depth, scale, confidence, coarse), trust = self._run_network(images, net_camera, hints)
         unknown: npt.NDArray[np.bool_] | None = None
         # The tests look at the network's input (after input_scale), like the maps: (h, w, 3) views.
         left_rgb, right_rgb = (image.permute(1, 2, 0).numpy() for image in images)
         if self.subpixel_radius:
             depth = refine_depth(left_rgb, right_rgb, depth, net_camera, radius=self.subpixel_radius).depth
         hinted: npt.NDArray[np.bool_] | None = None
-        if hints is not None and self.hint_agreement > 0:
+        if hints is not None and trust is not None:
+            # The guided network's own verdict: the hint where it trusts it more than itself.
+            hinted = hints.valid & (trust > 0.5)
+            depth = np.where(hinted, hints.depth, depth).astype(np.float32)
+            scale = np.where(hinted, hints.sigma, scale).astype(np.float32)
+        elif hints is not None and self.hint_agreement > 0:
             depth, scale, hinted = fuse_hints(depth, scale, hints, net_camera, agreement=self.hint_agreement)
         if self.min_texture:
             unknown = textureless_mask(left_rgb, min_texture=self.min_texture,
@@ -257,9 +263,9 @@ class DepthEstimator:
                            hint_density=0.0 if hints is None else hints.density, hinted=hinted)
 
     def _run_network(self, images: list[torch.Tensor], camera: StereoCamera,
-                     hints: Hints | None = None) -> list[npt.NDArray[Any]]:
+                     hints: Hints | None = None) -> tuple[list[npt.NDArray[Any]], npt.NDArray[Any] | None]:
         """(depth, SU, confidence, coarse depth) maps of the network for (3, h, w) images of ``camera``
-        (and hints of that size, for a guided network)."""
+        (and hints of that size, for a guided network), and the hints' trust (guided, else None)."""
         batch = torch.stack(images).to(self.device)                # (2, 3, h, w)
         height, width = batch.shape[-2:]
         if self.fixed_input_size is None:
@@ -275,15 +281,21 @@ class DepthEstimator:
         batch = batch.contiguous(memory_format=torch.channels_last)
         focal_baseline = torch.tensor([camera.focal_baseline], dtype=torch.float32, device=self.device)
         cx_offset = torch.tensor([camera.cx_offset], dtype=torch.float32, device=self.device)
+        guided = hints is not None and isinstance(self.model, DDLNet) and self.model.guided
         hint_inputs: tuple[torch.Tensor, ...] = ()
-        if hints is not None and getattr(self.model, 'guided', False):
+        if guided and hints is not None:
             hint_inputs = tuple(F.pad(torch.from_numpy(m)[None, None], (0, pad_w, 0, pad_h), value=fill).to(self.device)
                                 for m, fill in ((hints.depth, float('nan')), (hints.confidence, 0.0)))
+        trust: npt.NDArray[Any] | None = None
         with torch.inference_mode():
             out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset, self.depth_planes(camera),
                              *hint_inputs)
-        return [tensor[0, :height, :width].float().cpu().numpy()
+            if hint_inputs and isinstance(self.model, DDLNet) and self.model.trust is not None:
+                trust = self.model.hint_trust(batch[0:1], out, hint_inputs[0], hint_inputs[1],
+                                              focal_baseline)[0, 0, :height, :width].float().cpu().numpy()
+        maps = [tensor[0, :height, :width].float().cpu().numpy()
                 for tensor in (out.depth, out.scale_uncertainty, out.confidence, out.coarse_depth)]
+        return maps, trust
 
 
 def _checked_pair(left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],

@@ -6,7 +6,7 @@ from torch import Tensor
 
 from ddl_core.model.ddlnet import DDLOutput
 
-__all__ = ['masked_l1', 'stage_losses', 'uncertainty_loss', 'valid_depth_mask']
+__all__ = ['hint_trust_losses', 'masked_l1', 'stage_losses', 'uncertainty_loss', 'valid_depth_mask']
 
 
 def valid_depth_mask(depth: Tensor, *, min_depth: float | Tensor | None = None,
@@ -78,3 +78,25 @@ def uncertainty_loss(output: DDLOutput, depth_gt: Tensor, *, min_depth: Tensor, 
     span = (max_depth - min_depth).view(-1, 1, 1)
     push = torch.relu(torch.log(span) - torch.log(scale)) * unknown
     return likelihood, push.sum() / unknown.sum().clamp(min=1)
+
+
+def hint_trust_losses(depth: Tensor, trust: Tensor, hint_depth: Tensor, depth_gt: Tensor, *,
+                      min_depth: Tensor, max_depth: Tensor,
+                      sample_weight: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    """(L1 of the trust-weighted mix, BCE of the trust) for a guided network.
+
+    The mix ``trust * hint + (1 - trust) * depth`` is what the estimator publishes (hardened at 0.5);
+    the BCE's target is 1 where the hint is at least as near the truth as the network. depth,
+    depth_gt: (B, H, W) m; trust, hint_depth: (B, 1, H, W) (NaN or 0 where there is no hint).
+    """
+    trust, hint = trust[:, 0], hint_depth[:, 0]
+    known = valid_depth_mask(depth_gt, min_depth=min_depth, max_depth=max_depth)
+    hinted = torch.isfinite(hint) & (hint > 0)
+    safe_hint = torch.where(hinted, hint, depth.detach())
+    mixed = torch.where(hinted, trust * safe_hint + (1.0 - trust) * depth, depth)
+    target = torch.where(known, depth_gt, torch.zeros_like(depth_gt))
+    hint_better = (torch.abs(safe_hint - target) <= torch.abs(depth.detach() - target)).to(trust.dtype)
+    scored = known & hinted
+    bce = torch.nn.functional.binary_cross_entropy(trust.clamp(1e-4, 1 - 1e-4), hint_better, reduction='none')
+    return (masked_l1(mixed, depth_gt, known, sample_weight=sample_weight),
+            (bce * scored).sum() / scored.sum().clamp(min=1))

@@ -13,6 +13,7 @@ from ddl_core.model.features import FeatureExtraction
 from ddl_core.model.guidance import PooledHints, plane_gaussian, pool_hints
 from ddl_core.model.planes import depth_to_value, make_depth_planes, value_to_depth
 from ddl_core.model.refinement import AdaptiveGrainedRefinement
+from ddl_core.model.trust import HintTrust
 from ddl_core.model.upsampling import ConvexUpsampler
 
 __all__ = ['DDLNet', 'DDLOutput']
@@ -43,6 +44,9 @@ class DDLNet(nn.Module):
         self.upsampler = (ConvexUpsampler(factor=config.refinement_stride,
                                           feature_channels=config.fine_feature_channels)
                           if config.upsampling == 'convex' and config.refinement_stride > 1 else None)
+        # Guided: which of hint and network to publish per pixel (not part of forward: the trainer
+        # and the estimator call ``hint_trust`` on forward's output).
+        self.trust = HintTrust() if config.guidance == 'hints' else None
         self.register_buffer('mean', torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1),
                              persistent=False)
         self.register_buffer('std', torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1),
@@ -58,6 +62,15 @@ class DDLNet(nn.Module):
     def guided(self) -> bool:
         """True when the network takes depth hints (``config.guidance == 'hints'``)."""
         return self.config.guidance == 'hints'
+
+    def hint_trust(self, left: Tensor, output: DDLOutput, hint_depth: Tensor, hint_confidence: Tensor,
+                   focal_baseline: Tensor) -> Tensor:
+        """(B, 1, H, W) trust in [0, 1] of each hint against ``output`` (``ddl_core.model.trust``);
+        left: (B, 3, H, W) RGB in [0, 1], hints (B, 1, H, W) as for ``forward``."""
+        if self.trust is None:
+            raise ValueError('hint_trust needs a guided network (config guidance: hints)')
+        return self.trust(left, output.depth.unsqueeze(1), output.scale_uncertainty.unsqueeze(1),
+                          hint_depth, hint_confidence, focal_baseline.to(left.dtype).reshape(-1))
 
     def forward(self, left: Tensor, right: Tensor, focal_baseline: Tensor, cx_offset: Tensor,
                 depth_planes: Tensor | None = None, hint_depth: Tensor | None = None,

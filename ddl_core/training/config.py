@@ -112,9 +112,10 @@ class LossConfig:
 
     uncertainty_weight: float = 0.0   # Laplace NLL of the error under SU (SU learns to be calibrated)
     unknown_weight: float = 0.0       # pushes SU up to the range's span where no depth exists (sky)
+    trust_weight: float = 0.5         # guided networks: BCE of the hint trust (is the hint nearer the truth?)
 
     def __post_init__(self) -> None:
-        if self.uncertainty_weight < 0 or self.unknown_weight < 0:
+        if self.uncertainty_weight < 0 or self.unknown_weight < 0 or self.trust_weight < 0:
             raise ConfigError('loss weights must be >= 0')
 
 

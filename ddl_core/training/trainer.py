@@ -27,10 +27,10 @@ from ddl_core.data.cache import render_cache
 from ddl_core.data.datasets import CachedFrames, CroppedPairs, StereoFrames, network_batch
 from ddl_core.data.sources import SOURCE_FIELDS, open_frames
 from ddl_core.data.synthetic import CAMERAS
-from ddl_core.errors import CheckpointError
+from ddl_core.errors import CheckpointError, ConfigError
 from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
-from ddl_core.losses import stage_losses, uncertainty_loss
+from ddl_core.losses import hint_trust_losses, stage_losses, uncertainty_loss
 from ddl_core.metrics import DepthErrorAccumulator, DepthMetrics
 from ddl_core.model import DDLNet
 from ddl_core.model.planes import make_depth_planes
@@ -60,8 +60,8 @@ def set_phase(model: DDLNet, phase: int) -> None:
 
 def evaluate(model: DDLNet, frames: StereoFrames) -> DepthMetrics:
     """PMAE etc. of ``model`` on whole frames, through the DepthEstimator users run (a guided
-    network with its SGBM hints)."""
-    estimator = DepthEstimator(model, guidance='sgbm' if model.guided else 'none')
+    network with full-size SGBM hints, the node's default)."""
+    estimator = DepthEstimator(model, guidance='sgbm' if model.guided else 'none', hint_scale=1.0)
     accumulator = DepthErrorAccumulator()
     for index in range(len(frames)):
         left, right, depth, camera = frames.read(index)
@@ -141,7 +141,7 @@ def load_initial_weights(model: DDLNet, state_dict: dict[str, torch.Tensor]) -> 
             state[key] = padded
             widened.append(key)
     missing, unexpected = model.load_state_dict(state, strict=False)
-    new_parts = ('upsampler.', 'coarse.aggregation.hint_conv.', 'coarse.hint_gain', 'refinement.hint_gain')
+    new_parts = ('upsampler.', 'coarse.aggregation.hint_conv.', 'coarse.hint_gain', 'refinement.hint_gain', 'trust.')
     foreign = [key for key in missing if not key.startswith(new_parts)] + list(unexpected)
     if foreign:
         raise RuntimeError(f'keys that do not match: {", ".join(foreign[:6])}')
@@ -168,6 +168,9 @@ class Trainer:
         run = config.run
         self.world_size = int(os.environ.get('WORLD_SIZE', '1'))
         self.rank = int(os.environ.get('RANK', '0'))
+        if self.world_size > 1 and config.model.guidance == 'hints':
+            # The trust head runs outside DDP's forward, so its gradients would not be reduced.
+            raise ConfigError('a guided network (model.guidance: hints) trains in one process, not under torchrun')
         if self.world_size > 1 and not dist.is_initialized():
             dist.init_process_group('nccl' if run.device.startswith('cuda') else 'gloo')
         self.is_main = self.rank == 0
@@ -350,6 +353,12 @@ class Trainer:
                                          focal_baseline=batch['focal_baseline'], min_depth=low, max_depth=high,
                                          sample_weight=weight)
             total = final + coarse
+            if self.model.guided and 'hint_depth' in batch:
+                trust = self.model.hint_trust(batch['left'], out, batch['hint_depth'], batch['hint_confidence'],
+                                              batch['focal_baseline'])
+                mixed, trust_bce = hint_trust_losses(out.depth, trust, batch['hint_depth'], batch['depth'],
+                                                     min_depth=low, max_depth=high, sample_weight=weight)
+                total = total + mixed + config.loss.trust_weight * trust_bce
             terms = config.loss
             if (terms.uncertainty_weight or terms.unknown_weight) and phase >= 2:   # SU is learned from phase 2
                 likelihood, unknown = uncertainty_loss(out, batch['depth'], min_depth=low, max_depth=high)

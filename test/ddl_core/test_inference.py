@@ -143,7 +143,7 @@ def test_guidance_makes_hints_and_keeps_those_the_network_agrees_with(sample) ->
     from ddl_core.guidance import depth_hints
     torch.manual_seed(0)
     guided = DDLNet(TINY.replace(guidance='hints')).eval()
-    estimator = DepthEstimator(guided, guidance='sgbm', hint_scale=1.0, hint_agreement=50.0)
+    estimator = DepthEstimator(guided, guidance='sgbm', hint_scale=1.0)    # a fresh trust head keeps hints
     result = estimator.predict(sample.left, sample.right, CAMERA)
     hints = estimator.make_hints(sample.left, sample.right, CAMERA)
     assert result.hint_density == pytest.approx(hints.density) and result.hint_density > 0.1
@@ -155,7 +155,8 @@ def test_guidance_makes_hints_and_keeps_those_the_network_agrees_with(sample) ->
     given = DepthEstimator(guided, guidance='sgbm', hint_agreement=50.0).predict(
         sample.left, sample.right, CAMERA, hints=truth)
     assert given.hint_density == pytest.approx(truth.density)
-    never = DepthEstimator(guided, guidance='topic', hint_agreement=0.0).predict(
+    unguided = DDLNet(TINY).eval()
+    never = DepthEstimator(unguided, guidance='topic', hint_agreement=0.0).predict(
         sample.left, sample.right, CAMERA, hints=truth)
     assert never.hinted is None
 
