@@ -122,7 +122,8 @@ def _parser() -> argparse.ArgumentParser:
     play.add_argument('bag', type=Path)
     play.add_argument('--rate', type=float, default=1.0)
     play.add_argument('--loop', action='store_true')
-    play.add_argument('--clock', action='store_true', help='also publish /clock (bag time) for use_sim_time nodes')
+    play.add_argument('--clock', type=float, nargs='?', const=100.0, default=0.0, metavar='HZ',
+                      help='also publish /clock (bag time) at HZ (default 100) for use_sim_time nodes')
     play.add_argument('--topics', nargs='+', default=None)
     play.set_defaults(run=replay_command)
     record = verbs.add_parser('record', help='write live topics into a bag')

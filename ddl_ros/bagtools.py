@@ -13,7 +13,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import Header
@@ -32,8 +35,9 @@ from ddl_ros.conversions import (
 )
 from ddl_ros.errors import DDLRosError
 
-__all__ = ['STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'decode_image', 'header_stamp', 'message_class', 'read_messages',
-           'write_raw_bag', 'write_stereo_bag', 'write_synthetic_bag']
+__all__ = ['ROS_DISTRO', 'STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'bag_qos', 'decode_image', 'header_stamp',
+           'message_class', 'profile_from_bag', 'profile_to_bag', 'read_messages', 'topic_qos', 'write_raw_bag',
+           'write_stereo_bag', 'write_synthetic_bag']
 
 #: Topic -> type of the bags this package writes (absolute names; the node's relative inputs
 #: resolve to these in the root namespace).
@@ -49,6 +53,59 @@ STEREO_TOPICS = {
 }
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _STORAGE = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}
+#: The distribution written into a bag's metadata (rosbags would write its own name).
+ROS_DISTRO = 'jazzy'
+_INFINITE = QosTime(sec=2147483647, nsec=4294967295)     # rmw's "infinite" duration, as ros2 bag writes it
+
+
+def _time(duration: Duration) -> QosTime:
+    nanoseconds = duration.nanoseconds
+    if nanoseconds <= 0 or nanoseconds >= 2147483647 * 10**9:
+        return _INFINITE if nanoseconds else QosTime(0, 0)
+    return QosTime(sec=nanoseconds // 10**9, nsec=nanoseconds % 10**9)
+
+
+def profile_to_bag(profile: QoSProfile) -> Qos:
+    """An rclpy QoS profile as a bag's ``offered_qos_profiles`` entry."""
+    return Qos(history=QosHistory(int(profile.history)), depth=int(profile.depth),
+               reliability=QosReliability(int(profile.reliability)),
+               durability=QosDurability(int(profile.durability)),
+               deadline=_time(profile.deadline), lifespan=_time(profile.lifespan),
+               liveliness=QosLiveliness(int(profile.liveliness)),
+               liveliness_lease_duration=_time(profile.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def profile_from_bag(qos: Qos) -> QoSProfile:
+    """The publisher profile that offers what a bag recorded (reliability, durability, history, depth)."""
+    history = HistoryPolicy.KEEP_ALL if qos.history == QosHistory.KEEP_ALL else HistoryPolicy.KEEP_LAST
+    reliability = (ReliabilityPolicy.BEST_EFFORT if qos.reliability == QosReliability.BEST_EFFORT
+                   else ReliabilityPolicy.RELIABLE)
+    durability = (DurabilityPolicy.TRANSIENT_LOCAL if qos.durability == QosDurability.TRANSIENT_LOCAL
+                  else DurabilityPolicy.VOLATILE)
+    return QoSProfile(history=history, depth=max(int(qos.depth), 1) if history == HistoryPolicy.KEEP_LAST else 1,
+                      reliability=reliability, durability=durability, liveliness=LivelinessPolicy.AUTOMATIC)
+
+
+def bag_qos(profiles: Iterable[QoSProfile]) -> list[Qos]:
+    return [profile_to_bag(profile) for profile in profiles]
+
+
+def _set_distro(path: Path, storage: str) -> None:
+    """Write ``ROS_DISTRO`` where rosbags wrote its own name: metadata.yaml, and sqlite3's schema table."""
+    metadata = path / 'metadata.yaml'
+    metadata.write_text(metadata.read_text().replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}'))
+    if storage == 'sqlite3':
+        import sqlite3
+        for database in path.glob('*.db3'):
+            with sqlite3.connect(database) as connection:
+                connection.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
+
+
+#: What the stereo bags this package writes say their publishers offered (a camera driver's usual
+#: reliable, volatile, keep last 10).
+_WRITTEN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
 
 
 @dataclass(frozen=True)
@@ -125,9 +182,11 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage
         for frame in frames:
             for topic, message in _stereo_messages(frame, compressed):
                 if topic not in connections:   # only topics that have messages
-                    connections[topic] = writer.add_connection(topic, STEREO_TOPICS[topic], typestore=_TYPESTORE)
+                    connections[topic] = writer.add_connection(topic, STEREO_TOPICS[topic], typestore=_TYPESTORE,
+                                                               offered_qos_profiles=bag_qos([_WRITTEN_QOS]))
                 writer.write(connections[topic], frame.stamp_ns, serialize_message(message))
             count += 1
+    _set_distro(Path(path), storage)
     return count
 
 
@@ -147,8 +206,10 @@ def write_synthetic_bag(path: str | Path, *, frames: int, width: int = 881, heig
     return write_stereo_bag(path, stream, storage=storage, compressed=compressed)
 
 
-def write_raw_bag(path: str | Path, messages: Iterable[BagMessage], *, storage: str = 'sqlite3') -> int:
-    """Write already-serialised messages (record, copies) into a new rosbag2."""
+def write_raw_bag(path: str | Path, messages: Iterable[BagMessage], *, storage: str = 'sqlite3',
+                  qos: dict[str, list[QoSProfile]] | None = None) -> int:
+    """Write already-serialised messages (record, copies) into a new rosbag2; ``qos``: each topic's
+    offered profiles (what its publishers offered; replay offers the same)."""
     path = Path(path)
     if path.exists():
         raise DDLRosError(f'{path} already exists; rosbag2 output must be a new folder')
@@ -157,11 +218,24 @@ def write_raw_bag(path: str | Path, messages: Iterable[BagMessage], *, storage: 
         connections: dict[str, Any] = {}
         for message in messages:
             if message.topic not in connections:
+                offered = bag_qos((qos or {}).get(message.topic, []))
                 connections[message.topic] = writer.add_connection(message.topic, message.msgtype,
-                                                                   typestore=_TYPESTORE)
+                                                                   typestore=_TYPESTORE, offered_qos_profiles=offered)
             writer.write(connections[message.topic], message.timestamp, message.rawdata)
             count += 1
+    _set_distro(path, storage)
     return count
+
+
+def topic_qos(path: str | Path) -> dict[str, QoSProfile]:
+    """Each topic's recorded publisher profile (the first offered one), for topics that have one."""
+    with Reader(Path(path)) as reader:
+        found: dict[str, QoSProfile] = {}
+        for connection in reader.connections:
+            offered = getattr(connection.ext, 'offered_qos_profiles', None) or []
+            if offered and connection.topic not in found:
+                found[connection.topic] = profile_from_bag(offered[0])
+        return found
 
 
 def read_messages(path: str | Path, *, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:

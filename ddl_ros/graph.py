@@ -11,30 +11,35 @@ from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.publisher import Publisher
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 
-from ddl_ros.bagtools import BagMessage, message_class, read_messages, write_raw_bag
+from ddl_ros.bagtools import BagMessage, message_class, read_messages, topic_qos, write_raw_bag
 from ddl_ros.conversions import stamp_msg
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['Recorder', 'replay']
 
 _QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
-_BEST_EFFORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: Iterable[str] | None = None,
            wait_for_subscribers: float = 10.0, stop: threading.Event | None = None,
-           context: Context | None = None, clock: bool = False) -> int:
+           context: Context | None = None, clock: float = 0.0) -> int:
     """Publish a bag's messages as they are (raw CDR) with their original spacing / ``rate``.
 
-    Waits up to ``wait_for_subscribers`` seconds for every topic to have a subscriber first.
-    ``clock``: also publish ``/clock`` (rosgraph_msgs/Clock, the bag time of each message) for
-    nodes running with ``use_sim_time``. Returns the number of messages published (not counting /clock).
+    Each topic is offered with the QoS its publishers offered when it was recorded (reliability,
+    durability, history; reliable and volatile for bags without it). Before the first message it
+    waits up to ``wait_for_subscribers`` seconds for a subscriber on *any* topic, then half a second
+    more for the others to match: a topic nobody listens to costs nothing. ``clock`` (Hz, 0 = off):
+    also publish ``/clock`` (rosgraph_msgs/Clock) at that steady rate with the bag time, as
+    ``ros2 bag play --clock`` does, for nodes running with ``use_sim_time``. Returns the number of
+    messages published (not counting /clock).
     """
     if rate <= 0:
         raise DDLRosError(f'rate must be > 0, got {rate}')
+    if clock < 0:
+        raise DDLRosError(f'clock must be a rate >= 0 Hz, got {clock}')
     own_context = context is None
     context = context or Context()
     if own_context:
@@ -42,20 +47,37 @@ def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: I
     node = rclpy.create_node('ddl_bag_replay', context=context)
     published = 0
     publishers: dict[str, Publisher] = {}
+    ticking = threading.Event()
+    ticker: threading.Thread | None = None
     try:
         first = list(read_messages(path, topics=topics))
         if not first:
             raise DDLRosError(f'{path} has no messages to replay')
+        recorded = topic_qos(path)
         for message in first:
             if message.topic not in publishers:
-                publishers[message.topic] = node.create_publisher(message_class(message.msgtype), message.topic, _QOS)
-        clock_publisher = None
+                publishers[message.topic] = node.create_publisher(
+                    message_class(message.msgtype), message.topic, recorded.get(message.topic, _QOS))
+        deadline = time.monotonic() + wait_for_subscribers
+        while time.monotonic() < deadline and not any(p.get_subscription_count() for p in publishers.values()):
+            time.sleep(0.05)
+        settle = min(deadline, time.monotonic() + 0.5)
+        while time.monotonic() < settle and not all(p.get_subscription_count() for p in publishers.values()):
+            time.sleep(0.05)
+        # Bag time now: advanced by the player as it goes, read by the /clock thread.
+        bag_now = [first[0].timestamp, time.monotonic()]
         if clock:
             from rosgraph_msgs.msg import Clock
             clock_publisher = node.create_publisher(Clock, '/clock', _QOS)
-        deadline = time.monotonic() + wait_for_subscribers
-        while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
-            time.sleep(0.05)
+
+            def tick() -> None:
+                period = 1.0 / clock
+                while not ticking.is_set():
+                    stamp, since = bag_now
+                    clock_publisher.publish(Clock(clock=stamp_msg(int(stamp + (time.monotonic() - since) * 1e9 * rate))))
+                    ticking.wait(period)
+            ticker = threading.Thread(target=tick, name='ddl_bag_clock', daemon=True)
+            ticker.start()
         while True:
             start_wall, start_bag = time.monotonic(), first[0].timestamp
             for message in first:
@@ -65,15 +87,15 @@ def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: I
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-                if clock_publisher is not None:
-                    tick = Clock()
-                    tick.clock = stamp_msg(message.timestamp)
-                    clock_publisher.publish(tick)
+                bag_now[:] = [message.timestamp, time.monotonic()]
                 publishers[message.topic].publish(message.rawdata)
                 published += 1
             if not loop:
                 return published
     finally:
+        ticking.set()
+        if ticker is not None:
+            ticker.join(timeout=2.0)
         # A reliable writer destroyed with unacknowledged samples discards them: without this
         # wait the bag's last messages could be lost.
         for publisher in publishers.values():
@@ -102,6 +124,8 @@ class Recorder:
         self.executor.add_node(self.node)
         self._subscribed: set[str] = set()
         self._subscriptions: dict[str, Subscription] = {}
+        #: Each topic's publishers' QoS when it was subscribed (written into the bag).
+        self.offered: dict[str, list[QoSProfile]] = {}
         self._subscribe_known()
 
     def _subscribe_known(self) -> None:
@@ -113,10 +137,16 @@ class Recorder:
             if msgtype is None:
                 continue
             self._types[topic] = msgtype
-            # As rosbag2 does: reliable only if every publisher offers it; a best-effort camera
-            # driver would never match a reliable subscription.
-            offered = [info.qos_profile.reliability for info in self.node.get_publishers_info_by_topic(topic)]
-            qos = _BEST_EFFORT_QOS if ReliabilityPolicy.BEST_EFFORT in offered else _QOS
+            # As rosbag2 does: reliable only if every publisher offers it (a best-effort camera
+            # driver would never match a reliable subscription), transient local only if every
+            # publisher offers that (then latched messages, /tf_static or a camera_info, arrive too).
+            profiles = [info.qos_profile for info in self.node.get_publishers_info_by_topic(topic)]
+            reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+            latched = bool(profiles) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+            self.offered[topic] = profiles
             self._subscriptions[topic] = self.node.create_subscription(
                 message_class(msgtype), topic, self._store(topic, msgtype), qos, raw=True)
             self._subscribed.add(topic)
@@ -153,7 +183,7 @@ class Recorder:
     def save(self, path: str | Path, *, storage: str = 'sqlite3') -> int:
         with self._lock:
             messages = sorted(self.messages, key=lambda m: m.timestamp)
-        return write_raw_bag(path, messages, storage=storage)
+        return write_raw_bag(path, messages, storage=storage, qos=self.offered)
 
     def close(self) -> None:
         self.executor.shutdown()

@@ -21,6 +21,7 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
@@ -304,7 +305,9 @@ class _StereoDepth:
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker.start()
         self.stats.restart_rates(time.monotonic())
-        self._own_timer = self.create_timer(1.0, self._publish_diagnostics)
+        # Steady time: with use_sim_time a ROS-time timer stalls until /clock starts, then fires on
+        # the jump to bag time; the watchdog and the rates are about wall time.
+        self._own_timer = self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'ready: {self._checkpoint.name}, depth {self.estimator.min_depth:g}-{self.estimator.max_depth:g} m, '
             f'{self.estimator.num_planes} planes, input_scale {p["input_scale"]:g}, '
@@ -386,9 +389,12 @@ class _StereoDepth:
                 self._warn_throttled(f'{slot} stamp {stamp * 1e-9:.3f} s is older than the last processed set: '
                                      'dropped as stale (a late message, or a second publisher)', key=f'stale:{slot}')
             if self.sync.time_jumps != jumps:
-                self.get_logger().warning(
-                    f'{slot} stamp {stamp * 1e-9:.3f} s is more than 1 s before the last set: time went back '
-                    '(bag replayed or looped, camera restarted, clock reset); pairing restarts')
+                text = (f'{slot} stamp {stamp * 1e-9:.3f} s is more than 1 s before the last set: time went back '
+                        '(bag replayed or looped, camera restarted, clock reset); pairing restarts')
+                if self.sync.time_jumps == 1:
+                    self.get_logger().warning(text)
+                else:      # a looping player: once per pass, not a warning every time
+                    self.get_logger().info(f'time went back again (jump {self.sync.time_jumps}): {text}')
             if stereo_set is not None:
                 self.stats.count_set_in()
                 self._latest.put(stereo_set)

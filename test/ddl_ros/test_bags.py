@@ -152,23 +152,76 @@ def test_record_matches_best_effort_publishers_and_names_silent_topics() -> None
         rclpy.try_shutdown(context=context)
 
 
-def test_replay_publishes_the_bag_clock(synthetic_bag: Path) -> None:
+def test_replay_publishes_a_steady_bag_clock(synthetic_bag: Path) -> None:
     context = Context()
     rclpy.init(context=context)
     try:
         recorder = Recorder(['/clock'], context=context, types={'/clock': 'rosgraph_msgs/msg/Clock'})
         done = threading.Event()
-        thread = threading.Thread(target=lambda: (replay(synthetic_bag, rate=4.0, topics=['/left/camera_info'],
-                                                         context=context, clock=True, wait_for_subscribers=2.0),
+        thread = threading.Thread(target=lambda: (replay(synthetic_bag, rate=0.5, topics=['/left/camera_info'],
+                                                         context=context, clock=100.0, wait_for_subscribers=2.0),
                                                   done.set()))
         thread.start()
         recorder.spin(stop=done)
-        recorder.spin(duration=0.5)
         thread.join()
         stamps = [m.timestamp for m in read_messages(synthetic_bag, topics=['/left/camera_info'])]
         ticks = [decode(m) for m in recorder.messages]
         recorder.close()
     finally:
         rclpy.try_shutdown(context=context)
-    assert len(ticks) >= len(stamps) - 1                          # reliable: at most a late-joiner miss
-    assert [t.clock.sec * 1_000_000_000 + t.clock.nanosec for t in ticks] == stamps[-len(ticks):]
+    times = [t.clock.sec * 1_000_000_000 + t.clock.nanosec for t in ticks]
+    # 0.3 s of bag at half speed: ~60 ticks at 100 Hz, bag time never going back, and most of them
+    # between message times (a steady clock, not one tick per message).
+    assert len(times) >= 20
+    assert times == sorted(times)
+    assert stamps[0] <= times[0] and times[-1] <= stamps[-1] + 100_000_000
+    assert sum(t not in stamps for t in times) > len(times) // 2
+
+
+def test_bags_keep_the_offered_qos_and_the_distro_and_replay_offers_it(tmp_path: Path) -> None:
+    import time
+
+    import yaml
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from ddl_ros.bagtools import topic_qos
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        talker = rclpy.create_node('latched_talker', context=context)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        publisher = talker.create_publisher(String, '/static_info', latched)
+        publisher.publish(String(data='published before anyone listened'))
+        unheard = talker.create_publisher(String, '/unheard', 10)
+        recorder = Recorder(['/static_info', '/unheard'], context=context)
+        deadline = time.monotonic() + 20
+        while not (recorder.messages and recorder.matched('/unheard')) and time.monotonic() < deadline:
+            recorder.spin(duration=0.1)
+        unheard.publish(String(data='nobody will replay-listen'))
+        recorder.spin(duration=0.5)
+        assert sorted(decode(m).data for m in recorder.messages) == ['nobody will replay-listen',
+                                                                     'published before anyone listened']
+        recorder.save(tmp_path / 'latched')
+        recorder.close()
+        talker.destroy_node()
+        metadata = yaml.safe_load((tmp_path / 'latched' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        assert metadata['ros_distro'] == 'jazzy'
+        assert topic_qos(tmp_path / 'latched')['/static_info'].durability == DurabilityPolicy.TRANSIENT_LOCAL
+        # Replay offers the recorded QoS, and does not wait 10 s for a topic nobody listens to.
+        listener = rclpy.create_node('qos_probe', context=context)
+        listener.create_subscription(String, '/static_info', lambda _: None, latched)
+        started = time.monotonic()
+        thread = threading.Thread(target=replay, args=(tmp_path / 'latched',),
+                                  kwargs={'context': context, 'wait_for_subscribers': 10.0})
+        thread.start()
+        offered = []
+        while thread.is_alive() and not offered:
+            offered = listener.get_publishers_info_by_topic('/static_info')
+            time.sleep(0.02)
+        thread.join()
+        assert time.monotonic() - started < 8.0
+        assert offered and offered[0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        listener.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

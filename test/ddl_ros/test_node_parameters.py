@@ -351,3 +351,47 @@ def test_a_stale_set_is_logged_once_per_kind(context: Context, checkpoint: Path)
     finally:
         node.shutdown()
         node.destroy_node()
+
+
+def test_a_looping_player_warns_once_then_informs(context: Context, checkpoint: Path) -> None:
+    from sensor_msgs.msg import CameraInfo
+
+    from ddl_ros.conversions import stamp_msg
+    node = make_node(context, checkpoint)
+    said: list[tuple[str, str]] = []
+    try:
+        logger = node.get_logger()
+        logger.warning = lambda text, **_: said.append(('warn', text))  # type: ignore[method-assign]
+        logger.info = lambda text, **_: said.append(('info', text))  # type: ignore[method-assign]
+        receive = node._receiver('left_info')
+        for _pass in range(3):
+            node.sync._last_emitted = 50_000_000_000             # the end of a pass at 50 s
+            receive(CameraInfo(header=Header(stamp=stamp_msg(10_000_000_000))))     # back to 10 s
+        jumps = [(level, text) for level, text in said if 'time went back' in text]
+        assert [level for level, _ in jumps] == ['warn', 'info', 'info']
+        assert 'jump 3' in jumps[-1][1]
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_diagnostics_run_on_steady_time_under_sim_time(context: Context, checkpoint: Path) -> None:
+    import time
+
+    from rclpy.clock import ClockType
+    node = make_node(context, checkpoint, use_sim_time=True)
+    published: list[object] = []
+    try:
+        assert node._own_timer.clock.clock_type == ClockType.STEADY_TIME
+        node.diagnostics_pub.publish = published.append  # type: ignore[method-assign]
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 3.0
+        while not published and time.monotonic() < deadline:     # no /clock at all: still reported
+            executor.spin_once(timeout_sec=0.1)
+        assert published
+        executor.shutdown()
+    finally:
+        node.shutdown()
+        node.destroy_node()
