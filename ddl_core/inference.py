@@ -1,6 +1,7 @@
 """DepthEstimator: numpy stereo pair + StereoCamera in, metric depth out."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -11,23 +12,24 @@ import numpy.typing as npt
 import torch
 import torch.nn.functional as F
 
-from ddl_core.consistency import photometric_error
-from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
-from ddl_core.guidance import GUIDANCE_MODES, Hints, fuse_hints, sgbm_hints
+from ddl_core.guidance import Hints, sgbm_hints
 from ddl_core.model import DDLNet, DepthNetwork
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
-from ddl_core.subpixel import refine_depth
-from ddl_core.texture import textureless_mask
+from ddl_core.postprocess import PostProcessing, no_estimate_mask
 
-__all__ = ['NODE_DEFAULTS', 'PRECISE_SUBPIXEL_RADIUS', 'DepthEstimator', 'DepthResult', 'no_estimate_mask']
+__all__ = ['NODE_DEFAULTS', 'PRECISE_SUBPIXEL_RADIUS', 'DepthEstimator', 'DepthResult', 'DepthSettings',
+           'PostProcessing', 'no_estimate_mask']
 
 FloatMap = npt.NDArray[np.float32]
+#: "Not given": the option keeps ``post``'s value.
+_KEEP: Any = object()
 
-#: The per-pixel tests ``stereo_depth_node`` (and its YAML) defaults to; the estimator's own
-#: defaults leave them off. docs/history.md "No phantom obstacles" says why.
-NODE_DEFAULTS: dict[str, float] = {'min_texture': 0.15, 'texture_margin': 5, 'texture_noise_ratio': 0.13}
+#: The node's (and the estimator's) default tests and guidance, as keyword options; from
+#: ``PostProcessing()``'s defaults (docs/history.md, "No phantom obstacles", says why these).
+NODE_DEFAULTS: dict[str, Any] = {name: getattr(PostProcessing(), name)
+                                 for name in ('min_texture', 'texture_margin', 'texture_noise_ratio', 'guidance')}
 #: The sub-pixel refinement's radius for the most accurate depth (``subpixel_radius``; off by
 #: default: it costs about as much again as OpenCV SGBM, docs/node.md, "Sharper at range").
 PRECISE_SUBPIXEL_RADIUS = 3
@@ -68,29 +70,41 @@ def _as_rgb_float(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
     return scaled
 
 
-class DepthEstimator:
-    """Runs DDL-Net on rectified pairs of any size.
+@dataclass(frozen=True)
+class DepthSettings:
+    """Everything ``predict`` reads that may change between frames; the estimator swaps it whole
+    (``DepthEstimator.settings = ...``), so a frame never mixes old and new values."""
 
+    min_depth: float
+    max_depth: float
+    num_planes: int
+    output_resolution: Literal['input', 'network'] = 'input'
+    post: PostProcessing = PostProcessing()
+
+    def __post_init__(self) -> None:
+        if not 0 < self.min_depth < self.max_depth:
+            raise ValueError(f'need 0 < min_depth < max_depth, got {self.min_depth}, {self.max_depth}')
+        if self.num_planes < 2:
+            raise ValueError(f'num_planes must be >= 2, got {self.num_planes}')
+        if self.output_resolution not in ('input', 'network'):
+            raise ValueError(f"output_resolution must be 'input' or 'network', got {self.output_resolution!r}")
+
+
+class DepthEstimator:
+    """Runs DDL-Net on rectified pairs of any size, then its post-processing (``ddl_core.postprocess``).
+
+    With no options it behaves as ``stereo_depth_node`` does by default (``PostProcessing()``);
+    ``post=PostProcessing.bare()`` gives the network as it is. The keyword options override single
+    fields of ``post`` (``min_texture=None`` or 0 turns the texture test off, and so on).
     ``input_scale`` resizes both images (and the camera, exactly) before the network; maps come back
     at the input resolution (``output_resolution='input'``, nearest-neighbour so no depth is mixed
     across edges) or at the network's. ``min_depth``/``max_depth``/``num_planes`` override the
     checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
-    ``fill_holes=True`` gives a dense map: pixels without an estimate take the KITTI background
-    fill (``ddl_core.fill``), are marked in ``DepthResult.filled`` and get an infinite SU.
-    ``min_texture`` (grey levels, see ``ddl_core.texture``) leaves no estimate where the left image
-    has almost no horizontal detail (plain sky, blank walls) and ``texture_margin`` pixels around
-    it, with an infinite SU; ``texture_noise_ratio`` raises the threshold to that multiple of the
-    image's own noise sigma where that is higher (a noisier camera). ``max_photometric_error``
-    (grey levels, ``ddl_core.consistency``) leaves none where the right image warped by the depth
-    does not match the left (bad matches, occlusions), also with an infinite SU.
-    ``subpixel_radius`` (px, 0 = off) refines the network's depth by matching at the network
-    input's full resolution within that many pixels of its disparity (``ddl_core.subpixel``),
-    before those tests. ``guidance`` says where depth hints come from: ``none``; ``sgbm``
-    (``ddl_core.guidance.sgbm_hints`` on the same pair, matched at ``hint_scale`` of the size);
-    ``topic`` (only those passed to ``predict``). A guided checkpoint takes them into its planes
-    and publishes a hint's own value where its trust head prefers the hint to its own depth; an
-    unguided one keeps a hint's value where its disparity is within ``hint_agreement`` px of the
-    hint's (0 = never).
+    ``guidance`` says where depth hints come from: ``none``; ``sgbm`` (``ddl_core.guidance.sgbm_hints``
+    on the same pair, matched at ``hint_scale`` of the size); ``topic`` (only those passed to
+    ``predict``). A guided checkpoint takes them into its planes and publishes a hint's own value
+    where its trust head prefers the hint to its own depth; an unguided one keeps a hint's value
+    where its disparity is within ``hint_agreement`` px of the hint's (0 = never).
     """
 
     def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
@@ -98,31 +112,26 @@ class DepthEstimator:
                  min_depth: float | None = None, max_depth: float | None = None,
                  num_planes: int | None = None,
                  output_resolution: Literal['input', 'network'] = 'input',
-                 max_scale_uncertainty: float | None = None, compile: bool = False,
-                 fill_holes: bool = False, min_texture: float | None = None, texture_margin: int = 3,
-                 texture_noise_ratio: float = 0.0,
-                 max_photometric_error: float | None = None, subpixel_radius: int = 0,
-                 guidance: str = 'none', hint_scale: float = 0.5, hint_agreement: float = 1.0):
+                 compile: bool = False, post: PostProcessing | None = None,
+                 max_scale_uncertainty: float | None | object = _KEEP, fill_holes: bool | object = _KEEP,
+                 min_texture: float | None | object = _KEEP, texture_margin: int | object = _KEEP,
+                 texture_noise_ratio: float | object = _KEEP, max_photometric_error: float | None | object = _KEEP,
+                 subpixel_radius: int | object = _KEEP, guidance: str | object = _KEEP,
+                 hint_scale: float | object = _KEEP, hint_agreement: float | object = _KEEP):
         config = model.config
-        self.min_depth = float(config.min_depth if min_depth is None else min_depth)
-        self.max_depth = float(config.max_depth if max_depth is None else max_depth)
-        self.num_planes = int(config.num_planes if num_planes is None else num_planes)
-        if not 0 < self.min_depth < self.max_depth:
-            raise ValueError(f'need 0 < min_depth < max_depth, got {self.min_depth}, {self.max_depth}')
-        if self.num_planes < 2:
-            raise ValueError(f'num_planes must be >= 2, got {self.num_planes}')
+        options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes, min_texture=min_texture,
+                       texture_margin=texture_margin, texture_noise_ratio=texture_noise_ratio,
+                       max_photometric_error=max_photometric_error, subpixel_radius=subpixel_radius,
+                       guidance=guidance, hint_scale=hint_scale, hint_agreement=hint_agreement)
+        # None (the old "off") is 0 for the thresholds.
+        changes = {name: (0.0 if value is None else value) for name, value in options.items() if value is not _KEEP}
+        self.settings = DepthSettings(
+            min_depth=float(config.min_depth if min_depth is None else min_depth),
+            max_depth=float(config.max_depth if max_depth is None else max_depth),
+            num_planes=int(config.num_planes if num_planes is None else num_planes),
+            output_resolution=output_resolution, post=(post or PostProcessing()).replace(**changes))
         if not (0 < input_scale <= 4):
             raise ValueError(f'input_scale must be in (0, 4], got {input_scale}')
-        if subpixel_radius < 0:
-            raise ValueError(f'subpixel_radius must be >= 0 (0 = off), got {subpixel_radius}')
-        if guidance not in GUIDANCE_MODES:
-            raise ValueError(f'guidance must be one of {", ".join(GUIDANCE_MODES)}, got {guidance!r}')
-        if not 0 < hint_scale <= 1:
-            raise ValueError(f'hint_scale must be in (0, 1], got {hint_scale}')
-        if hint_agreement < 0:
-            raise ValueError(f'hint_agreement must be >= 0 px (0 = never keep a hint), got {hint_agreement}')
-        if output_resolution not in ('input', 'network'):
-            raise ValueError(f"output_resolution must be 'input' or 'network', got {output_resolution!r}")
         if num_threads is not None:
             if num_threads < 1:
                 raise ValueError(f'num_threads must be >= 1, got {num_threads}')
@@ -140,17 +149,29 @@ class DepthEstimator:
         #: An exported ONNX graph has one input size; inputs are padded up to it.
         self.fixed_input_size: tuple[int, int] | None = getattr(model, 'input_size', None)
         self.input_scale = float(input_scale)
-        self.output_resolution = output_resolution
-        self.max_scale_uncertainty = max_scale_uncertainty
-        self.fill_holes = fill_holes
-        self.min_texture = min_texture
-        self.texture_margin = int(texture_margin)
-        self.texture_noise_ratio = float(texture_noise_ratio)
-        self.max_photometric_error = max_photometric_error
-        self.subpixel_radius = int(subpixel_radius)
-        self.guidance = guidance
-        self.hint_scale = float(hint_scale)
-        self.hint_agreement = float(hint_agreement)
+
+    # Read-only views of the current settings (change them by assigning ``settings``).
+    @property
+    def min_depth(self) -> float:
+        return self.settings.min_depth
+
+    @property
+    def max_depth(self) -> float:
+        return self.settings.max_depth
+
+    @property
+    def num_planes(self) -> int:
+        return self.settings.num_planes
+
+    @property
+    def post(self) -> PostProcessing:
+        return self.settings.post
+
+    def with_changes(self, **changes: Any) -> DepthSettings:
+        """The current settings with some fields changed: range fields directly, the rest in ``post``."""
+        own = {key: changes.pop(key) for key in ('min_depth', 'max_depth', 'num_planes', 'output_resolution')
+               if key in changes}
+        return dataclasses.replace(self.settings, post=self.settings.post.replace(**changes), **own)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, device: str | torch.device = 'cpu',
@@ -182,20 +203,22 @@ class DepthEstimator:
         height = max(multiple, int(round(camera.height * self.input_scale)))
         return camera.resized(width, height)
 
-    def depth_planes(self, camera: StereoCamera) -> torch.Tensor:
-        """(1, D) plane depths for ``camera`` (the network's), from the estimator's range and count."""
+    def depth_planes(self, camera: StereoCamera, settings: DepthSettings | None = None) -> torch.Tensor:
+        """(1, D) plane depths for ``camera`` (the network's), from the settings' range and count."""
+        settings = settings or self.settings
         focal_baseline = torch.tensor([camera.focal_baseline], dtype=torch.float32, device=self.device)
-        return make_depth_planes(self.min_depth, self.max_depth, self.num_planes,
+        return make_depth_planes(settings.min_depth, settings.max_depth, settings.num_planes,
                                  sampling=self.model.config.plane_sampling, focal_baseline=focal_baseline)
 
     def make_hints(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
-                   camera: StereoCamera) -> Hints:
+                   camera: StereoCamera, settings: DepthSettings | None = None) -> Hints:
         """The estimator's own hints for a pair (``guidance: sgbm``), at ``camera``'s resolution."""
+        settings = settings or self.settings
         pair: list[npt.NDArray[np.uint8]] = [
             image.astype(np.uint8, copy=False) if image.dtype == np.uint8 else
             np.clip(_as_rgb_float(image) * 255.0 + 0.5, 0, 255).astype(np.uint8) for image in (left, right)]
-        return sgbm_hints(pair[0], pair[1], camera, min_depth=self.min_depth, max_depth=self.max_depth,
-                          scale=self.hint_scale)
+        return sgbm_hints(pair[0], pair[1], camera, min_depth=settings.min_depth, max_depth=settings.max_depth,
+                          scale=settings.post.hint_scale)
 
     def predict(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
                 camera: StereoCamera, hints: Hints | None = None) -> DepthResult:
@@ -204,47 +227,26 @@ class DepthEstimator:
         ``hints``: depth hints registered to the left image (e.g. ``ddl_core.guidance.depth_hints``
         of a LiDAR); without them, ``guidance: sgbm`` makes its own.
         """
+        settings = self.settings          # read once: a swap mid-frame takes effect from the next frame
+        post = settings.post
         left_arr, right_arr = _checked_pair(left, right, camera)
         if hints is not None and hints.depth.shape != left_arr.shape[:2]:
             raise ValueError(f'hints are {hints.depth.shape[1]}x{hints.depth.shape[0]}, the images '
                              f'{left_arr.shape[1]}x{left_arr.shape[0]}')
-        if hints is None and self.guidance == 'sgbm':
-            hints = self.make_hints(left_arr, right_arr, camera)
+        if hints is None and post.guidance == 'sgbm':
+            hints = self.make_hints(left_arr, right_arr, camera, settings)
         net_camera = self.network_camera(camera)
         if hints is not None:
             hints = hints.resized(net_camera.width, net_camera.height)
         images = [_network_image(image, camera, net_camera) for image in (left_arr, right_arr)]
-        (depth, scale, confidence, coarse), trust = self._run_network(images, net_camera, hints)
-        unknown: npt.NDArray[np.bool_] | None = None
-        # The tests look at the network's input (after input_scale), like the maps: (h, w, 3) views.
+        (depth, scale, confidence, coarse), trust = self._run_network(images, net_camera, settings, hints)
+        # The post-processing looks at the network's input (after input_scale), like the maps.
         left_rgb, right_rgb = (image.permute(1, 2, 0).numpy() for image in images)
-        if self.subpixel_radius:
-            depth = refine_depth(left_rgb, right_rgb, depth, net_camera, radius=self.subpixel_radius).depth
-        hinted: npt.NDArray[np.bool_] | None = None
-        if hints is not None and trust is not None:
-            # The guided network's own verdict: the hint where it trusts it more than itself.
-            hinted = hints.valid & (trust > 0.5)
-            depth = np.where(hinted, hints.depth, depth).astype(np.float32)
-            scale = np.where(hinted, hints.sigma, scale).astype(np.float32)
-        elif hints is not None and self.hint_agreement > 0:
-            depth, scale, hinted = fuse_hints(depth, scale, hints, net_camera, agreement=self.hint_agreement)
-        if self.min_texture:
-            unknown = textureless_mask(left_rgb, min_texture=self.min_texture,
-                                       margin=self.texture_margin, noise_ratio=self.texture_noise_ratio)
-        if self.max_photometric_error:
-            inconsistent = photometric_error(left_rgb, right_rgb, depth, net_camera) > self.max_photometric_error
-            unknown = inconsistent if unknown is None else unknown | inconsistent
-        invalid = no_estimate_mask(depth, scale, net_camera, min_depth=self.min_depth, max_depth=self.max_depth,
-                                   max_scale_uncertainty=self.max_scale_uncertainty, unknown=unknown)
-        depth = np.where(invalid, np.float32(np.nan), depth).astype(np.float32)
-        if unknown is not None:       # unknown: an infinite uncertainty, not the network's
-            scale = np.where(unknown, np.float32(np.inf), scale)
-        filled: npt.NDArray[np.bool_] | None = None
-        if self.fill_holes:
-            depth, filled = background_fill(depth)
-            scale = np.where(filled, np.float32(np.inf), scale)
+        done = post.apply(depth, scale, left_rgb, right_rgb, net_camera, min_depth=settings.min_depth,
+                          max_depth=settings.max_depth, hints=hints, trust=trust)
+        depth, scale, filled, hinted = done.depth, done.scale_uncertainty, done.filled, done.hinted
         out_camera = net_camera
-        if self.output_resolution == 'input' and net_camera is not camera:
+        if settings.output_resolution == 'input' and net_camera is not camera:
             out_size = (camera.width, camera.height)
             depth, scale, confidence, coarse = (
                 cv2.resize(m, out_size, interpolation=cv2.INTER_NEAREST)
@@ -254,15 +256,14 @@ class DepthEstimator:
             if hinted is not None:
                 hinted = cv2.resize(hinted.astype(np.uint8), out_size, interpolation=cv2.INTER_NEAREST) > 0
             out_camera = camera
-        if hinted is not None:
-            hinted &= np.isfinite(depth)
         return DepthResult(depth=depth.astype(np.float32), scale_uncertainty=scale.astype(np.float32),
                            confidence=confidence.astype(np.float32),
                            coarse_depth=coarse.astype(np.float32), camera=out_camera, filled=filled,
-                           min_depth=self.min_depth, max_depth=self.max_depth, num_planes=self.num_planes,
+                           min_depth=settings.min_depth, max_depth=settings.max_depth,
+                           num_planes=settings.num_planes,
                            hint_density=0.0 if hints is None else hints.density, hinted=hinted)
 
-    def _run_network(self, images: list[torch.Tensor], camera: StereoCamera,
+    def _run_network(self, images: list[torch.Tensor], camera: StereoCamera, settings: DepthSettings,
                      hints: Hints | None = None) -> tuple[list[npt.NDArray[Any]], npt.NDArray[Any] | None]:
         """(depth, SU, confidence, coarse depth) maps of the network for (3, h, w) images of ``camera``
         (and hints of that size, for a guided network), and the hints' trust (guided, else None)."""
@@ -288,8 +289,8 @@ class DepthEstimator:
                                 for m, fill in ((hints.depth, float('nan')), (hints.confidence, 0.0)))
         trust: npt.NDArray[Any] | None = None
         with torch.inference_mode():
-            out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset, self.depth_planes(camera),
-                             *hint_inputs)
+            out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset,
+                             self.depth_planes(camera, settings), *hint_inputs)
             if hint_inputs and isinstance(self.model, DDLNet) and self.model.trust is not None:
                 trust = self.model.hint_trust(batch[0:1], out, hint_inputs[0], hint_inputs[1],
                                               focal_baseline)[0, 0, :height, :width].float().cpu().numpy()
@@ -319,27 +320,3 @@ def _network_image(image: npt.NDArray[Any], camera: StereoCamera, net_camera: St
         shrink = size[0] < camera.width
         rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
     return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)
-
-
-def no_estimate_mask(depth: FloatMap, scale_uncertainty: FloatMap, camera: StereoCamera, *,
-                     min_depth: float, max_depth: float, max_scale_uncertainty: float | None = None,
-                     unknown: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.bool_]:
-    """True where the network's depth is no estimate (published as NaN, REP 117):
-
-    * not finite;
-    * its match would lie left of the right image (x - d < 0, d = fB / Z + cx offset);
-    * saturated at either end of [min_depth, max_depth] (the truth is there or beyond: unknown);
-    * scale uncertainty above ``max_scale_uncertainty`` (m), when given;
-    * ``unknown`` (the texture and consistency tests' verdict), when given.
-    """
-    invalid = ~np.isfinite(depth)
-    columns = np.arange(depth.shape[1], dtype=np.float32)[None, :]
-    with np.errstate(invalid='ignore'):
-        invalid |= columns - camera.depth_to_disparity(depth) < 0
-        span = max_depth - min_depth
-        invalid |= (depth <= min_depth + 1e-4 * span) | (depth >= max_depth - 1e-4 * span)
-        if max_scale_uncertainty is not None:
-            invalid |= scale_uncertainty > max_scale_uncertainty
-    if unknown is not None:
-        invalid |= unknown
-    return invalid

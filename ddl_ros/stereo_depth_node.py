@@ -36,7 +36,8 @@ from ddl_core.adaptation import AdaptConfig
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.geometry import StereoCamera, range_problem
 from ddl_core.guidance import GUIDANCE_MODES, Hints, depth_hints, points_to_hints
-from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
+from ddl_core.inference import NODE_DEFAULTS, DepthEstimator, DepthSettings
+from ddl_core.postprocess import PostProcessing
 from ddl_ros.conversions import (
     camera_from_infos,
     camera_info_from_camera,
@@ -148,6 +149,20 @@ _CHOICES = {'output_resolution': ('input', 'network'), 'depth_encoding': ('32FC1
             }
 
 
+def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> DepthSettings:
+    """The estimator's settings from the node's parameters (the one place the two are mapped)."""
+    post = PostProcessing(
+        guidance=p['guidance'], hint_scale=float(p['guidance_scale']), hint_agreement=float(p['hint_agreement']),
+        subpixel_radius=int(p['subpixel_radius']), min_texture=float(p['min_texture']),
+        texture_margin=int(p['texture_margin']), texture_noise_ratio=float(p['texture_noise_ratio']),
+        max_photometric_error=float(p['max_photometric_error']),
+        max_scale_uncertainty=float(p['uncertainty_threshold']), fill_holes=bool(p['fill_holes']))
+    # num_planes 0 = the checkpoint's.
+    return DepthSettings(min_depth=float(p['min_depth']), max_depth=float(p['max_depth']),
+                         num_planes=int(p['num_planes']) or default_planes,
+                         output_resolution=p['output_resolution'], post=post)
+
+
 class _Latest:
     """A one-slot mailbox: a newer set replaces an unprocessed older one (counted)."""
 
@@ -225,14 +240,7 @@ class _StereoDepth:
         if problem:
             raise ValueError(f'invalid parameter: {problem}')
         checkpoint = Path(p['checkpoint']) if p['checkpoint'] else DEFAULT_CHECKPOINT
-        options = dict(input_scale=p['input_scale'], min_depth=p['min_depth'], max_depth=p['max_depth'],
-                       num_planes=p['num_planes'] or None, output_resolution=p['output_resolution'],
-                       max_scale_uncertainty=p['uncertainty_threshold'] or None, fill_holes=p['fill_holes'],
-                       min_texture=p['min_texture'] or None, texture_margin=p['texture_margin'],
-                       texture_noise_ratio=p['texture_noise_ratio'],
-                       max_photometric_error=p['max_photometric_error'] or None,
-                       subpixel_radius=p['subpixel_radius'], guidance=p['guidance'],
-                       hint_scale=p['guidance_scale'], hint_agreement=p['hint_agreement'])
+        options = dict(input_scale=p['input_scale'])
         if p['onnx_model']:
             checkpoint = Path(p['onnx_model'])
             self.estimator = DepthEstimator.from_onnx(checkpoint, num_threads=p['num_threads'] or None,
@@ -243,6 +251,7 @@ class _StereoDepth:
         self._params = p
         self._checkpoint = checkpoint
         self._default_planes = self.estimator.model.config.num_planes
+        self.estimator.settings = settings_from_parameters(p, default_planes=self._default_planes)
         if p['adaptation.enabled']:
             if p['onnx_model']:
                 raise ValueError('adaptation.enabled needs a PyTorch checkpoint, not onnx_model')
@@ -357,25 +366,13 @@ class _StereoDepth:
         return SetParametersResult(successful=problem is None, reason=problem or '')
 
     def _apply_parameters(self, changes: list[Parameter]) -> None:
-        """Post-set: the accepted values take effect from the next set on."""
+        """Post-set: the accepted values take effect from the next set on, all at once (one
+        assignment: the worker reads the estimator's settings once per frame)."""
         estimator = self.estimator
         if estimator is None:
             return
         proposed = {**self._params, **{change.name: change.value for change in changes}}
-        estimator.min_depth, estimator.max_depth = float(proposed['min_depth']), float(proposed['max_depth'])
-        # 0 restores the checkpoint's plane count.
-        estimator.num_planes = int(proposed['num_planes']) or self._default_planes
-        estimator.output_resolution = proposed['output_resolution']
-        estimator.max_scale_uncertainty = proposed['uncertainty_threshold'] or None
-        estimator.fill_holes = bool(proposed['fill_holes'])
-        estimator.min_texture = proposed['min_texture'] or None
-        estimator.texture_margin = int(proposed['texture_margin'])
-        estimator.texture_noise_ratio = float(proposed['texture_noise_ratio'])
-        estimator.max_photometric_error = proposed['max_photometric_error'] or None
-        estimator.subpixel_radius = int(proposed['subpixel_radius'])
-        estimator.guidance = proposed['guidance']
-        estimator.hint_scale = float(proposed['guidance_scale'])
-        estimator.hint_agreement = float(proposed['hint_agreement'])
+        estimator.settings = settings_from_parameters(proposed, default_planes=self._default_planes)
         self._params = proposed
 
     # --- input -----------------------------------------------------------------------------------

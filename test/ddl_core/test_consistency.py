@@ -43,8 +43,10 @@ def test_estimator_drops_photometrically_inconsistent_depth() -> None:
     sample = render_random_pair(3, camera)
     torch.manual_seed(0)
     model = DDLNet(preset('fast').replace(num_planes=8))          # untrained: many wrong matches
-    plain = DepthEstimator(model).predict(sample.left, sample.right, camera)
-    checked = DepthEstimator(model, max_photometric_error=15.0).predict(sample.left, sample.right, camera)
+    from ddl_core.postprocess import PostProcessing
+    bare = PostProcessing.bare()
+    plain = DepthEstimator(model, post=bare).predict(sample.left, sample.right, camera)
+    checked = DepthEstimator(model, post=bare, max_photometric_error=15.0).predict(sample.left, sample.right, camera)
     error = photometric_error(sample.left.astype(np.float32) / 255, sample.right.astype(np.float32) / 255,
                               plain.depth, camera)
     bad = np.isfinite(plain.depth) & (error > 15.0)

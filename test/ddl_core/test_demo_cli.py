@@ -20,7 +20,8 @@ def test_demo_scores_the_shipped_network_beside_sgbm(tmp_path: Path, capsys) -> 
     assert len(rows) == 2
     network = rows[next(name for name in rows if name.startswith('DDL-Net'))]
     # The shipped weights on a held-out rendered pair: dense and metre-accurate (untrained: ~20 m).
-    assert float(network[columns.index('MAE')]) < 2.0 and float(network[columns.index('density')]) > 0.9
+    # The node's defaults: the texture test leaves the plain parts of the rendered street empty.
+    assert float(network[columns.index('MAE')]) < 2.0 and float(network[columns.index('density')]) > 0.8
     for name in ('sheet.png', 'pmae.png', 'depth.png', 'error.png'):
         assert cv2.imread(str(tmp_path / name)) is not None, name
     assert 'wrote' in capsys.readouterr().out

@@ -88,7 +88,7 @@ def test_input_scaling_scales_the_camera(model: DDLNet, sample) -> None:
     assert result.depth.shape == (34, 75)
     assert result.camera == CAMERA.resized(75, 34)
     assert result.camera.focal_baseline == pytest.approx(CAMERA.focal_baseline * 75 / 150)
-    net_res.output_resolution = 'input'     # same estimator: same oneDNN kernel choices
+    net_res.settings = net_res.with_changes(output_resolution='input')   # same estimator: same kernels
     full = net_res.predict(sample.left, sample.right, CAMERA)
     assert full.depth.shape == (67, 150) and full.camera == CAMERA
     # Nearest-neighbour upsampling: every output depth is one of the network's depths.
@@ -169,3 +169,44 @@ def test_guidance_options_and_hint_sizes_are_checked(model: DDLNet, sample) -> N
         DepthEstimator(model, hint_scale=1.5)
     with pytest.raises(ValueError, match='hints are 10x10'):
         DepthEstimator(model).predict(sample.left, sample.right, CAMERA, hints=depth_hints(np.ones((10, 10))))
+
+
+def test_a_settings_swap_during_a_frame_never_mixes_old_and_new(model: DDLNet, sample) -> None:
+    """The node changes settings from another thread; a frame in flight keeps the ones it started with."""
+    import threading
+    entered, release = threading.Event(), threading.Event()
+    seen: list[torch.Tensor] = []
+
+    class SlowNetwork:
+        config = model.config
+
+        def __call__(self, left, right, fb, cx, planes, *hints):  # type: ignore[no-untyped-def]
+            seen.append(planes.clone())
+            entered.set()
+            release.wait(10)
+            return model.eval()(left, right, fb, cx, planes, *hints)
+
+    estimator = DepthEstimator(SlowNetwork())  # type: ignore[arg-type]
+    results = []
+    worker = threading.Thread(target=lambda: results.append(estimator.predict(sample.left, sample.right, CAMERA)))
+    worker.start()
+    assert entered.wait(10)
+    estimator.settings = estimator.with_changes(min_depth=5.0, max_depth=30.0, num_planes=6, fill_holes=True)
+    release.set()
+    worker.join(10)
+    result, planes = results[0], seen[0]
+    assert (result.min_depth, result.max_depth, result.num_planes) == (planes[0, 0].item(), planes[0, -1].item(),
+                                                                      planes.shape[1]) == (1.0, 80.0, 8)
+    assert result.filled is None                        # the old post-processing too
+    assert estimator.predict(sample.left, sample.right, CAMERA).min_depth == 5.0   # the next frame: the new
+
+
+def test_with_no_options_the_estimator_is_the_node_and_bare_is_explicit(model: DDLNet) -> None:
+    from ddl_core.postprocess import PostProcessing
+    assert DepthEstimator(model).post == PostProcessing()
+    assert DepthEstimator(model).post.min_texture == 0.15
+    bare = DepthEstimator(model, post=PostProcessing.bare())
+    assert bare.post.min_texture == 0 and bare.post.texture_noise_ratio == 0
+    assert DepthEstimator(model, min_texture=None).post.min_texture == 0       # None: off, as before
+    with pytest.raises(ValueError, match='min_texture'):
+        PostProcessing(min_texture=-1.0)

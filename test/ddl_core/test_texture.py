@@ -30,8 +30,10 @@ def test_estimator_publishes_nothing_on_a_blank_sky_and_keeps_textured_surfaces(
     left[:25], right[:25] = (150, 180, 230), (150, 180, 230)                  # a plain sky band in both views
     torch.manual_seed(0)
     model = DDLNet(preset('fast').replace(num_planes=8))
-    plain = DepthEstimator(model).predict(left, right, camera)
-    safe = DepthEstimator(model, min_texture=0.5).predict(left, right, camera)
+    from ddl_core.postprocess import PostProcessing
+    plain = DepthEstimator(model, post=PostProcessing.bare()).predict(left, right, camera)
+    safe = DepthEstimator(model, post=PostProcessing.bare(), min_texture=0.5, texture_margin=3).predict(
+        left, right, camera)
     assert np.isfinite(plain.depth[:12]).mean() > 0.5                        # the raw network guesses
     assert not np.isfinite(safe.depth[:12]).any() and np.isinf(safe.scale_uncertainty[:12]).all()
     # Clearly textured pixels (4x the threshold) keep their depth, except within the 3 px margin

@@ -54,19 +54,19 @@ def test_runtime_changes_are_validated_and_applied(context: Context, checkpoint:
                                   Parameter('uncertainty_threshold', value=2.5)])
         assert all(r.successful for r in ok)
         assert (node.estimator.max_depth, node.estimator.num_planes) == (40.0, 16)
-        assert node.estimator.max_scale_uncertainty == 2.5
+        assert node.estimator.post.max_scale_uncertainty == 2.5
         read_only = node.set_parameters([Parameter('input_scale', value=0.5)])[0]
         assert not read_only.successful                 # needs a restart
         assert node.set_parameters([Parameter('num_planes', value=0)])[0].successful
         assert node.estimator.num_planes == 8           # 0 restores the checkpoint's
         assert node.set_parameters([Parameter('fill_holes', value=True), Parameter('min_texture', value=1.5)])[0].successful
-        assert node.estimator.fill_holes and node.estimator.min_texture == 1.5
+        assert node.estimator.post.fill_holes and node.estimator.post.min_texture == 1.5
         assert node.set_parameters([Parameter('texture_margin', value=5),
                                     Parameter('max_photometric_error', value=12.0)])[0].successful
-        assert (node.estimator.texture_margin, node.estimator.max_photometric_error) == (5, 12.0)
-        assert node.estimator.subpixel_radius == 0      # off by default
+        assert (node.estimator.post.texture_margin, node.estimator.post.max_photometric_error) == (5, 12.0)
+        assert node.estimator.post.subpixel_radius == 0      # off by default
         assert node.set_parameters([Parameter('subpixel_radius', value=3)])[0].successful
-        assert node.estimator.subpixel_radius == 3
+        assert node.estimator.post.subpixel_radius == 3
         assert not node.set_parameters([Parameter('subpixel_radius', value=-1)])[0].successful
     finally:
         node.shutdown()
@@ -305,11 +305,12 @@ def test_guidance_switches_at_run_time_and_topic_hints_pair_by_stamp(context: Co
     from ddl_ros.conversions import depth_to_image, stamp_msg
     node = make_node(context, checkpoint)
     try:
-        assert node.estimator.guidance == 'none'
+        assert node.estimator.post.guidance == 'none'
         assert not node.set_parameters([Parameter('guidance', value='lidar')])[0].successful
         assert node.set_parameters([Parameter('guidance', value='topic'), Parameter('guidance_scale', value=1.0),
                                     Parameter('hint_agreement', value=2.0)])[0].successful
-        assert (node.estimator.guidance, node.estimator.hint_scale, node.estimator.hint_agreement) == ('topic', 1.0, 2.0)
+        post = node.estimator.post
+        assert (post.guidance, post.hint_scale, post.hint_agreement) == ('topic', 1.0, 2.0)
         camera = DRIVINGSTEREO_HALF.resized(64, 32)
         depth = np.full((32, 64), 9.0, np.float32)
         node._hints['depth'].add(5_000, depth_to_image(depth, Header(stamp=stamp_msg(5_000), frame_id='cam')))

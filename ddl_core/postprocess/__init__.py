@@ -1,0 +1,142 @@
+"""What happens to the network's depth before it is published: one frozen object, one declared order.
+
+``PostProcessing.apply`` runs, in this order:
+
+1. **sub-pixel refinement** (``subpixel_radius``, ``ddl_core.subpixel``): ZNCC matching at the
+   network input's full resolution around the network's disparity;
+2. **hints** (``ddl_core.guidance``): a guided network's trust head decides per pixel whether the
+   hint's own value is published; without one, a hint is kept where the network's disparity is
+   within ``hint_agreement`` px of it;
+3. **the tests** that say "unknown": the texture test (``min_texture``, ``texture_margin``,
+   ``texture_noise_ratio``; ``ddl_core.texture``) and the photometric consistency test
+   (``max_photometric_error``; ``ddl_core.consistency``); unknown pixels get an infinite SU;
+4. **the no-estimate mask** (``no_estimate_mask``): not finite, a match outside the right image,
+   saturated at either end of the range, SU above ``max_scale_uncertainty``, or unknown;
+5. **hole filling** (``fill_holes``; ``ddl_core.fill``): the KITTI background fill, filled pixels
+   flagged and given an infinite SU.
+
+Thresholds are off at 0. ``PostProcessing()`` is the node's default; ``PostProcessing.bare()``
+the network as it is.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from ddl_core.consistency import photometric_error
+from ddl_core.fill import background_fill
+from ddl_core.geometry import StereoCamera
+from ddl_core.guidance import GUIDANCE_MODES, Hints, fuse_hints
+from ddl_core.subpixel import refine_depth
+from ddl_core.texture import textureless_mask
+
+__all__ = ['PostProcessed', 'PostProcessing', 'no_estimate_mask']
+
+FloatMap = npt.NDArray[np.float32]
+BoolMap = npt.NDArray[np.bool_]
+
+
+class PostProcessed(NamedTuple):
+    depth: FloatMap               # NaN where there is no estimate (before the fill)
+    scale_uncertainty: FloatMap   # metres; inf where unknown or filled
+    filled: BoolMap | None        # with fill_holes: where the depth was filled in
+    hinted: BoolMap | None        # with hints: where the hint's own value was kept
+
+
+@dataclass(frozen=True)
+class PostProcessing:
+    """The estimator's per-pixel steps and their settings (validated once)."""
+
+    guidance: str = 'none'                  # where hints come from: none | sgbm | topic
+    hint_scale: float = 0.5                 # the size sgbm hints are matched at, (0, 1]
+    hint_agreement: float = 1.0             # px; unguided checkpoints keep a hint this close (0 = never)
+    subpixel_radius: int = 0                # px; 0 = off
+    min_texture: float = 0.15               # grey levels of RMS gradient; 0 = off
+    texture_margin: int = 5                 # px around plain regions
+    texture_noise_ratio: float = 0.13       # x the frame's noise sigma, where higher; 0 = off
+    max_photometric_error: float = 0.0      # grey levels; 0 = off
+    max_scale_uncertainty: float = 0.0      # metres; 0 = off
+    fill_holes: bool = False
+
+    def __post_init__(self) -> None:
+        if self.guidance not in GUIDANCE_MODES:
+            raise ValueError(f'guidance must be one of {", ".join(GUIDANCE_MODES)}, got {self.guidance!r}')
+        if not 0 < self.hint_scale <= 1:
+            raise ValueError(f'hint_scale must be in (0, 1], got {self.hint_scale}')
+        for name in ('hint_agreement', 'subpixel_radius', 'min_texture', 'texture_margin', 'texture_noise_ratio',
+                     'max_photometric_error', 'max_scale_uncertainty'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)) or not value >= 0:
+                raise ValueError(f'{name} must be a number >= 0 (0 = off), got {value!r}')
+        if int(self.subpixel_radius) != self.subpixel_radius or int(self.texture_margin) != self.texture_margin:
+            raise ValueError('subpixel_radius and texture_margin must be whole pixels')
+
+    @classmethod
+    def bare(cls) -> PostProcessing:
+        """The network's depth as it is: no hints, no tests, no refinement (only the no-estimate mask)."""
+        return cls(min_texture=0.0, texture_noise_ratio=0.0)
+
+    def replace(self, **changes: object) -> PostProcessing:
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    def apply(self, depth: FloatMap, scale_uncertainty: FloatMap, left: npt.NDArray[np.floating],
+              right: npt.NDArray[np.floating], camera: StereoCamera, *, min_depth: float, max_depth: float,
+              hints: Hints | None = None, trust: FloatMap | None = None) -> PostProcessed:
+        """The steps above on the network's maps (H, W) for the (H, W, 3) float pair it saw, of ``camera``."""
+        scale = scale_uncertainty
+        if self.subpixel_radius:
+            depth = refine_depth(left, right, depth, camera, radius=int(self.subpixel_radius)).depth
+        hinted: BoolMap | None = None
+        if hints is not None and trust is not None:
+            hinted = hints.valid & (trust > 0.5)
+            depth = np.where(hinted, hints.depth, depth).astype(np.float32)
+            scale = np.where(hinted, hints.sigma, scale).astype(np.float32)
+        elif hints is not None and self.hint_agreement > 0:
+            depth, scale, hinted = fuse_hints(depth, scale, hints, camera, agreement=self.hint_agreement)
+        unknown: BoolMap | None = None
+        if self.min_texture:
+            unknown = textureless_mask(left, min_texture=self.min_texture, margin=int(self.texture_margin),
+                                       noise_ratio=self.texture_noise_ratio)
+        if self.max_photometric_error:
+            inconsistent = photometric_error(left, right, depth, camera) > self.max_photometric_error
+            unknown = inconsistent if unknown is None else unknown | inconsistent
+        invalid = no_estimate_mask(depth, scale, camera, min_depth=min_depth, max_depth=max_depth,
+                                   max_scale_uncertainty=self.max_scale_uncertainty or None, unknown=unknown)
+        depth = np.where(invalid, np.float32(np.nan), depth).astype(np.float32)
+        if unknown is not None:       # unknown: an infinite uncertainty, not the network's
+            scale = np.where(unknown, np.float32(np.inf), scale)
+        if hinted is not None:
+            hinted = hinted & np.isfinite(depth)
+        filled: BoolMap | None = None
+        if self.fill_holes:
+            depth, filled = background_fill(depth)
+            scale = np.where(filled, np.float32(np.inf), scale)
+        return PostProcessed(depth=depth, scale_uncertainty=scale.astype(np.float32), filled=filled, hinted=hinted)
+
+
+def no_estimate_mask(depth: FloatMap, scale_uncertainty: FloatMap, camera: StereoCamera, *,
+                     min_depth: float, max_depth: float, max_scale_uncertainty: float | None = None,
+                     unknown: BoolMap | None = None) -> BoolMap:
+    """True where the network's depth is no estimate (published as NaN, REP 117):
+
+    * not finite;
+    * its match would lie left of the right image (x - d < 0, d = fB / Z + cx offset);
+    * saturated at either end of [min_depth, max_depth] (the truth is there or beyond: unknown);
+    * scale uncertainty above ``max_scale_uncertainty`` (m), when given;
+    * ``unknown`` (the texture and consistency tests' verdict), when given.
+    """
+    invalid = ~np.isfinite(depth)
+    columns = np.arange(depth.shape[1], dtype=np.float32)[None, :]
+    with np.errstate(invalid='ignore'):
+        invalid |= columns - camera.depth_to_disparity(depth) < 0
+        span = max_depth - min_depth
+        invalid |= (depth <= min_depth + 1e-4 * span) | (depth >= max_depth - 1e-4 * span)
+        if max_scale_uncertainty is not None:
+            invalid |= scale_uncertainty > max_scale_uncertainty
+    if unknown is not None:
+        invalid |= unknown
+    return invalid
