@@ -46,6 +46,7 @@ from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
+from ddl_core.postprocess import PostProcessing
 
 Frame = tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]
 #: depth, or (depth, scale uncertainty) for the network
@@ -188,6 +189,7 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
         label = path.stem if path.parent.name == 'weights' else f'{path.parent.name}/{path.stem}'
         for suffix, options in variants:
             estimator = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
+                                                       post=PostProcessing.bare(),
                                                        max_depth=max_depth, **options)
 
             def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera,

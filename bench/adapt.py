@@ -31,6 +31,7 @@ from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.geometry import StereoCamera
 from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
+from ddl_core.postprocess import PostProcessing
 
 
 def main() -> int:
@@ -62,7 +63,7 @@ def main() -> int:
     options: dict[str, float] = dict(NODE_DEFAULTS) if args.node_defaults else {}
     if args.subpixel_radius:
         options['subpixel_radius'] = args.subpixel_radius
-    before = DepthEstimator(model, min_depth=low, max_depth=high, **options)
+    before = DepthEstimator(model, min_depth=low, max_depth=high, post=PostProcessing.bare(), **options)
     config = AdaptConfig(proxy_weight=args.proxy, photometric_weight=args.photometric,
                          smoothness_weight=args.smoothness, lr=args.lr, crop=tuple(args.crop),
                          min_depth=low, max_depth=high)
@@ -80,7 +81,7 @@ def main() -> int:
             print(f'step {adapter.steps}: loss {losses.total:.4f} (proxy {losses.proxy:.4f}, photometric '
                   f'{losses.photometric:.4f}, smoothness {losses.smoothness:.4f})', flush=True)
     cpu_minutes = (time.process_time() - started) / 60
-    after = DepthEstimator(model, min_depth=low, max_depth=high, **options)
+    after = DepthEstimator(model, min_depth=low, max_depth=high, post=PostProcessing.bare(), **options)
 
     def sgbm(left: np.ndarray, right: np.ndarray, camera) -> np.ndarray:  # type: ignore[no-untyped-def]
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, low))

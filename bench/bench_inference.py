@@ -31,6 +31,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int, checkpo
     from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
     from ddl_core.inference import NODE_DEFAULTS, PRECISE_SUBPIXEL_RADIUS, DepthEstimator
     from ddl_core.model import DDLNet
+    from ddl_core.postprocess import PostProcessing
 
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
@@ -68,7 +69,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int, checkpo
             elif variant == 'precise':
                 options = {**NODE_DEFAULTS, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}
             estimator = DepthEstimator(model, input_scale=0.5 if variant == 'half' else 1.0,
-                                       compile=variant == 'compile', **options)
+                                       compile=variant == 'compile', post=PostProcessing.bare(), **options)
 
         def call() -> object:
             return estimator.predict(sample.left, sample.right, camera)

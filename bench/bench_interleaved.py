@@ -26,6 +26,7 @@ from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.inference import NODE_DEFAULTS, PRECISE_SUBPIXEL_RADIUS, DepthEstimator
+from ddl_core.postprocess import PostProcessing
 
 REFERENCE = 'OpenCV SGBM 3-way, grey, 128 disp. (SGBM-128)'
 
@@ -52,7 +53,7 @@ def main() -> int:
     for path in args.checkpoint:
         model, _ = load_checkpoint(path)
         for label, options in variants:
-            estimator = DepthEstimator(model, **options)  # type: ignore[arg-type]
+            estimator = DepthEstimator(model, post=PostProcessing.bare(), **options)  # type: ignore[arg-type]
             methods[f'`{path}` {label}'] = lambda estimator=estimator: estimator.predict(
                 sample.left, sample.right, sample.camera)
     for call in methods.values():       # warm-up

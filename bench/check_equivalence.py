@@ -25,6 +25,7 @@ from ddl_core.data.synthetic import DRIVINGSTEREO_HALF
 from ddl_core.inference import DepthEstimator
 from ddl_core.metrics import DepthErrorAccumulator, format_pmae_table
 from ddl_core.model.layers import Conv3d
+from ddl_core.postprocess import PostProcessing
 
 
 @contextlib.contextmanager
@@ -50,8 +51,8 @@ def main() -> int:
     render_cache(args.cache_dir, seeds, camera=DRIVINGSTEREO_HALF, workers=2)
     frames = CachedFrames([cache_path(args.cache_dir, s) for s in seeds])
     model, _ = load_checkpoint(args.checkpoint)
-    optimised = DepthEstimator(model)
-    reference = DepthEstimator(model)
+    optimised = DepthEstimator(model, post=PostProcessing.bare())
+    reference = DepthEstimator(model, post=PostProcessing.bare())
     reference.model = model.eval()              # as trained: no folding, default memory format
     accumulators = {'optimised': DepthErrorAccumulator(), 'reference': DepthErrorAccumulator()}
     largest = 0.0

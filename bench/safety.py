@@ -35,6 +35,7 @@ from outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.consistency import photometric_error
 from ddl_core.fill import background_fill
 from ddl_core.inference import DepthEstimator
+from ddl_core.postprocess import PostProcessing
 from ddl_core.texture import horizontal_texture, noise_sigma
 
 
@@ -112,10 +113,12 @@ def main() -> int:
     parser.add_argument('--threads', type=int, default=None)
     args = parser.parse_args()
     road = network_maps(DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.0,
+                                                       post=PostProcessing.bare(),
                                                        max_depth=80.0),
                         outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed,
                                             noise=args.noise))
     moto = network_maps(DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.5,
+                                                       post=PostProcessing.bare(),
                                                        max_depth=6.0), motorcycle_frames())
     print(f'{args.checkpoint}: {args.road} road scenes (seeds {args.road_seed}+, noise {args.noise:g} grey levels), '
           'range 1-80 m; Motorcycle 1.5-6 m\n')

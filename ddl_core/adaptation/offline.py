@@ -16,6 +16,7 @@ from ddl_core.errors import DDLError
 from ddl_core.fill import background_fill
 from ddl_core.inference import DepthEstimator
 from ddl_core.model import DDLNet
+from ddl_core.postprocess import PostProcessing
 
 __all__ = ['AdaptationReport', 'FrameScores', 'adapt_on_frames', 'score_frames', 'split_held_out']
 
@@ -72,7 +73,7 @@ def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config
     (depth, confidence) across calls (before and after adaptation score the same frames)."""
     proxies = {} if proxies is None else proxies
     estimator = DepthEstimator(model, min_depth=config.min_depth, max_depth=config.max_depth,
-                               num_planes=config.num_planes or None)
+                               num_planes=config.num_planes or None, post=PostProcessing.bare())
     sums = dict.fromkeys(('photometric', 'proxy', 'gt_dense', 'gt_valid'), 0.0)
     counts = dict.fromkeys(sums, 0)
     gt_pixels = valid_pixels = 0
