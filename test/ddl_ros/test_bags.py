@@ -16,6 +16,9 @@ from ddl_ros.bagtools import decode, read_messages
 from ddl_ros.graph import Recorder, replay
 from ddl_ros.launching import run_pipeline
 
+#: These start processes or a ROS graph: ``pytest -m "not integration"`` skips them.
+pytestmark = pytest.mark.integration
+
 
 def convert(tmp_path: Path, *extra: str) -> tuple[int, Path]:
     out = tmp_path / 'bag'

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from test_node_graph import ROOT, Driver, good_set
 
 from ddl_core.adaptation import AdaptConfig
@@ -15,6 +16,9 @@ from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.inference import DepthEstimator
 from ddl_ros.launching import node_command
 from ddl_ros.live_adaptation import LiveAdaptation
+
+#: These start processes or a ROS graph: ``pytest -m "not integration"`` skips them.
+pytestmark = pytest.mark.integration
 
 CAMERA = DRIVINGSTEREO_HALF.resized(320, 160)
 
@@ -47,9 +51,9 @@ def test_steps_in_the_background_swap_weights_and_save(tmp_path: Path) -> None:
     assert metadata['adaptation_steps'] == live.steps and metadata['source'] == 'test'
     # Nothing adapted, nothing written: a save never records unchanged weights as adapted.
     idle = LiveAdaptation(model, AdaptConfig(), on_weights=on_weights, save_path=tmp_path / 'idle.pt',
-                          save_period_sec=0.0)
-    time.sleep(0.5)
-    idle.stop()
+                          save_period_sec=3600.0)
+    assert idle.save() is None                 # the periodic save calls this: nothing adapted, nothing written
+    idle.stop()                                # and stopping saves too
     assert idle.saves == 0 and not (tmp_path / 'idle.pt').exists()
 
 

@@ -24,6 +24,9 @@ from graph_driver import (
 from ddl_ros.conversions import array_to_image
 from ddl_ros.launching import node_command
 
+#: These start processes or a ROS graph: ``pytest -m "not integration"`` skips them.
+pytestmark = pytest.mark.integration
+
 
 @pytest.fixture(scope='module')
 def node_process(node_checkpoint: Path, tmp_path_factory):

@@ -18,6 +18,9 @@ from graph_driver import ROOT, Driver, good_set
 
 from ddl_ros.launching import node_command
 
+#: These start processes or a ROS graph: ``pytest -m "not integration"`` skips them.
+pytestmark = pytest.mark.integration
+
 TRIES = int(os.environ.get('DDL_SHUTDOWN_TRIES', '4'))
 
 
