@@ -35,7 +35,7 @@ test: lint
 	$(PY) -m pytest -q test
 
 bench: $(STAMP)
-	$(PY) bench/bench_inference.py
+	$(PY) -m bench.bench_inference
 
 clean:
 	rm -rf $(VENV) out build install log *.egg-info

@@ -25,12 +25,11 @@ SGBM + the same fill. Columns (metres):
 * ``error > 2 SU``: the share of the network's estimates whose error exceeds twice its scale
   uncertainty (calibration; a Laplace or Gaussian error would give ~14 % / 5 %).
 
-    python bench/accuracy.py --checkpoint ddl_core/weights/ddlnet_fast.pt [more.pt ...] --road 3
+    python -m bench.accuracy --checkpoint ddl_core/weights/ddlnet_fast.pt [more.pt ...] --road 3
 """
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -38,10 +37,7 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
-
-from outside_scenes import DEFAULT_PHOTOS, outside_road_frames
-
+from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera

@@ -9,23 +9,19 @@ against SGBM and SGBM + fill (``bench/accuracy.py``'s columns):
   the training's (672x376, f 500 px, B 12 cm: a compact stereo camera; range 1-40 m), adapted on
   their pairs.
 
-    python bench/adapt.py --minutes 5 --set motorcycle
+    python -m bench.adapt --minutes 5 --set motorcycle
 """
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
-
-from accuracy import motorcycle_frames, score_frames, table
-from outside_scenes import outside_road_frames
-
+from bench.accuracy import motorcycle_frames, score_frames, table
+from bench.outside_scenes import outside_road_frames
 from ddl_core.adaptation import AdaptConfig, Adapter, sgbm_proxy
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint

@@ -1,6 +1,6 @@
 """Speed and peak memory of DepthEstimator.predict per preset vs OpenCV SGBM, on one rendered pair.
 
-    python bench/bench_inference.py [--runs 5] [--presets fast paper] [--size 881x400] [--threads 2 1]
+    python -m bench.bench_inference [--runs 5] [--presets fast paper] [--size 881x400] [--threads 2 1]
 
 Every measurement runs in its own fresh process (so peak RSS is that method's alone), on the same
 rendered DrivingStereo-size pair, in this one invocation; ratios are to SGBM with 128 disparities.
@@ -65,9 +65,9 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int, checkpo
             # precise: those and the sub-pixel refinement (subpixel_radius 3, off by default).
             options: dict[str, Any] = {}
             if variant == 'safe':
-                options = dict(NODE_DEFAULTS)
+                options = {**NODE_DEFAULTS, 'guidance': 'none'}
             elif variant == 'precise':
-                options = {**NODE_DEFAULTS, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}
+                options = {**NODE_DEFAULTS, 'guidance': 'none', 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}
             estimator = DepthEstimator(model, input_scale=0.5 if variant == 'half' else 1.0,
                                        compile=variant == 'compile', post=PostProcessing.bare(), **options)
 

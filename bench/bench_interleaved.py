@@ -1,6 +1,6 @@
 """Speed of checkpoints and estimator options against OpenCV SGBM, interleaved in one process.
 
-    python bench/bench_interleaved.py --checkpoint ddl_core/weights/ddlnet_fast.pt [more.pt ...] --rounds 15
+    python -m bench.bench_interleaved --checkpoint ddl_core/weights/ddlnet_fast.pt [more.pt ...] --rounds 15
 
 ``bench_inference.py`` runs each method in its own process (for its peak memory); on a machine whose
 speed drifts that compares methods measured minutes apart. This one times every method once per
@@ -46,10 +46,11 @@ def main() -> int:
         REFERENCE: lambda: sgbm_depth(grey[0], grey[1], sample.camera, num_disparities=128, pad=False),
         f'OpenCV SGBM 3-way, colour, padded, {reach} disp. (1-80 m)':
             lambda: sgbm_depth(sample.left, sample.right, sample.camera, num_disparities=reach)}
-    variants = (('network', {}), ('+ texture test', dict(NODE_DEFAULTS)),
-                ('+ texture test + sub-pixel 3 px', {**NODE_DEFAULTS, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}),
-                ('+ texture test + SGBM hints (half size)', {**NODE_DEFAULTS, 'guidance': 'sgbm'}),
-                ('+ texture test + SGBM hints (full size)', {**NODE_DEFAULTS, 'guidance': 'sgbm', 'hint_scale': 1.0}))
+    texture = {**NODE_DEFAULTS, 'guidance': 'none'}
+    variants = (('network', {}), ('+ texture test', texture),
+                ('+ texture test + sub-pixel 3 px', {**texture, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}),
+                ('+ texture test + SGBM hints (half size)', {**texture, 'guidance': 'sgbm'}),
+                ('+ texture test + SGBM hints (full size)', {**texture, 'guidance': 'sgbm', 'hint_scale': 1.0}))
     for path in args.checkpoint:
         model, _ = load_checkpoint(path)
         for label, options in variants:

@@ -1,6 +1,6 @@
 """The node under a steady camera stream: output rate, end-to-end latency over time, drops, peak RSS.
 
-    python bench/bench_node.py [--seconds 120] [--rate 10] [--width 881 --height 400]
+    python -m bench.bench_node [--seconds 120] [--rate 10] [--width 881 --height 400]
 
 Publishes rendered pairs (restamped with the current time) at --rate Hz to a stereo_depth_node
 process with the shipped checkpoint, for --seconds, on loopback; measures left-stamp -> depth-received
@@ -17,10 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))   # run from a checkout without installing
+from ddl_ros.launching import loopback_environment, node_command
 
-from ddl_ros.launching import loopback_environment, node_command  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> int:

@@ -1,6 +1,6 @@
 """Accuracy of a fixed checkpoint with and without the inference-only speed-ups, on the same frames.
 
-    python bench/check_equivalence.py [--checkpoint ddl_core/weights/ddlnet_fast.pt] [--seeds 2000000:20]
+    python -m bench.check_equivalence [--checkpoint ddl_core/weights/ddlnet_fast.pt] [--seeds 2000000:20]
 
 "optimised" is DepthEstimator as shipped (BatchNorm folded, channels-last 2-D convs, plane-split
 Conv3d, the entry conv without the concatenation). "reference" is the same checkpoint run plainly:

@@ -15,22 +15,18 @@ Scene sets as in ``bench/accuracy.py`` (the real Middlebury Motorcycle pair; roa
 Besides accuracy.py's columns it prints, per 10 m bin beyond 40 m and overall, the method's error
 on the pixels where it and SGBM both answer next to SGBM's error on the same pixels.
 
-    python bench/guided.py --checkpoint ddl_core/weights/ddlnet_fast.pt out/train/guided/best.pt --road 3
+    python -m bench.guided --checkpoint ddl_core/weights/ddlnet_fast.pt out/train/guided/best.pt --road 3
 """
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
-
-from accuracy import FAR_BINS, RANGE, Frame, Predictor, Scores, motorcycle_frames, table
-from outside_scenes import DEFAULT_PHOTOS, outside_road_frames
-
+from bench.accuracy import FAR_BINS, RANGE, Frame, Predictor, Scores, motorcycle_frames, table
+from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.fill import background_fill
@@ -144,11 +140,11 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
         for mode in guidance:
             variants = [('', 0.5)] + ([(' full-size hints', 1.0)] if full_size_hints and mode == 'sgbm' else [])
             for suffix, scale in variants:
-                estimator = DepthEstimator.from_checkpoint(path, guidance=mode, hint_scale=scale,
-                                                           **options)  # type: ignore[arg-type]
+                estimator = DepthEstimator.from_checkpoint(
+                    path, **{**options, 'guidance': mode, 'hint_scale': scale})  # type: ignore[arg-type]
                 methods[f'{label} guidance {mode}{suffix}'] = network(estimator)
     if lidar and first_guided is not None:
-        estimator = DepthEstimator.from_checkpoint(first_guided, guidance='topic', **options)  # type: ignore[arg-type]
+        estimator = DepthEstimator.from_checkpoint(first_guided, **{**options, 'guidance': 'topic'})  # type: ignore[arg-type]
         methods[f'{first_guided.parent.name}/{first_guided.stem} LiDAR {lidar:.0%}'] = network(estimator, lidar)
     return methods
 

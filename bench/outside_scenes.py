@@ -8,7 +8,7 @@ far backdrop with OpenCV perspective warps, composited far to near (painter's al
 plain sky with no depth, rendered at twice the size and area-downsampled (anti-aliasing). Depth is
 exact: per pixel, from the plane equation of the nearest surface covering it.
 
-    python bench/outside_scenes.py --out out/outside --count 3    # writes PNGs to look at
+    python -m bench.outside_scenes --out out/outside --count 3    # writes PNGs to look at
 """
 from __future__ import annotations
 

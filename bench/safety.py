@@ -13,7 +13,7 @@ Columns: ``sky < 40 m``, the share of sky pixels published nearer than half the 
 them; ``dense MAE`` after the KITTI background fill; ``err > 2 SU``, calibration of what is left;
 and on the Motorcycle pair its density and own MAE (no sky there: what the tests cost on a real pair).
 
-    python bench/safety.py --checkpoint ddl_core/weights/ddlnet_fast.pt --road 6 --road-seed 7100000
+    python -m bench.safety --checkpoint ddl_core/weights/ddlnet_fast.pt --road 6 --road-seed 7100000
 
 The selection set is seeds 7100000+; the reported one 7000000+ (as bench/accuracy.py).
 """
@@ -21,17 +21,13 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench/ is a folder of scripts, not a package
-
-from accuracy import motorcycle_frames
-from outside_scenes import DEFAULT_PHOTOS, outside_road_frames
-
+from bench.accuracy import motorcycle_frames
+from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.consistency import photometric_error
 from ddl_core.fill import background_fill
 from ddl_core.inference import DepthEstimator

@@ -1,6 +1,6 @@
 """Long soak of the node: bench_node.py for --minutes at 10 Hz, one table row per 10 minutes.
 
-    python bench/soak.py --minutes 120 [--rate 10] [--param NAME:=VALUE ...]
+    python -m bench.soak --minutes 120 [--rate 10] [--param NAME:=VALUE ...]
 
 Prints per-window output count, latency p50/p95/max and node RSS, the RSS slope after warm-up
 (MiB/hour: flat means no leak) and the per-set accounting of every set the node completed.

@@ -1,0 +1,55 @@
+"""One-frame runs of the benchmark scripts behind the README's numbers: they run, and say what they measure.
+
+Photos for the outside road scenes are made here (the scripts default to a Debian package that CI
+does not install); the real Motorcycle pair needs scikit-image, so these runs leave it out.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from bench import accuracy, bench_interleaved, guided, outside_scenes
+
+
+@pytest.fixture(scope='module')
+def photos(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp('photos')
+    rng = np.random.default_rng(0)
+    for index in range(3):
+        noise = cv2.resize(rng.integers(0, 256, (48, 64, 3), dtype=np.uint8), (512, 384), interpolation=cv2.INTER_CUBIC)
+        cv2.imwrite(str(folder / f'photo{index}.jpg'), noise)
+    return folder
+
+
+def run(module, monkeypatch: pytest.MonkeyPatch, *args: str) -> None:
+    monkeypatch.setattr(sys, 'argv', [module.__name__, *args])
+    assert module.main() in (0, None)
+
+
+def test_outside_scenes(photos: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(outside_scenes, monkeypatch, '--count', '1', '--photos', str(photos), '--out', str(tmp_path))
+    assert (tmp_path / '0_left.png').is_file() and 'scene 0: depth' in capsys.readouterr().out
+
+
+def test_accuracy(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(accuracy, monkeypatch, '--road', '1', '--no-motorcycle', '--photos', str(photos), '--threads', '1',
+        '--min-texture', '0.15')
+    out = capsys.readouterr().out
+    assert '| SGBM |' in out and '| ddlnet_fast + texture 0.15' in out and '[40, 50) dense / own' in out
+
+
+def test_guided(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(guided, monkeypatch, '--road', '1', '--no-motorcycle', '--photos', str(photos), '--threads', '1',
+        '--guidance', 'none')
+    out = capsys.readouterr().out
+    assert '| SGBM (scene range) |' in out and 'Where the method and SGBM both answer' in out
+
+
+def test_bench_interleaved(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(bench_interleaved, monkeypatch, '--rounds', '1', '--threads', '1')
+    out = capsys.readouterr().out
+    assert '| OpenCV SGBM 3-way, grey, 128 disp. (SGBM-128) |' in out and 'SGBM hints (full size)' in out
