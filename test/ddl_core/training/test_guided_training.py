@@ -29,3 +29,19 @@ def test_guided_training_moves_the_hint_layers_and_the_trust_head(tmp_path: Path
     for prefix in ('coarse.aggregation.hint_conv.', 'coarse.hint_gain', 'refinement.hint_gain', 'trust.'):
         moved = [name for name in state if name.startswith(prefix) and not torch.equal(state[name], before[name])]
         assert moved, prefix
+
+
+def test_config_overrides_from_the_command_line() -> None:
+    import pytest
+
+    from ddl_core.errors import ConfigError
+    from ddl_core.training.cli import with_overrides
+    from ddl_core.training.config import load_train_config
+    config = load_train_config(Path(__file__).resolve().parents[3] / 'config' / 'train' / 'guided_gpu.yaml')
+    changed = with_overrides(config, ['data.train_count=4', 'schedule.batch_size=2', 'run.device=cpu'])
+    assert (changed.data.train_count, changed.schedule.batch_size, changed.run.device) == (4, 2, 'cpu')
+    assert changed.model == config.model and changed.hints == config.hints
+    with pytest.raises(ConfigError, match='SECTION.KEY=VALUE'):
+        with_overrides(config, ['data.no_such_key=1'])
+    with pytest.raises(ConfigError):
+        with_overrides(config, ['schedule.batch_size=-1'])     # validated again
