@@ -109,7 +109,8 @@ def dense_bins_table(scores: dict[str, Scores]) -> str:
 
 def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: float, max_depth: float,
                 guidance: list[str], full_size_hints: bool, lidar: float, threads: int | None,
-                agreement: float) -> dict[str, Predictor]:
+                agreement: float, trusts: list[float] | None = None) -> dict[str, Predictor]:
+    trusts = trusts or [0.5]
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
 
@@ -119,7 +120,7 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
 
     methods: dict[str, Predictor] = {'SGBM': sgbm, 'SGBM (scene range)': sgbm_scene}
     options = dict(NODE_DEFAULTS, num_threads=threads, min_depth=min_depth, max_depth=max_depth,
-                   hint_agreement=agreement)
+                   hint_agreement=agreement, hint_trust=trusts[0])
 
     def network(estimator: DepthEstimator, lidar_density: float = 0.0) -> Predictor:
         def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> tuple[np.ndarray, np.ndarray]:
@@ -140,9 +141,11 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
         for mode in guidance:
             variants = [('', 0.5)] + ([(' full-size hints', 1.0)] if full_size_hints and mode == 'sgbm' else [])
             for suffix, scale in variants:
-                estimator = DepthEstimator.from_checkpoint(
-                    path, **{**options, 'guidance': mode, 'hint_scale': scale})  # type: ignore[arg-type]
-                methods[f'{label} guidance {mode}{suffix}'] = network(estimator)
+                for trust in (trusts if guided and mode == 'sgbm' else trusts[:1]):
+                    named = f' trust {trust:g}' if guided and mode == 'sgbm' and len(trusts) > 1 else ''
+                    estimator = DepthEstimator.from_checkpoint(path, **{
+                        **options, 'guidance': mode, 'hint_scale': scale, 'hint_trust': trust})  # type: ignore[arg-type]
+                    methods[f'{label} guidance {mode}{suffix}{named}'] = network(estimator)
     if lidar and first_guided is not None:
         estimator = DepthEstimator.from_checkpoint(first_guided, **{**options, 'guidance': 'topic'})  # type: ignore[arg-type]
         methods[f'{first_guided.parent.name}/{first_guided.stem} LiDAR {lidar:.0%}'] = network(estimator, lidar)
@@ -155,6 +158,8 @@ def main() -> int:
     parser.add_argument('--guidance', nargs='+', default=['none', 'sgbm'], choices=['none', 'sgbm'])
     parser.add_argument('--full-size-hints', action='store_true', help='also SGBM hints matched at full size')
     parser.add_argument('--agreement', type=float, default=1.0, help="estimator's hint_agreement (px)")
+    parser.add_argument('--trust', type=float, nargs='+', default=[0.5],
+                        help="estimator's hint_trust for guided checkpoints (several: one row each)")
     parser.add_argument('--lidar', type=float, default=0.0, help='also LiDAR-like hints of this density (road)')
     parser.add_argument('--road', type=int, default=3)
     parser.add_argument('--road-seed', type=int, default=7_000_000)
@@ -176,7 +181,7 @@ def main() -> int:
     for title, frames, (low, high), far in sets:
         methods = methods_for(args.checkpoint, frames, min_depth=low, max_depth=high, guidance=args.guidance,
                               full_size_hints=args.full_size_hints, lidar=args.lidar if far else 0.0,
-                              threads=args.threads, agreement=args.agreement)
+                              threads=args.threads, agreement=args.agreement, trusts=args.trust)
         scores, seconds = score(frames, methods, reference='SGBM')
         reports.append(table(f'{title}, range {low:g}-{high:g} m; MAE in metres; "dense" = after the background '
                              f'fill (SGBM dense = SGBM + fill)', scores, seconds, len(frames), far=far))

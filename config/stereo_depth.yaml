@@ -26,6 +26,7 @@
     guidance: none              # none; sgbm: OpenCV SGBM on the same pair; topic: hints/depth or hints/points
     guidance_scale: 0.5         # size at which sgbm hints are matched (1.0: full size, more precise, slower)
     hint_agreement: 1.0         # px; keep a hint's value where the network's disparity is this close; 0 = never
+    hint_trust: 0.5             # a guided checkpoint keeps a hint's value where its trust exceeds this; 0 = every hint
     max_input_pixels: 4000000   # sets larger than this (after input_scale) are rejected before decoding
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
     point_cloud.use_color: true # packed rgb from the left image

@@ -117,12 +117,13 @@ class DepthEstimator:
                  min_texture: float | None | object = _KEEP, texture_margin: int | object = _KEEP,
                  texture_noise_ratio: float | object = _KEEP, max_photometric_error: float | None | object = _KEEP,
                  subpixel_radius: int | object = _KEEP, guidance: str | object = _KEEP,
-                 hint_scale: float | object = _KEEP, hint_agreement: float | object = _KEEP):
+                 hint_scale: float | object = _KEEP, hint_agreement: float | object = _KEEP,
+                 hint_trust: float | object = _KEEP):
         config = model.config
         options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes, min_texture=min_texture,
                        texture_margin=texture_margin, texture_noise_ratio=texture_noise_ratio,
                        max_photometric_error=max_photometric_error, subpixel_radius=subpixel_radius,
-                       guidance=guidance, hint_scale=hint_scale, hint_agreement=hint_agreement)
+                       guidance=guidance, hint_scale=hint_scale, hint_agreement=hint_agreement, hint_trust=hint_trust)
         # None (the old "off") is 0 for the thresholds.
         changes = {name: (0.0 if value is None else value) for name, value in options.items() if value is not _KEEP}
         self.settings = DepthSettings(

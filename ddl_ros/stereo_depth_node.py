@@ -115,6 +115,9 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'hint_agreement': (1.0, "keep a hint's own value where the network's disparity is within this many px of it "
                        '(its uncertainty is then the hint\'s precision); 0 = never', False,
                        {'floating_point_range': _float_range(0.0, 64.0)}),
+    'hint_trust': (PostProcessing().hint_trust, "a guided checkpoint publishes a hint's own value where its trust "
+                   'head trusts it more than this (0 = every hint)', False,
+                   {'floating_point_range': _float_range(0.0, 0.99)}),
     'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
                          'this many pixels, before decoding them (memory)', False,
                          {'integer_range': _int_range(1024, 100_000_000)}),
@@ -153,6 +156,7 @@ def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> Depth
     """The estimator's settings from the node's parameters (the one place the two are mapped)."""
     post = PostProcessing(
         guidance=p['guidance'], hint_scale=float(p['guidance_scale']), hint_agreement=float(p['hint_agreement']),
+        hint_trust=float(p['hint_trust']),
         subpixel_radius=int(p['subpixel_radius']), min_texture=float(p['min_texture']),
         texture_margin=int(p['texture_margin']), texture_noise_ratio=float(p['texture_noise_ratio']),
         max_photometric_error=float(p['max_photometric_error']),

@@ -4,9 +4,9 @@
 
 1. **sub-pixel refinement** (``subpixel_radius``, ``ddl_core.subpixel``): ZNCC matching at the
    network input's full resolution around the network's disparity;
-2. **hints** (``ddl_core.guidance``): a guided network's trust head decides per pixel whether the
-   hint's own value is published; without one, a hint is kept where the network's disparity is
-   within ``hint_agreement`` px of it;
+2. **hints** (``ddl_core.guidance``): a guided network's trust head decides per pixel whether
+   the hint's own value is published (trust above ``hint_trust``; 0 keeps every hint); without
+   one, a hint is kept where the network's disparity is within ``hint_agreement`` px of it;
 3. **the tests** that say "unknown": the texture test (``min_texture``, ``texture_margin``,
    ``texture_noise_ratio``; ``ddl_core.texture``) and the photometric consistency test
    (``max_photometric_error``; ``ddl_core.consistency``); unknown pixels get an infinite SU;
@@ -54,6 +54,7 @@ class PostProcessing:
     guidance: str = 'none'                  # where hints come from: none | sgbm | topic
     hint_scale: float = 0.5                 # the size sgbm hints are matched at, (0, 1]
     hint_agreement: float = 1.0             # px; unguided checkpoints keep a hint this close (0 = never)
+    hint_trust: float = 0.5                 # guided checkpoints keep a hint whose trust exceeds this, [0, 1)
     subpixel_radius: int = 0                # px; 0 = off
     min_texture: float = 0.15               # grey levels of RMS gradient; 0 = off
     texture_margin: int = 5                 # px around plain regions
@@ -67,6 +68,8 @@ class PostProcessing:
             raise ValueError(f'guidance must be one of {", ".join(GUIDANCE_MODES)}, got {self.guidance!r}')
         if not 0 < self.hint_scale <= 1:
             raise ValueError(f'hint_scale must be in (0, 1], got {self.hint_scale}')
+        if not 0 <= self.hint_trust < 1:
+            raise ValueError(f'hint_trust must be in [0, 1), got {self.hint_trust}')
         for name in ('hint_agreement', 'subpixel_radius', 'min_texture', 'texture_margin', 'texture_noise_ratio',
                      'max_photometric_error', 'max_scale_uncertainty'):
             value = getattr(self, name)
@@ -92,7 +95,7 @@ class PostProcessing:
             depth = refine_depth(left, right, depth, camera, radius=int(self.subpixel_radius)).depth
         hinted: BoolMap | None = None
         if hints is not None and trust is not None:
-            hinted = hints.valid & (trust > 0.5)
+            hinted = hints.valid & (trust > self.hint_trust)
             depth = np.where(hinted, hints.depth, depth).astype(np.float32)
             scale = np.where(hinted, hints.sigma, scale).astype(np.float32)
         elif hints is not None and self.hint_agreement > 0:

@@ -399,12 +399,6 @@ def test_diagnostics_run_on_steady_time_under_sim_time(context: Context, checkpo
 
 
 def test_docs_list_every_parameter_with_its_default() -> None:
-    from ddl_ros.stereo_depth_node import _PARAMETERS
+    from ddl_ros.parameter_docs import parameter_table
     text = (Path(__file__).resolve().parents[2] / 'docs' / 'node.md').read_text()
-    rows = {line.split('|')[1].strip().strip('`'): line for line in text.splitlines() if line.startswith('| `')}
-    missing = [name for name in _PARAMETERS if name not in rows]
-    assert missing == []
-    for name, (default, *_rest) in _PARAMETERS.items():
-        shown = repr(default) if isinstance(default, str) else str(default).lower() if isinstance(default, bool) \
-            else str(default)
-        assert f'`{shown}`' in rows[name], name
+    assert parameter_table() in text, 'docs/node.md: paste the output of python -m ddl_ros.parameter_docs'
