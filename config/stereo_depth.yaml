@@ -23,7 +23,7 @@
     max_photometric_error: 0.0  # grey levels; no depth where the warped right image differs from the left; 0 = off
     subpixel_radius: 0          # px; 3: refine depth by matching at full resolution (more accurate at range, slower); 0 = off
     # Depth hints (changeable at run time; README "Guided DDL-Net"):
-    guidance: none              # none; sgbm: OpenCV SGBM on the same pair; topic: hints/depth or hints/points
+    guidance: auto              # auto: sgbm for a guided checkpoint, else none; none; sgbm: OpenCV SGBM on the pair; topic: hints/depth or hints/points
     guidance_scale: 0.5         # size at which sgbm hints are matched (1.0: full size, more precise, slower)
     hint_agreement: 1.0         # px; keep a hint's value where the network's disparity is this close; 0 = never
     hint_trust: 0.5             # a guided checkpoint keeps a hint's value where its trust exceeds this; 0 = every hint

@@ -29,8 +29,9 @@ __all__ = ['GUIDANCE_MODES', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints', 'fu
 
 FloatMap = npt.NDArray[np.float32]
 
-#: Where hints come from: none, SGBM on the same pair, or the caller (a topic, a LiDAR).
-GUIDANCE_MODES = ('none', 'sgbm', 'topic')
+#: Where hints come from: ``auto`` (SGBM for a guided checkpoint, none for another), none, SGBM on
+#: the same pair, or the caller (a topic, a LiDAR).
+GUIDANCE_MODES = ('auto', 'none', 'sgbm', 'topic')
 #: SGBM's disparity error (px, 1 sigma, at the resolution it matched at) on its surviving pixels:
 #: OpenCV's 1/16-px output is good to about a quarter pixel on textured surfaces.
 SGBM_DISPARITY_SIGMA = 0.25

@@ -211,6 +211,13 @@ class DepthEstimator:
         return make_depth_planes(settings.min_depth, settings.max_depth, settings.num_planes,
                                  sampling=self.model.config.plane_sampling, focal_baseline=focal_baseline)
 
+    def guidance_mode(self, post: PostProcessing | None = None) -> str:
+        """The guidance in force: ``auto`` is ``sgbm`` for a guided checkpoint, ``none`` otherwise."""
+        mode = (post or self.settings.post).guidance
+        if mode == 'auto':
+            return 'sgbm' if getattr(self.model, 'guided', False) else 'none'
+        return mode
+
     def make_hints(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
                    camera: StereoCamera, settings: DepthSettings | None = None) -> Hints:
         """The estimator's own hints for a pair (``guidance: sgbm``), at ``camera``'s resolution."""
@@ -234,7 +241,7 @@ class DepthEstimator:
         if hints is not None and hints.depth.shape != left_arr.shape[:2]:
             raise ValueError(f'hints are {hints.depth.shape[1]}x{hints.depth.shape[0]}, the images '
                              f'{left_arr.shape[1]}x{left_arr.shape[0]}')
-        if hints is None and post.guidance == 'sgbm':
+        if hints is None and self.guidance_mode(post) == 'sgbm':
             hints = self.make_hints(left_arr, right_arr, camera, settings)
         net_camera = self.network_camera(camera)
         if hints is not None:

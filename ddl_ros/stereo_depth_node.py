@@ -106,13 +106,16 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                         "network's disparity (3: more accurate, most at range, for about one SGBM's time more; "
                         'ddl_core.subpixel); 0 = off', False,
                         {'integer_range': _int_range(0, 16)}),
-    'guidance': (str(NODE_DEFAULTS.get('guidance', 'none')),
-                 "depth hints for the network: 'none'; 'sgbm' (OpenCV SGBM on the same pair, each set); "
+    'guidance': (PostProcessing().guidance,
+                 "depth hints for the network: 'auto' (sgbm for a guided checkpoint, else none); 'none'; "
+                 "'sgbm' (OpenCV SGBM on the same pair, each set); "
                  "'topic' (hints/depth 32FC1 metres registered to the left image, or hints/points in the left "
                  'optical frame, paired by stamp like the images)', False, {}),
-    'guidance_scale': (0.5, "size at which 'sgbm' hints are matched (1 = full size: more precise, slower)", False,
+    'guidance_scale': (PostProcessing().hint_scale,
+                       "size at which 'sgbm' hints are matched (1 = full size: more precise, slower)", False,
                        {'floating_point_range': _float_range(0.1, 1.0)}),
-    'hint_agreement': (1.0, "keep a hint's own value where the network's disparity is within this many px of it "
+    'hint_agreement': (PostProcessing().hint_agreement,
+                       "an unguided checkpoint keeps a hint's own value where its disparity is within this many px "
                        '(its uncertainty is then the hint\'s precision); 0 = never', False,
                        {'floating_point_range': _float_range(0.0, 64.0)}),
     'hint_trust': (PostProcessing().hint_trust, "a guided checkpoint publishes a hint's own value where its trust "
@@ -440,7 +443,7 @@ class _StereoDepth:
         if problem:
             raise CalibrationError(problem)
         hints = self._topic_hints(stereo_set.stamp, left_msg.header.frame_id, camera) \
-            if self._params['guidance'] == 'topic' else None
+            if self.estimator.guidance_mode() == 'topic' else None
         result = self.estimator.predict(left, right, camera, hints=hints)
         self.last_hint_density = result.hint_density
         if self.adaptation is not None and self.stats.published % self._params['adaptation.every_n_sets'] == 0:
@@ -514,7 +517,7 @@ class _StereoDepth:
         values = [KeyValue(key=key, value=value) for key, value in self.stats.report(now, dropped=dropped)]
         values.append(KeyValue(key='time_jumps', value=str(self.sync.time_jumps)))
         ages = [age for age in (buffer.age(now) for buffer in self._hints.values()) if age is not None]
-        values += [KeyValue(key='guidance', value=str(self._params['guidance'])),
+        values += [KeyValue(key='guidance', value=self.estimator.guidance_mode()),
                    KeyValue(key='hint_density', value=f'{self.last_hint_density:.3f}'),
                    KeyValue(key='hint_age_sec', value=f'{min(ages):.2f}' if ages else 'none'),
                    KeyValue(key='hints_missing', value=str(self.hints_missing))]

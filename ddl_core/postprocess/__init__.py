@@ -51,7 +51,7 @@ class PostProcessed(NamedTuple):
 class PostProcessing:
     """The estimator's per-pixel steps and their settings (validated once)."""
 
-    guidance: str = 'none'                  # where hints come from: none | sgbm | topic
+    guidance: str = 'auto'                  # where hints come from: auto | none | sgbm | topic
     hint_scale: float = 0.5                 # the size sgbm hints are matched at, (0, 1]
     hint_agreement: float = 1.0             # px; unguided checkpoints keep a hint this close (0 = never)
     hint_trust: float = 0.5                 # guided checkpoints keep a hint whose trust exceeds this, [0, 1)
@@ -81,7 +81,7 @@ class PostProcessing:
     @classmethod
     def bare(cls) -> PostProcessing:
         """The network's depth as it is: no hints, no tests, no refinement (only the no-estimate mask)."""
-        return cls(min_texture=0.0, texture_noise_ratio=0.0)
+        return cls(guidance='none', min_texture=0.0, texture_noise_ratio=0.0)
 
     def replace(self, **changes: object) -> PostProcessing:
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]

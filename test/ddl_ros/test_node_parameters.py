@@ -305,7 +305,7 @@ def test_guidance_switches_at_run_time_and_topic_hints_pair_by_stamp(context: Co
     from ddl_ros.conversions import depth_to_image, stamp_msg
     node = make_node(context, checkpoint)
     try:
-        assert node.estimator.post.guidance == 'none'
+        assert node.estimator.post.guidance == 'auto' and node.estimator.guidance_mode() == 'none'   # unguided checkpoint
         assert not node.set_parameters([Parameter('guidance', value='lidar')])[0].successful
         assert node.set_parameters([Parameter('guidance', value='topic'), Parameter('guidance_scale', value=1.0),
                                     Parameter('hint_agreement', value=2.0)])[0].successful
