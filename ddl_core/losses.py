@@ -81,22 +81,31 @@ def uncertainty_loss(output: DDLOutput, depth_gt: Tensor, *, min_depth: Tensor, 
 
 
 def hint_trust_losses(depth: Tensor, trust: Tensor, hint_depth: Tensor, depth_gt: Tensor, *,
-                      min_depth: Tensor, max_depth: Tensor,
+                      min_depth: Tensor, max_depth: Tensor, focal_baseline: Tensor,
                       sample_weight: Tensor | None = None) -> tuple[Tensor, Tensor]:
-    """(L1 of the trust-weighted mix, BCE of the trust) for a guided network.
+    """(L1 of the trust-weighted mix, weighted BCE of the trust) for a guided network.
 
-    The mix ``trust * hint + (1 - trust) * depth`` is what the estimator publishes (hardened at 0.5);
-    the BCE's target is 1 where the hint is at least as near the truth as the network. depth,
-    depth_gt: (B, H, W) m; trust, hint_depth: (B, 1, H, W) (NaN or 0 where there is no hint).
+    The mix ``trust * hint + (1 - trust) * depth`` is what the estimator publishes (hardened at
+    ``hint_trust``). The BCE's target is 1 where the hint is within 1 px of disparity of the truth or
+    at least as near as the network: a sub-pixel classical match is worth keeping even where a
+    1/4-resolution network happens to be as close, so the head learns to reject outliers only. Each
+    pixel's BCE weighs how much the choice matters: the two errors' difference over the depth, x20,
+    in [0.1, 1]. depth, depth_gt: (B, H, W) m; trust, hint_depth: (B, 1, H, W) (NaN or 0 where no hint);
+    focal_baseline: (B,) px m.
     """
     trust, hint = trust[:, 0], hint_depth[:, 0]
     known = valid_depth_mask(depth_gt, min_depth=min_depth, max_depth=max_depth)
     hinted = torch.isfinite(hint) & (hint > 0)
     safe_hint = torch.where(hinted, hint, depth.detach())
     mixed = torch.where(hinted, trust * safe_hint + (1.0 - trust) * depth, depth)
-    target = torch.where(known, depth_gt, torch.zeros_like(depth_gt))
-    hint_better = (torch.abs(safe_hint - target) <= torch.abs(depth.detach() - target)).to(trust.dtype)
+    target = torch.where(known, depth_gt, torch.ones_like(depth_gt))
+    hint_error = torch.abs(safe_hint - target)
+    network_error = torch.abs(depth.detach() - target)
+    fb = focal_baseline.view(-1, 1, 1)
+    within_a_pixel = torch.abs(fb / safe_hint - fb / target) <= 1.0
+    keep = ((hint_error <= network_error) | within_a_pixel).to(trust.dtype)
+    weight = (torch.abs(hint_error - network_error) / target * 20.0).clamp(0.1, 1.0)
     scored = known & hinted
-    bce = torch.nn.functional.binary_cross_entropy(trust.clamp(1e-4, 1 - 1e-4), hint_better, reduction='none')
+    bce = torch.nn.functional.binary_cross_entropy(trust.clamp(1e-4, 1 - 1e-4), keep, reduction='none') * weight
     return (masked_l1(mixed, depth_gt, known, sample_weight=sample_weight),
             (bce * scored).sum() / scored.sum().clamp(min=1))

@@ -1,4 +1,6 @@
-# Guided DDL-Net, stage 2: the trust head (ddl_core.model.trust) joins, trained with the rest.
+# Guided DDL-Net, stage 2a: the trust head (ddl_core.model.trust) joins, trained with the rest
+# (run with the BCE target of commit a7496f7, "the hint is at least as near as the network"; the
+# current target is stage 2b's, config/train/guided_trust2_fast_cpu.yaml).
 # Stage 1 was config/train/guided_fast_cpu.yaml from the shipped unguided checkpoint, stopped
 # after 15 epochs (1500 steps, 23 CPU min; its weights and log: train_state/guided_fast_cpu_stage1*).
 # Same data and hints as stage 1; the BCE of the trust (is the hint nearer the truth than the

@@ -357,7 +357,8 @@ class Trainer:
                 trust = self.model.hint_trust(batch['left'], out, batch['hint_depth'], batch['hint_confidence'],
                                               batch['focal_baseline'])
                 mixed, trust_bce = hint_trust_losses(out.depth, trust, batch['hint_depth'], batch['depth'],
-                                                     min_depth=low, max_depth=high, sample_weight=weight)
+                                                     min_depth=low, max_depth=high,
+                                                     focal_baseline=batch['focal_baseline'], sample_weight=weight)
                 total = total + mixed + config.loss.trust_weight * trust_bce
             terms = config.loss
             if (terms.uncertainty_weight or terms.unknown_weight) and phase >= 2:   # SU is learned from phase 2

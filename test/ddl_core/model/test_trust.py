@@ -34,16 +34,20 @@ def test_features_measure_the_disagreement_in_pixels() -> None:
     assert features[0, 3].unique().item() == pytest.approx(0.2 * 500 / 100 / 4)   # SU in px, in units
 
 
-def test_losses_prefer_whichever_is_nearer_the_truth() -> None:
-    truth = torch.full((1, 2, 2), 10.0)
-    network = torch.tensor([[[10.0, 12.0], [10.0, 10.0]]])
-    hint = torch.tensor([[[[14.0, 10.0], [float('nan'), 10.0]]]])
-    trust = torch.full((1, 1, 2, 2), 0.5, requires_grad=True)
+def test_losses_keep_hints_unless_they_are_outliers_the_network_beats() -> None:
+    # fB 100: at 10 m one pixel of disparity is ~1 m of depth.
+    truth = torch.full((1, 2, 3), 10.0)
+    network = torch.tensor([[[10.0, 12.0, 10.0], [10.0, 10.0, 10.0]]])
+    hint = torch.tensor([[[[14.0, 10.0, 10.5], [float('nan'), 10.0, 10.2]]]])
+    trust = torch.full((1, 1, 2, 3), 0.5, requires_grad=True)
     mixed, bce = hint_trust_losses(network, trust, hint, truth, min_depth=torch.tensor([1.0]),
-                                   max_depth=torch.tensor([80.0]))
-    # Mix: (12 + 10) / 2 = 12 -> 2; (10 + 12) / 2 = 11 -> 1; no hint -> 0; 0 -> 0: mean 0.75.
-    assert mixed.item() == pytest.approx(0.75)
+                                   max_depth=torch.tensor([80.0]), focal_baseline=torch.tensor([100.0]))
+    # Mix errors: (14 + 10) / 2 -> 2; (10 + 12) / 2 -> 1; 0.25; no hint -> 0; 0; 0.1: mean 3.35 / 6.
+    assert mixed.item() == pytest.approx(3.35 / 6)
     bce.backward()
     grad = trust.grad[0, 0]
-    assert grad[0, 0] > 0 and grad[0, 1] < 0 and grad[1, 0] == 0     # distrust the bad hint, trust the good one
-    assert grad[1, 1] < 0                                            # a tie counts for the hint
+    assert grad[0, 0] > 0                  # a 4 m outlier the network beats: distrust it
+    assert grad[0, 1] < 0                  # the hint is right, the network off: trust it
+    assert grad[0, 2] < 0                  # 0.5 px off but the network is exact: a sub-pixel match is kept
+    assert grad[1, 0] == 0 and grad[1, 1] < 0
+    assert abs(grad[1, 1]) < abs(grad[0, 1])   # a tie matters little (weight 0.1), a real difference fully
