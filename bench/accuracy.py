@@ -46,7 +46,7 @@ from ddl_core.postprocess import PostProcessing
 
 Frame = tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]
 #: depth, or (depth, scale uncertainty) for the network
-Predictor = Callable[[np.ndarray, np.ndarray, StereoCamera], Any]
+Predictor = Callable[[np.ndarray, np.ndarray, StereoCamera, int], Any]     # (left, right, camera, frame index)
 RANGE = (1.0, 80.0)
 FAR_BINS = ((40.0, 50.0), (50.0, 60.0), (60.0, 70.0), (70.0, 80.0))
 
@@ -83,9 +83,12 @@ class Scores:
 
 def score_frames(frames: list[Frame], methods: dict[str, Predictor],
                  *, reference: str, gt_range: tuple[float, float] = RANGE) -> tuple[dict[str, Scores], dict[str, float]]:
+    """Pixel-weighted sums of every method's errors on ``frames`` (each method called as
+    ``predict(left, right, camera, frame_index)``), with the ``reference``'s error on the pixels where
+    each method and the reference both answer (overall and per bin beyond 40 m)."""
     scores = {name: Scores() for name in methods}
     seconds = dict.fromkeys(methods, 0.0)
-    for left, right, gt, camera in frames:
+    for index, (left, right, gt, camera) in enumerate(frames):
         has_gt = np.isfinite(gt) & (gt >= gt_range[0]) & (gt < gt_range[1])
         sky = ~np.isfinite(gt)
         far = has_gt & (gt >= 40.0)
@@ -93,22 +96,26 @@ def score_frames(frames: list[Frame], methods: dict[str, Predictor],
         uncertainties: dict[str, np.ndarray | None] = {}
         for name, predict in methods.items():
             started = time.perf_counter()
-            output = predict(left, right, camera)
+            output = predict(left, right, camera, index)
             # A network returns (depth, scale uncertainty); SGBM depth alone.
             outputs[name], uncertainties[name] = output if isinstance(output, tuple) else (output, None)
             seconds[name] += time.perf_counter() - started
         ref_valid = np.isfinite(outputs[reference])
+        ref_error = np.abs(np.nan_to_num(outputs[reference]) - np.nan_to_num(gt))
         for name, depth in outputs.items():
             valid = np.isfinite(depth) & (depth > 0)
             filled, _ = background_fill(depth)
             error = np.abs(np.where(valid, depth, 0) - np.nan_to_num(gt))
             dense_error = np.abs(np.nan_to_num(filled, nan=0.0) - np.nan_to_num(gt))
+            both = has_gt & valid & ref_valid
             s = scores[name]
             s.add('dense', dense_error, has_gt)
             s.add('own', error, has_gt & valid)
             s.add('density', np.ones_like(gt), has_gt & valid)
             s.add('gt', np.ones_like(gt), has_gt)
-            s.add('both', error, has_gt & valid & ref_valid)
+            s.add('both', error, both)
+            s.add('ref_both', ref_error, both)
+            s.add('ref_count', np.ones_like(gt), has_gt & ref_valid)
             s.add('far_dense', dense_error, far)
             s.add('far_own', error, far & valid)
             s.add('far_density', np.ones_like(gt), far & valid)
@@ -117,6 +124,8 @@ def score_frames(frames: list[Frame], methods: dict[str, Predictor],
                 in_bin = has_gt & (gt >= low) & (gt < high)
                 s.add(f'bin{low:g}_dense', dense_error, in_bin)
                 s.add(f'bin{low:g}_own', error, in_bin & valid)
+                s.add(f'bin{low:g}_both', error, in_bin & both)
+                s.add(f'bin{low:g}_ref', ref_error, in_bin & both)
             s.add('sky_near', np.ones_like(gt), sky & valid & (depth < gt_range[1] / 2))
             s.add('sky', np.ones_like(gt), sky)
             if uncertainties[name] is not None:
@@ -124,6 +133,15 @@ def score_frames(frames: list[Frame], methods: dict[str, Predictor],
                 s.add('beyond_2su', np.ones_like(gt), has_gt & valid & (error > 2 * uncertainties[name]))
                 s.add('su_count', np.ones_like(gt), has_gt & valid)
     return scores, seconds
+
+
+def write_report(reports: list[str], out: Path | None) -> None:
+    """Print the tables, and write them to ``out`` (Markdown) when given."""
+    text = '\n\n'.join(reports)
+    print(text)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + '\n')
 
 
 def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], count: int, *, far: bool) -> str:
@@ -167,7 +185,7 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
     the sub-pixel refinement (if ``subpixel_radius``)."""
     methods: dict[str, Predictor] = {}
 
-    def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
+    def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
     methods['SGBM'] = sgbm
     safety = dict(min_texture=min_texture or None, texture_margin=texture_margin,
@@ -188,7 +206,7 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
                                                        post=PostProcessing.bare(),
                                                        max_depth=max_depth, **options)
 
-            def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
+            def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int,
                         estimator: DepthEstimator = estimator) -> tuple[np.ndarray, np.ndarray]:
                 result = estimator.predict(left, right, camera)
                 return result.depth, result.scale_uncertainty
@@ -253,11 +271,7 @@ def main() -> int:
                                        reference='SGBM')
         reports.append(table(f'{args.synthetic} held-out pairs of our own renderer (seeds 2000000+), range 1-80 m; '
                              'MAE in metres', scores, seconds, len(frames), far=True))
-    text = '\n\n'.join(reports)
-    print(text)
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text + '\n')
+    write_report(reports, args.out)
     return 0
 
 

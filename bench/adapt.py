@@ -79,11 +79,11 @@ def main() -> int:
     cpu_minutes = (time.process_time() - started) / 60
     after = DepthEstimator(model, min_depth=low, max_depth=high, post=PostProcessing.bare(), **options)
 
-    def sgbm(left: np.ndarray, right: np.ndarray, camera) -> np.ndarray:  # type: ignore[no-untyped-def]
+    def sgbm(left: np.ndarray, right: np.ndarray, camera, index: int) -> np.ndarray:  # type: ignore[no-untyped-def]
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, low))
     methods = {'SGBM': sgbm,
-               'before adaptation': lambda left, right, camera: before.predict(left, right, camera).depth,
-               f'after {adapter.steps} steps': lambda left, right, camera: after.predict(left, right, camera).depth}
+               'before adaptation': lambda left, right, camera, index: before.predict(left, right, camera).depth,
+               f'after {adapter.steps} steps': lambda left, right, camera, index: after.predict(left, right, camera).depth}
     scores, seconds = score_frames(frames, methods, reference='SGBM', gt_range=(max(low, 1.0), high))
     print(table(f'{args.set}: adapted on its own unlabeled frames, {adapter.steps} steps, {cpu_minutes:.1f} CPU '
                 f'min ({(time.perf_counter() - wall) / 60:.1f} min wall, {args.threads} threads); losses: proxy '

@@ -12,76 +12,26 @@ Scene sets as in ``bench/accuracy.py`` (the real Middlebury Motorcycle pair; roa
 * ``--lidar D``: the first guided checkpoint with LiDAR-like hints (``lidar_like_hints``, density D,
   3 cm noise) from the ground truth, and without hints, on the road scenes.
 
-Besides accuracy.py's columns it prints, per 10 m bin beyond 40 m and overall, the method's error
-on the pixels where it and SGBM both answer next to SGBM's error on the same pixels.
+Scored with accuracy.py's ``score_frames``; besides accuracy.py's columns it prints, per 10 m bin
+beyond 40 m and overall, the method's error on the pixels where it and SGBM both answer next to
+SGBM's error on the same pixels.
 
     python -m bench.guided --checkpoint ddl_core/weights/ddlnet_fast.pt out/train/guided/best.pt --road 3
 """
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
 
-from bench.accuracy import FAR_BINS, RANGE, Frame, Predictor, Scores, motorcycle_frames, table
+from bench.accuracy import FAR_BINS, RANGE, Frame, Predictor, Scores, motorcycle_frames, score_frames, table, write_report
 from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
-from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import lidar_like_hints
 from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
-
-
-def score(frames: list[Frame], methods: dict[str, Predictor], *, reference: str) -> tuple[dict[str, Scores], dict[str, float]]:
-    """accuracy.py's sums plus, per bin, the method's and the reference's error where both answer."""
-    scores = {name: Scores() for name in methods}
-    seconds = dict.fromkeys(methods, 0.0)
-    for index, (left, right, gt, camera) in enumerate(frames):
-        has_gt = np.isfinite(gt) & (gt >= RANGE[0]) & (gt < RANGE[1])
-        sky = ~np.isfinite(gt)
-        outputs: dict[str, np.ndarray] = {}
-        uncertainty: dict[str, np.ndarray | None] = {}
-        for name, predict in methods.items():
-            started = time.perf_counter()
-            output = predict(left, right, camera, index)
-            seconds[name] += time.perf_counter() - started
-            outputs[name], uncertainty[name] = output if isinstance(output, tuple) else (output, None)
-        ref = outputs[reference]
-        ref_valid = np.isfinite(ref)
-        ref_error = np.abs(np.nan_to_num(ref) - np.nan_to_num(gt))
-        for name, depth in outputs.items():
-            valid = np.isfinite(depth) & (depth > 0)
-            filled, _ = background_fill(depth)
-            error = np.abs(np.where(valid, depth, 0) - np.nan_to_num(gt))
-            dense_error = np.abs(np.nan_to_num(filled, nan=0.0) - np.nan_to_num(gt))
-            s = scores[name]
-            both = has_gt & valid & ref_valid
-            s.add('dense', dense_error, has_gt)
-            s.add('own', error, has_gt & valid)
-            s.add('density', np.ones_like(gt), has_gt & valid)
-            s.add('gt', np.ones_like(gt), has_gt)
-            s.add('both', error, both)
-            s.add('ref_both', ref_error, both)
-            s.add('ref_count', np.ones_like(gt), has_gt & ref_valid)
-            far = has_gt & (gt >= 40.0)
-            s.add('far_dense', dense_error, far)
-            s.add('far_own', error, far & valid)
-            s.add('far_density', np.ones_like(gt), far & valid)
-            s.add('far_gt', np.ones_like(gt), far)
-            for low, high in FAR_BINS:
-                in_bin = has_gt & (gt >= low) & (gt < high)
-                s.add(f'bin{low:g}_dense', dense_error, in_bin)
-                s.add(f'bin{low:g}_both', error, in_bin & both)
-                s.add(f'bin{low:g}_ref', ref_error, in_bin & both)
-            s.add('sky_near', np.ones_like(gt), sky & valid & (depth < 40.0))
-            s.add('sky', np.ones_like(gt), sky)
-            if uncertainty[name] is not None:
-                s.add('beyond_2su', np.ones_like(gt), has_gt & valid & (error > 2 * uncertainty[name]))
-                s.add('su_count', np.ones_like(gt), has_gt & valid)
-    return scores, seconds
 
 
 def versus_table(scores: dict[str, Scores], *, reference: str) -> str:
@@ -182,17 +132,13 @@ def main() -> int:
         methods = methods_for(args.checkpoint, frames, min_depth=low, max_depth=high, guidance=args.guidance,
                               full_size_hints=args.full_size_hints, lidar=args.lidar if far else 0.0,
                               threads=args.threads, agreement=args.agreement, trusts=args.trust)
-        scores, seconds = score(frames, methods, reference='SGBM')
+        scores, seconds = score_frames(frames, methods, reference='SGBM')
         reports.append(table(f'{title}, range {low:g}-{high:g} m; MAE in metres; "dense" = after the background '
                              f'fill (SGBM dense = SGBM + fill)', scores, seconds, len(frames), far=far))
         reports.append('Where the method and SGBM both answer (metres):\n\n' + versus_table(scores, reference='SGBM'))
         if far:
             reports.append('Dense MAE per bin beyond 40 m (metres):\n\n' + dense_bins_table(scores))
-    text = '\n\n'.join(reports)
-    print(text)
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text + '\n')
+    write_report(reports, args.out)
     return 0
 
 
