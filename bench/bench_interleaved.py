@@ -49,7 +49,7 @@ def main() -> int:
     texture = {**NODE_DEFAULTS, 'guidance': 'none'}
     variants = (('network', {}), ('+ texture test', texture),
                 ('+ texture test + sub-pixel 3 px', {**texture, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}),
-                ('+ texture test + SGBM hints (half size)', {**texture, 'guidance': 'sgbm'}),
+                ('+ texture test + SGBM hints (half size)', {**texture, 'guidance': 'sgbm', 'hint_scale': 0.5}),
                 ('+ texture test + SGBM hints (full size)', {**texture, 'guidance': 'sgbm', 'hint_scale': 1.0}))
     for path in args.checkpoint:
         model, _ = load_checkpoint(path)

@@ -24,9 +24,9 @@
     subpixel_radius: 0          # px; 3: refine depth by matching at full resolution (more accurate at range, slower); 0 = off
     # Depth hints (changeable at run time; README "Guided DDL-Net"):
     guidance: auto              # auto: sgbm for a guided checkpoint, else none; none; sgbm: OpenCV SGBM on the pair; topic: hints/depth or hints/points
-    guidance_scale: 0.5         # size at which sgbm hints are matched (1.0: full size, more precise, slower)
+    guidance_scale: 1.0         # size at which sgbm hints are matched (0.5: half size, faster, less precise)
     hint_agreement: 1.0         # px; keep a hint's value where the network's disparity is this close; 0 = never
-    hint_trust: 0.5             # a guided checkpoint keeps a hint's value where its trust exceeds this; 0 = every hint
+    hint_trust: 0.0             # a guided checkpoint keeps a hint's value where its trust exceeds this; 0 = every hint
     max_input_pixels: 4000000   # sets larger than this (after input_scale) are rejected before decoding
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
     point_cloud.use_color: true # packed rgb from the left image

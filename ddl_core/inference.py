@@ -300,8 +300,11 @@ class DepthEstimator:
             out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset,
                              self.depth_planes(camera, settings), *hint_inputs)
             if hint_inputs and isinstance(self.model, DDLNet) and self.model.trust is not None:
-                trust = self.model.hint_trust(batch[0:1], out, hint_inputs[0], hint_inputs[1],
-                                              focal_baseline)[0, 0, :height, :width].float().cpu().numpy()
+                if settings.post.hint_trust > 0:
+                    trust = self.model.hint_trust(batch[0:1], out, hint_inputs[0], hint_inputs[1],
+                                                  focal_baseline)[0, 0, :height, :width].float().cpu().numpy()
+                else:      # every hint is kept: the head's verdict is not needed (saves its full-size convs)
+                    trust = np.ones((height, width), np.float32)
         maps = [tensor[0, :height, :width].float().cpu().numpy()
                 for tensor in (out.depth, out.scale_uncertainty, out.confidence, out.coarse_depth)]
         return maps, trust

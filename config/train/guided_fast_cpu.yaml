@@ -45,4 +45,4 @@ run:
   max_minutes: 120
   val_every_epochs: 4
   log_every_steps: 20
-  init_checkpoint: ddl_core/weights/ddlnet_fast.pt
+  init_checkpoint: ddl_core/weights/ddlnet_fast_unguided.pt

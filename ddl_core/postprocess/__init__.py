@@ -52,9 +52,9 @@ class PostProcessing:
     """The estimator's per-pixel steps and their settings (validated once)."""
 
     guidance: str = 'auto'                  # where hints come from: auto | none | sgbm | topic
-    hint_scale: float = 0.5                 # the size sgbm hints are matched at, (0, 1]
+    hint_scale: float = 1.0                 # the size sgbm hints are matched at, (0, 1]
     hint_agreement: float = 1.0             # px; unguided checkpoints keep a hint this close (0 = never)
-    hint_trust: float = 0.5                 # guided checkpoints keep a hint whose trust exceeds this, [0, 1)
+    hint_trust: float = 0.0                 # guided checkpoints keep a hint whose trust exceeds this, [0, 1)
     subpixel_radius: int = 0                # px; 0 = off
     min_texture: float = 0.15               # grey levels of RMS gradient; 0 = off
     texture_margin: int = 5                 # px around plain regions
