@@ -119,8 +119,8 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                        '(its uncertainty is then the hint\'s precision); 0 = never', False,
                        {'floating_point_range': _float_range(0.0, 64.0)}),
     'hint_trust': (PostProcessing().hint_trust, "a guided checkpoint publishes a hint's own value where its trust "
-                   'head trusts it more than this (0 = every hint)', False,
-                   {'floating_point_range': _float_range(0.0, 0.99)}),
+                   'head trusts it more than this (0 = every hint, 1 = none)', False,
+                   {'floating_point_range': _float_range(0.0, 1.0)}),
     'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
                          'this many pixels, before decoding them (memory)', False,
                          {'integer_range': _int_range(1024, 100_000_000)}),

@@ -72,8 +72,11 @@ def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config
     """Scores of ``model`` on the frames ``indices``. ``proxies`` caches each frame's SGBM proxy
     (depth, confidence) across calls (before and after adaptation score the same frames)."""
     proxies = {} if proxies is None else proxies
+    # The network's own depth, run as it adapts: a guided one sees its SGBM hints but none is kept
+    # (hint_trust 1), so the scores are the network's, not SGBM's.
     estimator = DepthEstimator(model, min_depth=config.min_depth, max_depth=config.max_depth,
-                               num_planes=config.num_planes or None, post=PostProcessing.bare())
+                               num_planes=config.num_planes or None,
+                               post=PostProcessing.bare().replace(guidance='auto', hint_trust=1.0))
     sums = dict.fromkeys(('photometric', 'proxy', 'gt_dense', 'gt_valid'), 0.0)
     counts = dict.fromkeys(sums, 0)
     gt_pixels = valid_pixels = 0

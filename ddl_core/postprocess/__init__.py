@@ -54,7 +54,7 @@ class PostProcessing:
     guidance: str = 'auto'                  # where hints come from: auto | none | sgbm | topic
     hint_scale: float = 1.0                 # the size sgbm hints are matched at, (0, 1]
     hint_agreement: float = 1.0             # px; unguided checkpoints keep a hint this close (0 = never)
-    hint_trust: float = 0.0                 # guided checkpoints keep a hint whose trust exceeds this, [0, 1)
+    hint_trust: float = 0.0                 # guided checkpoints keep a hint whose trust exceeds this (1 = none)
     subpixel_radius: int = 0                # px; 0 = off
     min_texture: float = 0.15               # grey levels of RMS gradient; 0 = off
     texture_margin: int = 5                 # px around plain regions
@@ -68,8 +68,8 @@ class PostProcessing:
             raise ValueError(f'guidance must be one of {", ".join(GUIDANCE_MODES)}, got {self.guidance!r}')
         if not 0 < self.hint_scale <= 1:
             raise ValueError(f'hint_scale must be in (0, 1], got {self.hint_scale}')
-        if not 0 <= self.hint_trust < 1:
-            raise ValueError(f'hint_trust must be in [0, 1), got {self.hint_trust}')
+        if not 0 <= self.hint_trust <= 1:
+            raise ValueError(f'hint_trust must be in [0, 1] (1: keep none), got {self.hint_trust}')
         for name in ('hint_agreement', 'subpixel_radius', 'min_texture', 'texture_margin', 'texture_noise_ratio',
                      'max_photometric_error', 'max_scale_uncertainty'):
             value = getattr(self, name)

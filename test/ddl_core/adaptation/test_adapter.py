@@ -30,6 +30,9 @@ class Frames:
         return self.items[index][:4]
 
 
+UNGUIDED = DEFAULT_CHECKPOINT.with_name('ddlnet_fast_unguided.pt')
+
+
 @pytest.mark.parametrize('seed', [23, 28])
 def test_proxy_adaptation_lowers_the_error_within_a_few_steps(seed: int) -> None:
     # Scenes whose confident SGBM pixels are better than the shipped network. Where they are worse
@@ -38,13 +41,28 @@ def test_proxy_adaptation_lowers_the_error_within_a_few_steps(seed: int) -> None
     torch.manual_seed(0)
     frames = Frames([seed])
     low, high = frames.items[0][4]
-    model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    model, _ = load_checkpoint(UNGUIDED)
     config = AdaptConfig(lr=5e-4, crop=(192, 320), min_depth=low, max_depth=high)
     report = adapt_on_frames(model, frames, config, steps=12, held_out=0)
     assert report.steps == 12
     assert report.after.proxy_agreement < 0.6 * report.before.proxy_agreement
     assert report.after.gt_valid < 0.7 * report.before.gt_valid            # measured: -57 % / -40 %
     assert 'ground truth, dense MAE' in report.table()
+
+
+@pytest.mark.parametrize('seed', [23, 28])
+def test_a_guided_network_adapts_with_its_hints(seed: int) -> None:
+    # The shipped guided network adapts as it runs (with its SGBM hints) and is scored so too
+    # (its own depth, no hint kept); it starts closer to the proxies, and still gains.
+    torch.manual_seed(0)
+    frames = Frames([seed])
+    low, high = frames.items[0][4]
+    model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    assert model.guided
+    report = adapt_on_frames(model, frames, AdaptConfig(lr=5e-4, crop=(192, 320), min_depth=low, max_depth=high),
+                             steps=12, held_out=0)
+    assert report.after.proxy_agreement < 0.8 * report.before.proxy_agreement
+    assert report.after.gt_valid < report.before.gt_valid
 
 
 def test_a_diverging_step_rolls_back_to_the_last_good_weights() -> None:
