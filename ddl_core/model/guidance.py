@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-__all__ = ['PooledHints', 'hint_bump', 'no_hints', 'plane_gaussian', 'pool_hints']
+__all__ = ['PooledHints', 'hint_bump', 'plane_gaussian', 'pool_hints']
 
 #: k - 1 of Guided Stereo's k = 10: the bump's height over the unguided score.
 _BUMP = 9.0
@@ -31,12 +31,6 @@ _BUMP = 9.0
 class PooledHints(NamedTuple):
     depth: Tensor    # (B, 1, h, w) metres; 0 where there is no hint
     weight: Tensor   # (B, 1, h, w) in [0, 1]: the confidence-weighted share of the cell with a hint
-
-
-def no_hints(reference: Tensor) -> tuple[Tensor, Tensor]:
-    """(depth, confidence) maps meaning "no hints" for a (B, C, H, W) ``reference``."""
-    zeros = reference.new_zeros((reference.shape[0], 1, *reference.shape[-2:]))
-    return zeros, zeros
 
 
 def pool_hints(depth: Tensor, confidence: Tensor, stride: int, focal_baseline: Tensor) -> PooledHints:

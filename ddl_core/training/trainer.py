@@ -59,9 +59,10 @@ def set_phase(model: DDLNet, phase: int) -> None:
 
 
 def evaluate(model: DDLNet, frames: StereoFrames) -> DepthMetrics:
-    """PMAE etc. of ``model`` on whole frames, through the DepthEstimator users run (a guided
-    network with full-size SGBM hints, the node's default)."""
-    estimator = DepthEstimator(model, guidance='sgbm' if model.guided else 'none', hint_scale=1.0)
+    """PMAE etc. of ``model`` on whole frames, through the DepthEstimator users run. A guided
+    network gets its full-size SGBM hints but keeps none of their values (``hint_trust`` 1): the
+    score is the network's own depth, not SGBM's."""
+    estimator = DepthEstimator(model, guidance='sgbm' if model.guided else 'none', hint_scale=1.0, hint_trust=1.0)
     accumulator = DepthErrorAccumulator()
     for index in range(len(frames)):
         left, right, depth, camera = frames.read(index)
