@@ -2,12 +2,12 @@
 
 A hint source gives ``Hints``: a depth map registered to the left camera (NaN where there is no
 hint), a confidence in [0, 1] per pixel and the hint's own precision (metres, 1 sigma). The network
-takes them into its depth planes (``ddl_core.model.guidance``); the estimator keeps a hint's value
-where the network agrees with it (``fuse_hints``).
+takes them into its depth planes (``ddl_core.model.guidance``); the post-processing
+(``ddl_core.postprocess``) decides where a hint's own value is published.
 
-* ``sgbm_hints``: OpenCV SGBM on the same pair (``ddl_core.baselines``), by default at half
-  resolution: 1/4 of the pixels and half the disparities cost ~1/7 of the full-size matcher, which
-  keeps the guided node within its speed budget (docs/benchmarks.md, "Speed").
+* ``sgbm_hints``: OpenCV SGBM on the same pair (``ddl_core.baselines``), at full size (the most
+  precise) or smaller: at half size it costs about a third as much in the node, but its matches
+  are twice as coarse (docs/benchmarks.md, "Speed").
 * ``depth_hints``: an external depth image (e.g. a LiDAR projected into the left camera).
 * ``points_to_hints``: points in the left camera's optical frame, projected and z-buffered.
 * ``lidar_like_hints``: scan-line samples of a ground-truth depth map with noise and dropout,
@@ -81,7 +81,7 @@ def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike
 
 
 def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
-               min_depth: float, max_depth: float, scale: float = 0.5,
+               min_depth: float, max_depth: float, scale: float = 1.0,
                max_disparities: int | None = None) -> Hints:
     """SGBM's surviving matches (left-right check, uniqueness, speckle filter) within the depth range.
 

@@ -50,8 +50,8 @@ class DepthResult:
     #: With ``fill_holes``: True where ``depth`` was filled in (no estimate of the network's own;
     #: their scale_uncertainty is +inf). Otherwise None.
     filled: npt.NDArray[np.bool_] | None = None
-    #: The share of pixels that had a hint (0 without guidance), and where a hint's value was kept
-    #: (the network agreed with it; their SU is the hint's precision), or None without hints.
+    #: The share of pixels that had a hint (0 without guidance), and where a hint's own value was
+    #: published (their SU is the hint's precision), or None without hints.
     hint_density: float = 0.0
     hinted: npt.NDArray[np.bool_] | None = None
 
