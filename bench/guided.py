@@ -6,7 +6,9 @@ Scene sets as in ``bench/accuracy.py`` (the real Middlebury Motorcycle pair; roa
 * ``SGBM``: OpenCV SGBM 3-way on the colour images (``ddl_core.baselines``) reaching the network's
   near end; its ``dense`` column is SGBM + the KITTI background fill. ``SGBM (scene range)``
   reaches only the nearest ground truth of each frame: fewer left-border columns lost, the
-  strongest SGBM + fill we found.
+  strongest SGBM + fill we found. ``SGBM in range, smoothed``: the guided default's hints on
+  their own: SGBM's matches within the depth range only (the rest are holes for the fill) through
+  ``smooth_disparity``; the strongest classical configuration we have.
 * each checkpoint with the node's defaults (texture test), for each ``--guidance`` mode; ``sgbm``
   with hints matched at half size (the default) and, with ``--full-size-hints``, at full size.
 * ``--lidar D``: the first guided checkpoint with LiDAR-like hints (``lidar_like_hints``, density D,
@@ -30,8 +32,9 @@ from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.geometry import StereoCamera
-from ddl_core.guidance import lidar_like_hints
+from ddl_core.guidance import lidar_like_hints, sgbm_hints
 from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
+from ddl_core.postprocess import PostProcessing
 
 
 def versus_table(scores: dict[str, Scores], *, reference: str) -> str:
@@ -59,8 +62,10 @@ def dense_bins_table(scores: dict[str, Scores]) -> str:
 
 def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: float, max_depth: float,
                 guidance: list[str], full_size_hints: bool, lidar: float, threads: int | None,
-                agreement: float, trusts: list[float] | None = None) -> dict[str, Predictor]:
+                agreement: float, trusts: list[float] | None = None,
+                smoothings: list[float] | None = None) -> dict[str, Predictor]:
     trusts = trusts or [0.5]
+    smoothings = smoothings or [PostProcessing().hint_smoothing]
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
 
@@ -68,7 +73,12 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
         nearest = float(np.nanmin(np.where(frames[index][2] >= RANGE[0], frames[index][2], np.nan)))
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, max(nearest, min_depth)))
 
-    methods: dict[str, Predictor] = {'SGBM': sgbm, 'SGBM (scene range)': sgbm_scene}
+    def sgbm_as_hints(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
+        return sgbm_hints(left, right, camera, min_depth=min_depth, max_depth=max_depth,
+                          smoothing=PostProcessing().hint_smoothing).depth
+
+    methods: dict[str, Predictor] = {'SGBM': sgbm, 'SGBM (scene range)': sgbm_scene,
+                                     'SGBM in range, smoothed': sgbm_as_hints}
     options = dict(NODE_DEFAULTS, num_threads=threads, min_depth=min_depth, max_depth=max_depth,
                    hint_agreement=agreement, hint_trust=trusts[0])
 
@@ -92,10 +102,13 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
             variants = [('', 0.5)] + ([(' full-size hints', 1.0)] if full_size_hints and mode == 'sgbm' else [])
             for suffix, scale in variants:
                 for trust in (trusts if guided and mode == 'sgbm' else trusts[:1]):
-                    named = f' trust {trust:g}' if guided and mode == 'sgbm' and len(trusts) > 1 else ''
-                    estimator = DepthEstimator.from_checkpoint(path, **{
-                        **options, 'guidance': mode, 'hint_scale': scale, 'hint_trust': trust})  # type: ignore[arg-type]
-                    methods[f'{label} guidance {mode}{suffix}{named}'] = network(estimator)
+                    for smoothing in (smoothings if mode == 'sgbm' else smoothings[:1]):
+                        named = f' trust {trust:g}' if guided and mode == 'sgbm' and len(trusts) > 1 else ''
+                        named += f' smoothing {smoothing:g}' if mode == 'sgbm' and len(smoothings) > 1 else ''
+                        estimator = DepthEstimator.from_checkpoint(path, **{
+                            **options, 'guidance': mode, 'hint_scale': scale, 'hint_trust': trust,
+                            'hint_smoothing': smoothing})  # type: ignore[arg-type]
+                        methods[f'{label} guidance {mode}{suffix}{named}'] = network(estimator)
     if lidar and first_guided is not None:
         estimator = DepthEstimator.from_checkpoint(first_guided, **{**options, 'guidance': 'topic'})  # type: ignore[arg-type]
         methods[f'{first_guided.parent.name}/{first_guided.stem} LiDAR {lidar:.0%}'] = network(estimator, lidar)
@@ -108,6 +121,8 @@ def main() -> int:
     parser.add_argument('--guidance', nargs='+', default=['none', 'sgbm'], choices=['none', 'sgbm'])
     parser.add_argument('--full-size-hints', action='store_true', help='also SGBM hints matched at full size')
     parser.add_argument('--agreement', type=float, default=1.0, help="estimator's hint_agreement (px)")
+    parser.add_argument('--smoothing', type=float, nargs='+', default=None,
+                        help="estimator's hint_smoothing for sgbm hints (several: one row each; default: the node's)")
     parser.add_argument('--trust', type=float, nargs='+', default=[0.5],
                         help="estimator's hint_trust for guided checkpoints (several: one row each)")
     parser.add_argument('--lidar', type=float, default=0.0, help='also LiDAR-like hints of this density (road)')
@@ -131,7 +146,8 @@ def main() -> int:
     for title, frames, (low, high), far in sets:
         methods = methods_for(args.checkpoint, frames, min_depth=low, max_depth=high, guidance=args.guidance,
                               full_size_hints=args.full_size_hints, lidar=args.lidar if far else 0.0,
-                              threads=args.threads, agreement=args.agreement, trusts=args.trust)
+                              threads=args.threads, agreement=args.agreement, trusts=args.trust,
+                              smoothings=args.smoothing)
         scores, seconds = score_frames(frames, methods, reference='SGBM')
         reports.append(table(f'{title}, range {low:g}-{high:g} m; MAE in metres; "dense" = after the background '
                              f'fill (SGBM dense = SGBM + fill)', scores, seconds, len(frames), far=far))

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from ddl_core.baselines import disparities_to_reach, sgbm_disparity
+from ddl_core.baselines import disparities_to_reach, sgbm_disparity, smooth_disparity
 from ddl_core.geometry import StereoCamera
 
 __all__ = ['GUIDANCE_MODES', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints', 'fuse_hints', 'lidar_like_hints',
@@ -82,14 +82,18 @@ def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike
 
 def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
                min_depth: float, max_depth: float, scale: float = 1.0,
-               max_disparities: int | None = None) -> Hints:
+               max_disparities: int | None = None, smoothing: float = 3.0) -> Hints:
     """SGBM's surviving matches (left-right check, uniqueness, speckle filter) within the depth range.
 
     ``scale`` resizes the pair first (area filter; 0.5 = half size). The search covers
     ``min_depth`` (at most ``max_disparities``, a multiple of 16). Matches within 2 px (at the
     matching resolution) of a rejected pixel get confidence 0.5: SGBM's errors cluster there
-    (occlusion edges, texture edges). ``sigma`` = Z^2 / fB * SGBM_DISPARITY_SIGMA / scale.
+    (occlusion edges, texture edges). ``smoothing`` > 0: SGBM's disparities pass through
+    ``ddl_core.baselines.smooth_disparity`` with this sigma (px at the matching resolution; 0 = off).
+    ``sigma`` = Z^2 / fB * SGBM_DISPARITY_SIGMA / scale.
     """
+    if smoothing < 0:
+        raise ValueError(f'smoothing must be >= 0 (0 = off), got {smoothing}')
     if not 0 < scale <= 1:
         raise ValueError(f'scale must be in (0, 1], got {scale}')
     if left.dtype != np.uint8 or right.dtype != np.uint8:
@@ -107,6 +111,8 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     if max_disparities is not None:
         count = min(count, max(16, max_disparities // 16 * 16))
     disparity = sgbm_disparity(left, right, small, num_disparities=count)
+    if smoothing:
+        disparity = smooth_disparity(disparity, sigma=smoothing)
     depth = small.disparity_to_depth(disparity)
     with np.errstate(invalid='ignore'):
         valid = np.isfinite(depth) & (depth >= min_depth) & (depth <= max_depth)

@@ -6,7 +6,7 @@ from torch import Tensor
 
 from ddl_core.model.ddlnet import DDLOutput
 
-__all__ = ['hint_trust_losses', 'masked_l1', 'stage_losses', 'uncertainty_loss', 'valid_depth_mask']
+__all__ = ['hint_trust_losses', 'hole_loss', 'masked_l1', 'stage_losses', 'uncertainty_loss', 'valid_depth_mask']
 
 
 def valid_depth_mask(depth: Tensor, *, min_depth: float | Tensor | None = None,
@@ -58,6 +58,17 @@ def stage_losses(output: DDLOutput, depth_gt: Tensor, *, supervision: str,
     return (masked_l1(fb / output.depth, target, mask), masked_l1(fb / output.coarse_depth, target, mask))
 
 
+def hole_loss(depth: Tensor, hint_depth: Tensor, hint_confidence: Tensor, depth_gt: Tensor, *,
+              min_depth: float | Tensor | None = None, max_depth: float | Tensor | None = None,
+              sample_weight: Tensor | None = None) -> Tensor:
+    """L1 of the final depth where the ground truth is known and no hint is (the hint is NaN or has
+    no confidence): the pixels whose published depth is the network's alone when every hint is
+    kept. depth, depth_gt: (B, H, W) m; hint_depth, hint_confidence: (B, 1, H, W)."""
+    no_hint = ~torch.isfinite(hint_depth[:, 0]) | (hint_confidence[:, 0] <= 0)
+    mask = valid_depth_mask(depth_gt, min_depth=min_depth, max_depth=max_depth) & no_hint
+    return masked_l1(depth, depth_gt, mask, sample_weight=sample_weight)
+
+
 def uncertainty_loss(output: DDLOutput, depth_gt: Tensor, *, min_depth: Tensor, max_depth: Tensor) -> tuple[Tensor, Tensor]:
     """(likelihood term, unknown term) that make the scale uncertainty mean something.
 
@@ -90,7 +101,8 @@ def hint_trust_losses(depth: Tensor, trust: Tensor, hint_depth: Tensor, depth_gt
     at least as near as the network: a sub-pixel classical match is worth keeping even where a
     1/4-resolution network happens to be as close, so the head learns to reject outliers only. Each
     pixel's BCE weighs how much the choice matters: the two errors' difference over the depth, x20,
-    in [0.1, 1]. depth, depth_gt: (B, H, W) m; trust, hint_depth: (B, 1, H, W) (NaN or 0 where no hint);
+    in [0.1, 1]. A hint where the truth is the sky (+inf) has target 0 at full weight (SGBM's
+    phantoms). depth, depth_gt: (B, H, W) m; trust, hint_depth: (B, 1, H, W) (NaN or 0 where no hint);
     focal_baseline: (B,) px m.
     """
     trust, hint = trust[:, 0], hint_depth[:, 0]
@@ -105,7 +117,11 @@ def hint_trust_losses(depth: Tensor, trust: Tensor, hint_depth: Tensor, depth_gt
     within_a_pixel = torch.abs(fb / safe_hint - fb / target) <= 1.0
     keep = ((hint_error <= network_error) | within_a_pixel).to(trust.dtype)
     weight = (torch.abs(hint_error - network_error) / target * 20.0).clamp(0.1, 1.0)
-    scored = known & hinted
+    # A hint on the sky (no surface: +inf ground truth) is a phantom: distrust it, fully weighted.
+    phantom = torch.isposinf(depth_gt) & hinted
+    keep = torch.where(phantom, torch.zeros_like(keep), keep)
+    weight = torch.where(phantom, torch.ones_like(weight), weight)
+    scored = (known | phantom) & hinted
     bce = torch.nn.functional.binary_cross_entropy(trust.clamp(1e-4, 1 - 1e-4), keep, reduction='none') * weight
     return (masked_l1(mixed, depth_gt, known, sample_weight=sample_weight),
             (bce * scored).sum() / scored.sum().clamp(min=1))

@@ -114,6 +114,10 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'guidance_scale': (PostProcessing().hint_scale,
                        "size at which 'sgbm' hints are matched (1 = full size: more precise, slower)", False,
                        {'floating_point_range': _float_range(0.1, 1.0)}),
+    'guidance_smoothing': (PostProcessing().hint_smoothing,
+                           "robust smoothing of 'sgbm' hints (Gaussian sigma in px; edges kept; "
+                           'ddl_core.baselines.smooth_disparity); 0 = off', False,
+                           {'floating_point_range': _float_range(0.0, 20.0)}),
     'hint_agreement': (PostProcessing().hint_agreement,
                        "an unguided checkpoint keeps a hint's own value where its disparity is within this many px "
                        '(its uncertainty is then the hint\'s precision); 0 = never', False,
@@ -158,7 +162,8 @@ _CHOICES = {'output_resolution': ('input', 'network'), 'depth_encoding': ('32FC1
 def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> DepthSettings:
     """The estimator's settings from the node's parameters (the one place the two are mapped)."""
     post = PostProcessing(
-        guidance=p['guidance'], hint_scale=float(p['guidance_scale']), hint_agreement=float(p['hint_agreement']),
+        guidance=p['guidance'], hint_scale=float(p['guidance_scale']),
+        hint_smoothing=float(p['guidance_smoothing']), hint_agreement=float(p['hint_agreement']),
         hint_trust=float(p['hint_trust']),
         subpixel_radius=int(p['subpixel_radius']), min_texture=float(p['min_texture']),
         texture_margin=int(p['texture_margin']), texture_noise_ratio=float(p['texture_noise_ratio']),

@@ -53,6 +53,7 @@ class PostProcessing:
 
     guidance: str = 'auto'                  # where hints come from: auto | none | sgbm | topic
     hint_scale: float = 1.0                 # the size sgbm hints are matched at, (0, 1]
+    hint_smoothing: float = 3.0             # px; sgbm hints' robust smoothing (baselines.smooth_disparity); 0 = off
     hint_agreement: float = 1.0             # px; unguided checkpoints keep a hint this close (0 = never)
     hint_trust: float = 0.0                 # guided checkpoints keep a hint whose trust exceeds this (1 = none)
     subpixel_radius: int = 0                # px; 0 = off
@@ -70,8 +71,8 @@ class PostProcessing:
             raise ValueError(f'hint_scale must be in (0, 1], got {self.hint_scale}')
         if not 0 <= self.hint_trust <= 1:
             raise ValueError(f'hint_trust must be in [0, 1] (1: keep none), got {self.hint_trust}')
-        for name in ('hint_agreement', 'subpixel_radius', 'min_texture', 'texture_margin', 'texture_noise_ratio',
-                     'max_photometric_error', 'max_scale_uncertainty'):
+        for name in ('hint_smoothing', 'hint_agreement', 'subpixel_radius', 'min_texture', 'texture_margin',
+                     'texture_noise_ratio', 'max_photometric_error', 'max_scale_uncertainty'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool)) or not value >= 0:
                 raise ValueError(f'{name} must be a number >= 0 (0 = off), got {value!r}')

@@ -113,9 +113,10 @@ class LossConfig:
     uncertainty_weight: float = 0.0   # Laplace NLL of the error under SU (SU learns to be calibrated)
     unknown_weight: float = 0.0       # pushes SU up to the range's span where no depth exists (sky)
     trust_weight: float = 0.5         # guided networks: BCE of the hint trust (is the hint nearer the truth?)
+    hole_weight: float = 0.0          # guided networks: extra L1 where no hint is (what the network alone completes)
 
     def __post_init__(self) -> None:
-        if self.uncertainty_weight < 0 or self.unknown_weight < 0 or self.trust_weight < 0:
+        if min(self.uncertainty_weight, self.unknown_weight, self.trust_weight, self.hole_weight) < 0:
             raise ConfigError('loss weights must be >= 0')
 
 

@@ -30,7 +30,7 @@ from ddl_core.data.synthetic import CAMERAS
 from ddl_core.errors import CheckpointError, ConfigError
 from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
-from ddl_core.losses import hint_trust_losses, stage_losses, uncertainty_loss
+from ddl_core.losses import hint_trust_losses, hole_loss, stage_losses, uncertainty_loss
 from ddl_core.metrics import DepthErrorAccumulator, DepthMetrics
 from ddl_core.model import DDLNet
 from ddl_core.model.planes import make_depth_planes
@@ -361,6 +361,10 @@ class Trainer:
                                                      min_depth=low, max_depth=high,
                                                      focal_baseline=batch['focal_baseline'], sample_weight=weight)
                 total = total + mixed + config.loss.trust_weight * trust_bce
+                if config.loss.hole_weight:
+                    total = total + config.loss.hole_weight * hole_loss(
+                        out.depth, batch['hint_depth'], batch['hint_confidence'], batch['depth'],
+                        min_depth=low, max_depth=high, sample_weight=weight)
             terms = config.loss
             if (terms.uncertainty_weight or terms.unknown_weight) and phase >= 2:   # SU is learned from phase 2
                 likelihood, unknown = uncertainty_loss(out, batch['depth'], min_depth=low, max_depth=high)

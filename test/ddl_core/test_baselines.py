@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.baselines import disparities_to_reach, sgbm_depth, smooth_disparity
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
 
 
@@ -45,3 +45,20 @@ def test_padding_matches_the_left_border_as_accurately() -> None:
     # Elsewhere nearly the same matches (SGM's left-to-right paths now start in the padding).
     assert both.sum() > 0.9 * np.isfinite(plain).sum()
     assert np.mean(np.isclose(padded[both], plain[both], rtol=1e-5)) > 0.9
+
+
+def test_smooth_disparity_averages_noise_and_keeps_edges_and_holes() -> None:
+    rng = np.random.default_rng(3)
+    rows, cols = np.mgrid[0:60, 0:80].astype(np.float32)
+    truth = np.where(cols < 40, 10.0 + 0.05 * rows, 25.0 + 0.02 * cols).astype(np.float32)   # two slanted planes
+    noisy = truth + rng.normal(0.0, 0.15, truth.shape).astype(np.float32)
+    noisy[20:24, 10:14] = np.nan
+    smoothed = smooth_disparity(noisy, sigma=3.0, gate=0.5)
+    interior = np.isfinite(noisy) & (np.abs(cols - 40) > 8) & (rows > 8) & (rows < 52) & (cols > 8) & (cols < 72)
+    raw_error = np.abs(noisy - truth)[interior].mean()
+    assert np.abs(smoothed - truth)[interior].mean() < 0.5 * raw_error      # noise averaged away
+    at_edge = np.isfinite(noisy) & (np.abs(cols - 39.5) < 2)
+    assert np.abs(smoothed - truth)[at_edge].max() < 0.5                    # no mixing across the 15 px step
+    assert np.isnan(smoothed[20:24, 10:14]).all()                            # holes stay holes
+    with pytest.raises(ValueError, match='sigma'):
+        smooth_disparity(noisy, sigma=0.0)

@@ -1,8 +1,9 @@
 from __future__ import annotations
 
+import pytest
 import torch
 
-from ddl_core.losses import masked_l1, uncertainty_loss
+from ddl_core.losses import hole_loss, masked_l1, uncertainty_loss
 from ddl_core.model.ddlnet import DDLOutput
 
 
@@ -40,3 +41,18 @@ def test_sample_weights_scale_each_samples_errors() -> None:
     assert masked_l1(prediction, target, mask).item() == 1.5
     assert masked_l1(prediction, target, mask, sample_weight=torch.tensor([2.0, 0.5])).item() == 1.5
     assert masked_l1(prediction, target, mask, sample_weight=torch.tensor([1.0, 0.0])).item() == 0.5
+
+
+def test_hole_loss_scores_only_known_pixels_without_a_hint() -> None:
+    truth = torch.full((1, 2, 3), 10.0)
+    truth[0, 1, 2] = float('nan')                           # no ground truth there
+    depth = torch.tensor([[[11.0, 14.0, 10.0], [10.0, 12.0, 99.0]]], requires_grad=True)
+    hint = torch.full((1, 1, 2, 3), float('nan'))
+    hint[0, 0, 0, 0] = 11.0                                  # a hint: not scored
+    confidence = torch.isfinite(hint).float()
+    confidence[0, 0, 0, 1] = 0.0                             # a value with no confidence is no hint
+    hint[0, 0, 0, 1] = 14.0
+    loss = hole_loss(depth, hint, confidence, truth)
+    assert loss.item() == pytest.approx((4.0 + 0.0 + 0.0 + 2.0) / 4)
+    loss.backward()
+    assert depth.grad is not None and depth.grad[0, 0, 0] == 0 and depth.grad[0, 1, 2] == 0

@@ -51,3 +51,18 @@ def test_losses_keep_hints_unless_they_are_outliers_the_network_beats() -> None:
     assert grad[0, 2] < 0                  # 0.5 px off but the network is exact: a sub-pixel match is kept
     assert grad[1, 0] == 0 and grad[1, 1] < 0
     assert abs(grad[1, 1]) < abs(grad[0, 1])   # a tie matters little (weight 0.1), a real difference fully
+
+
+def test_losses_distrust_hints_on_the_sky() -> None:
+    truth = torch.tensor([[[float('inf'), float('inf'), 10.0]]])
+    network = torch.full((1, 1, 3), 70.0)
+    hint = torch.tensor([[[[30.0, float('nan'), 10.0]]]])
+    trust = torch.full((1, 1, 1, 3), 0.5, requires_grad=True)
+    mixed, bce = hint_trust_losses(network, trust, hint, truth, min_depth=torch.tensor([1.0]),
+                                   max_depth=torch.tensor([80.0]), focal_baseline=torch.tensor([100.0]))
+    assert torch.isfinite(mixed) and torch.isfinite(bce)
+    bce.backward()
+    grad = trust.grad[0, 0, 0]
+    assert grad[0] > 0                     # a hint 30 m away on the sky: distrust it
+    assert grad[1] == 0                    # no hint: nothing to learn
+    assert grad[2] < 0                     # a right hint: trust it
