@@ -42,6 +42,7 @@ from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
+from ddl_core.metrics import DepthErrorAccumulator
 from ddl_core.postprocess import PostProcessing
 
 Frame = tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]
@@ -49,6 +50,7 @@ Frame = tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]
 Predictor = Callable[[np.ndarray, np.ndarray, StereoCamera, int], Any]     # (left, right, camera, frame index)
 RANGE = (1.0, 80.0)
 FAR_BINS = ((40.0, 50.0), (50.0, 60.0), (60.0, 70.0), (70.0, 80.0))
+_UNFILLED = 1e-6     # a pixel the fill leaves empty scores as a depth of ~0
 
 
 def motorcycle_frames() -> list[Frame]:
@@ -66,32 +68,75 @@ def motorcycle_frames() -> list[Frame]:
 
 
 class Scores:
-    """Pixel-weighted absolute-error sums of one method over frames."""
+    """One method's pixel-weighted errors over frames, kept in ``ddl_core.metrics`` accumulators.
 
-    def __init__(self) -> None:
-        self.sums: dict[str, list[float]] = {}
+    Bins: [near end, 40 m) and the 10 m bins beyond (``FAR_BINS``), so the far numbers are the
+    accumulators' own per-bin means. ``dense`` scores the method after the background fill (a
+    pixel the fill leaves empty counts as a depth of ~0: its whole ground truth as error).
+    """
 
-    def add(self, key: str, error: np.ndarray, mask: np.ndarray) -> None:
-        total = self.sums.setdefault(key, [0.0, 0.0])
-        total[0] += float(error[mask].sum())
-        total[1] += float(mask.sum())
+    def __init__(self, gt_range: tuple[float, float] = RANGE) -> None:
+        bins = ((gt_range[0], FAR_BINS[0][0]), *FAR_BINS) if gt_range[1] > FAR_BINS[0][0] else (gt_range,)
+        self.dense, self.own, self.both, self.reference_both = (DepthErrorAccumulator(bins) for _ in range(4))
+        self.far_own = DepthErrorAccumulator(((min(FAR_BINS[0][0], gt_range[1]), gt_range[1]),))  # density beyond 40 m
+        self.counts: dict[str, list[int]] = {}
+        self.gt_range = gt_range
 
-    def mean(self, key: str) -> float:
-        total, count = self.sums.get(key, (0.0, 0.0))
-        return total / count if count else float('nan')
+    def add_frame(self, depth: np.ndarray, gt: np.ndarray, *, uncertainty: np.ndarray | None = None,
+                  reference: np.ndarray | None = None) -> None:
+        """Score one frame's depth (NaN = no estimate); ``reference``: the reference method's depth
+        on the same frame (for "both answer"); ``uncertainty``: the method's SU (calibration)."""
+        low, high = self.gt_range
+        with np.errstate(invalid='ignore'):
+            has_gt = np.isfinite(gt) & (gt >= low) & (gt < high)
+            valid = np.isfinite(depth) & (depth > 0)
+        sky = ~np.isfinite(gt)
+        filled, _ = background_fill(depth)
+        self.dense.update(np.where(np.isfinite(filled), filled, _UNFILLED), gt)
+        self.own.update(depth, gt)
+        self.far_own.update(depth, gt)
+        if reference is not None:
+            with np.errstate(invalid='ignore'):
+                reference_valid = np.isfinite(reference) & (reference > 0)
+            self.both.update(np.where(reference_valid, depth, np.nan), gt)
+            self.reference_both.update(np.where(valid, reference, np.nan), gt)
+            self.count('reference_pixels', has_gt & valid & reference_valid, has_gt & reference_valid)
+        self.count('sky_near', sky & valid & (depth < high / 2), sky)
+        if uncertainty is not None:
+            # Calibration: how often the error exceeds twice the scale uncertainty.
+            error = np.abs(np.where(valid, depth, 0) - np.nan_to_num(gt))
+            self.count('beyond_2su', has_gt & valid & (error > 2 * uncertainty), has_gt & valid)
+
+    def count(self, key: str, hits: np.ndarray, total: np.ndarray) -> None:
+        """Add a share's numerator and denominator (boolean maps)."""
+        tally = self.counts.setdefault(key, [0, 0])
+        tally[0] += int(hits.sum())
+        tally[1] += int(total.sum())
+
+    def share(self, key: str) -> float:
+        hits, total = self.counts.get(key, (0, 0))
+        return hits / total if total else float('nan')
+
+    def far_mae(self, accumulator: DepthErrorAccumulator) -> float:
+        """Pixel-weighted MAE over the bins beyond 40 m."""
+        metrics = accumulator.result()
+        counts = np.asarray(metrics.bin_counts[1:], dtype=np.float64)
+        errors = np.nan_to_num(np.asarray(metrics.pmae[1:], dtype=np.float64))
+        return float((errors * counts).sum() / counts.sum()) if counts.sum() else float('nan')
+
+    def far_bin(self, accumulator: DepthErrorAccumulator, index: int) -> float:
+        """PMAE of ``FAR_BINS[index]``."""
+        return accumulator.result().pmae[1 + index]
 
 
 def score_frames(frames: list[Frame], methods: dict[str, Predictor],
                  *, reference: str, gt_range: tuple[float, float] = RANGE) -> tuple[dict[str, Scores], dict[str, float]]:
-    """Pixel-weighted sums of every method's errors on ``frames`` (each method called as
-    ``predict(left, right, camera, frame_index)``), with the ``reference``'s error on the pixels where
-    each method and the reference both answer (overall and per bin beyond 40 m)."""
-    scores = {name: Scores() for name in methods}
+    """Every method's errors on ``frames`` (each method called as ``predict(left, right, camera,
+    frame_index)``), with the ``reference``'s error on the pixels where each method and the
+    reference both answer (overall and per bin beyond 40 m)."""
+    scores = {name: Scores(gt_range) for name in methods}
     seconds = dict.fromkeys(methods, 0.0)
     for index, (left, right, gt, camera) in enumerate(frames):
-        has_gt = np.isfinite(gt) & (gt >= gt_range[0]) & (gt < gt_range[1])
-        sky = ~np.isfinite(gt)
-        far = has_gt & (gt >= 40.0)
         outputs: dict[str, np.ndarray] = {}
         uncertainties: dict[str, np.ndarray | None] = {}
         for name, predict in methods.items():
@@ -100,38 +145,8 @@ def score_frames(frames: list[Frame], methods: dict[str, Predictor],
             # A network returns (depth, scale uncertainty); SGBM depth alone.
             outputs[name], uncertainties[name] = output if isinstance(output, tuple) else (output, None)
             seconds[name] += time.perf_counter() - started
-        ref_valid = np.isfinite(outputs[reference])
-        ref_error = np.abs(np.nan_to_num(outputs[reference]) - np.nan_to_num(gt))
         for name, depth in outputs.items():
-            valid = np.isfinite(depth) & (depth > 0)
-            filled, _ = background_fill(depth)
-            error = np.abs(np.where(valid, depth, 0) - np.nan_to_num(gt))
-            dense_error = np.abs(np.nan_to_num(filled, nan=0.0) - np.nan_to_num(gt))
-            both = has_gt & valid & ref_valid
-            s = scores[name]
-            s.add('dense', dense_error, has_gt)
-            s.add('own', error, has_gt & valid)
-            s.add('density', np.ones_like(gt), has_gt & valid)
-            s.add('gt', np.ones_like(gt), has_gt)
-            s.add('both', error, both)
-            s.add('ref_both', ref_error, both)
-            s.add('ref_count', np.ones_like(gt), has_gt & ref_valid)
-            s.add('far_dense', dense_error, far)
-            s.add('far_own', error, far & valid)
-            s.add('far_density', np.ones_like(gt), far & valid)
-            s.add('far_gt', np.ones_like(gt), far)
-            for low, high in FAR_BINS:      # PMAE bins: SGBM's own pixels thin out with depth
-                in_bin = has_gt & (gt >= low) & (gt < high)
-                s.add(f'bin{low:g}_dense', dense_error, in_bin)
-                s.add(f'bin{low:g}_own', error, in_bin & valid)
-                s.add(f'bin{low:g}_both', error, in_bin & both)
-                s.add(f'bin{low:g}_ref', ref_error, in_bin & both)
-            s.add('sky_near', np.ones_like(gt), sky & valid & (depth < gt_range[1] / 2))
-            s.add('sky', np.ones_like(gt), sky)
-            if uncertainties[name] is not None:
-                # Calibration: how often the error exceeds twice the scale uncertainty.
-                s.add('beyond_2su', np.ones_like(gt), has_gt & valid & (error > 2 * uncertainties[name]))
-                s.add('su_count', np.ones_like(gt), has_gt & valid)
+            scores[name].add_frame(depth, gt, uncertainty=uncertainties[name], reference=outputs[reference])
     return scores, seconds
 
 
@@ -152,14 +167,12 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
         rule += '---|---|---|'
     lines = [f'{title}', '', head + ' error > 2 SU | ms/frame |', rule + '---|---|']
     for name, s in scores.items():
-        density = s.sums.get('density', [0, 0])[1] / max(s.sums['gt'][1], 1)
-        row = f'| {name} | {s.mean("dense"):.3f} | {s.mean("own"):.3f} ({density:.2f}) | {s.mean("both"):.3f} |'
+        own = s.own.result()
+        row = f'| {name} | {s.dense.result().mae:.3f} | {own.mae:.3f} ({own.density:.2f}) | {s.both.result().mae:.3f} |'
         if far:
-            far_density = s.sums.get('far_density', [0, 0])[1] / max(s.sums['far_gt'][1], 1)
-            sky_near = s.sums.get('sky_near', [0, 0])[1] / max(s.sums.get('sky', [0, 0])[1], 1)
-            row += f' {s.mean("far_dense"):.2f} | {s.mean("far_own"):.2f} ({far_density:.2f}) | {sky_near:.0%} |'
-        calibration = (s.sums['beyond_2su'][1] / max(s.sums['su_count'][1], 1)) if 'su_count' in s.sums else None
-        row += f' {calibration:.0%} |' if calibration is not None else ' |'
+            row += (f' {s.far_mae(s.dense):.2f} | {s.far_mae(s.own):.2f} ({s.far_own.result().density:.2f}) |'
+                    f' {s.share("sky_near"):.0%} |')
+        row += f' {s.share("beyond_2su"):.0%} |' if 'beyond_2su' in s.counts else ' |'
         lines.append(row + f' {1000 * seconds[name] / count:.0f} |')
     return '\n'.join(lines)
 
@@ -169,11 +182,11 @@ def far_bins_table(scores: dict[str, Scores]) -> str:
     head = '| method | ' + ' | '.join(f'[{low:g}, {high:g}) dense / own (density)' for low, high in FAR_BINS) + ' |'
     lines = [head, '|---|' + '---|' * len(FAR_BINS)]
     for name, s in scores.items():
+        dense, own = s.dense.result(), s.own.result()
         cells = []
-        for low, _ in FAR_BINS:
-            count = s.sums.get(f'bin{low:g}_dense', [0, 0])[1]
-            own = s.sums.get(f'bin{low:g}_own', [0, 0])[1]
-            cells.append(f'{s.mean(f"bin{low:g}_dense"):.2f} / {s.mean(f"bin{low:g}_own"):.2f} ({own / max(count, 1):.2f})')
+        for index in range(len(FAR_BINS)):
+            share = own.bin_counts[1 + index] / max(dense.bin_counts[1 + index], 1)
+            cells.append(f'{dense.pmae[1 + index]:.2f} / {own.pmae[1 + index]:.2f} ({share:.2f})')
         lines.append(f'| {name} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from bench.accuracy import motorcycle_frames, score_frames, table
-from bench.outside_scenes import outside_road_frames
+from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.adaptation import AdaptConfig, Adapter, sgbm_proxy
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
@@ -35,6 +35,7 @@ def main() -> int:
     parser.add_argument('--checkpoint', type=Path, default=Path('ddl_core/weights/ddlnet_fast.pt'))
     parser.add_argument('--set', choices=('motorcycle', 'road'), default='motorcycle')
     parser.add_argument('--road', type=int, default=3, help='road scenes (set road)')
+    parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS, help='photos for the road scenes')
     parser.add_argument('--minutes', type=float, default=5.0)
     parser.add_argument('--max-steps', type=int, default=0)
     parser.add_argument('--threads', type=int, default=2)
@@ -54,7 +55,7 @@ def main() -> int:
     else:
         compact = StereoCamera(fx=500.0, fy=500.0, cx_left=335.5, cx_right=335.5, cy=187.5, baseline=0.12,
                                width=672, height=376)
-        frames, (low, high) = outside_road_frames(args.road, camera=compact), (1.0, 40.0)
+        frames, (low, high) = outside_road_frames(args.road, camera=compact, photos=args.photos), (1.0, 40.0)
     model, _ = load_checkpoint(args.checkpoint)
     options: dict[str, float] = dict(NODE_DEFAULTS) if args.node_defaults else {}
     if args.subpixel_radius:

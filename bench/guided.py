@@ -39,16 +39,16 @@ from ddl_core.postprocess import PostProcessing
 
 def versus_table(scores: dict[str, Scores], *, reference: str) -> str:
     """Where the method and SGBM both answer: method / SGBM error, and the share of SGBM's pixels kept."""
-    bins = [('all', 'both', 'ref_both')] + [(f'[{low:g}, {high:g})', f'bin{low:g}_both', f'bin{low:g}_ref')
-                                            for low, high in FAR_BINS]
-    head = '| method | ' + ' | '.join(f'{label} method / SGBM' for label, _, _ in bins) + ' | share of SGBM px |'
-    lines = [head, '|---|' + '---|' * (len(bins) + 1)]
+    labels = ['all'] + [f'[{low:g}, {high:g})' for low, high in FAR_BINS]
+    head = '| method | ' + ' | '.join(f'{label} method / SGBM' for label in labels) + ' | share of SGBM px |'
+    lines = [head, '|---|' + '---|' * (len(labels) + 1)]
     for name, s in scores.items():
         if name == reference:
             continue
-        cells = [f'{s.mean(a):.3f} / {s.mean(b):.3f}' for _, a, b in bins]
-        share = s.sums.get('both', [0, 0])[1] / max(s.sums.get('ref_count', [0, 1])[1], 1)
-        lines.append(f'| {name} | ' + ' | '.join(cells) + f' | {share:.2f} |')
+        method, sgbm = s.both.result(), s.reference_both.result()
+        cells = [f'{method.mae:.3f} / {sgbm.mae:.3f}'] + [
+            f'{method.pmae[1 + index]:.3f} / {sgbm.pmae[1 + index]:.3f}' for index in range(len(FAR_BINS))]
+        lines.append(f'| {name} | ' + ' | '.join(cells) + f' | {s.share("reference_pixels"):.2f} |')
     return '\n'.join(lines)
 
 
@@ -56,7 +56,8 @@ def dense_bins_table(scores: dict[str, Scores]) -> str:
     head = '| method | ' + ' | '.join(f'[{low:g}, {high:g}) dense' for low, high in FAR_BINS) + ' |'
     lines = [head, '|---|' + '---|' * len(FAR_BINS)]
     for name, s in scores.items():
-        lines.append(f'| {name} | ' + ' | '.join(f'{s.mean(f"bin{low:g}_dense"):.2f}' for low, _ in FAR_BINS) + ' |')
+        dense = s.dense.result()
+        lines.append(f'| {name} | ' + ' | '.join(f'{dense.pmae[1 + index]:.2f}' for index in range(len(FAR_BINS))) + ' |')
     return '\n'.join(lines)
 
 

@@ -23,59 +23,43 @@ import argparse
 import itertools
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from bench.accuracy import motorcycle_frames
+from bench.accuracy import Scores, motorcycle_frames
 from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.consistency import photometric_error
-from ddl_core.fill import background_fill
 from ddl_core.inference import DepthEstimator
 from ddl_core.postprocess import PostProcessing
-from ddl_core.texture import horizontal_texture, noise_sigma
+from ddl_core.texture import textureless_mask
 
 
 def network_maps(estimator: DepthEstimator, frames: list) -> list[dict[str, np.ndarray]]:
     maps = []
     for left, right, gt, camera in frames:
         result = estimator.predict(left, right, camera)
-        maps.append({'gt': gt, 'depth': result.depth, 'su': result.scale_uncertainty,
-                     'texture': horizontal_texture(left), 'noise': noise_sigma(left),
+        maps.append({'gt': gt, 'left': left, 'depth': result.depth, 'su': result.scale_uncertainty,
                      'photo': photometric_error(left, right, result.depth, camera)})
     return maps
 
 
 def score(maps: list[dict[str, np.ndarray]], *, texture: float, margin: int, relative_su: float,
           photo: float, noise_ratio: float = 0.0) -> dict[str, float]:
-    sums = dict.fromkeys(('sky', 'sky_near', 'gt', 'valid', 'abs', 'dense', 'beyond'), 0.0)
+    """One combination of the tests on every frame's network output, scored by bench.accuracy."""
+    scores = Scores()
     for m in maps:
-        gt, depth = m['gt'], m['depth']
+        depth = m['depth']
         keep = np.isfinite(depth)
         if texture:
-            plain = (m['texture'] < max(texture, noise_ratio * float(m['noise']))).astype(np.uint8)
-            if margin:
-                plain = cv2.dilate(plain, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2))
-            keep &= plain == 0
+            keep &= ~textureless_mask(m['left'], min_texture=texture, margin=margin, noise_ratio=noise_ratio)
         if relative_su:
             with np.errstate(invalid='ignore'):
                 keep &= m['su'] <= relative_su * depth
         if photo:
             keep &= m['photo'] <= photo
-        published = np.where(keep, depth, np.nan)
-        has_gt = np.isfinite(gt) & (gt >= 1.0) & (gt < 80.0)
-        sky = ~np.isfinite(gt)
-        error = np.abs(np.nan_to_num(published) - np.nan_to_num(gt))
-        filled, _ = background_fill(published)
-        sums['sky'] += sky.sum()
-        sums['sky_near'] += (sky & keep & (depth < 40.0)).sum()
-        sums['gt'] += has_gt.sum()
-        sums['valid'] += (has_gt & keep).sum()
-        sums['abs'] += error[has_gt & keep].sum()
-        sums['dense'] += np.abs(np.nan_to_num(filled) - np.nan_to_num(gt))[has_gt].sum()
-        sums['beyond'] += (has_gt & keep & (error > 2 * m['su'])).sum()
-    return {'sky_near': sums['sky_near'] / max(sums['sky'], 1), 'density': sums['valid'] / max(sums['gt'], 1),
-            'own': sums['abs'] / max(sums['valid'], 1), 'dense': sums['dense'] / max(sums['gt'], 1),
-            'beyond': sums['beyond'] / max(sums['valid'], 1)}
+        scores.add_frame(np.where(keep, depth, np.nan), m['gt'], uncertainty=m['su'])
+    own = scores.own.result()
+    return {'sky_near': scores.share('sky_near'), 'density': own.density, 'own': own.mae,
+            'dense': scores.dense.result().mae, 'beyond': scores.share('beyond_2su')}
 
 
 def reliability(maps: list[dict[str, np.ndarray]], *, bins: int = 10) -> list[tuple[float, float, float, float]]:
@@ -100,6 +84,7 @@ def main() -> int:
     parser.add_argument('--road', type=int, default=6)
     parser.add_argument('--road-seed', type=int, default=7_100_000)
     parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS)
+    parser.add_argument('--no-motorcycle', action='store_true', help='road scenes only (no scikit-image needed)')
     parser.add_argument('--noise', type=float, default=1.5, help='sensor noise of the road scenes (grey levels)')
     parser.add_argument('--texture', type=float, nargs='+', default=[0.0, 0.15, 0.2, 0.3])
     parser.add_argument('--margin', type=int, nargs='+', default=[0, 3])
@@ -113,9 +98,9 @@ def main() -> int:
                                                        max_depth=80.0),
                         outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed,
                                             noise=args.noise))
-    moto = network_maps(DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.5,
-                                                       post=PostProcessing.bare(),
-                                                       max_depth=6.0), motorcycle_frames())
+    moto = [] if args.no_motorcycle else network_maps(
+        DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.5,
+                                       post=PostProcessing.bare(), max_depth=6.0), motorcycle_frames())
     print(f'{args.checkpoint}: {args.road} road scenes (seeds {args.road_seed}+, noise {args.noise:g} grey levels), '
           'range 1-80 m; Motorcycle 1.5-6 m\n')
     print('| texture | noise ratio | margin | SU/Z | photo | sky < 40 m | density | own MAE | dense MAE | err > 2 SU | '
@@ -128,11 +113,13 @@ def main() -> int:
         tests = dict(texture=texture, margin=margin, relative_su=relative_su, photo=photo, noise_ratio=noise_ratio)
         r = score(road, **tests)
         # The Motorcycle pair's ground truth has no sky: its NaNs are unknown, not sky.
-        m = score(moto, **tests)
+        m = score(moto, **tests) if moto else {'density': float('nan'), 'own': float('nan')}
         print(f'| {texture:g} | {noise_ratio:g} | {margin} | {relative_su:g} | {photo:g} | {r["sky_near"]:.1%} | '
               f'{r["density"]:.3f} | '
               f'{r["own"]:.2f} | {r["dense"]:.2f} | {r["beyond"]:.1%} | {m["density"]:.3f} | {m["own"]:.3f} |')
     for name, maps in (('road', road), ('Motorcycle', moto)):
+        if not maps:
+            continue
         print(f'\nReliability on {name} (no tests): mean |error| per SU decile; calibrated means error ~ SU')
         print('| SU decile (m) | mean SU | mean abs error |')
         print('|---|---|---|')

@@ -1,6 +1,6 @@
 """Long soak of the node: bench_node.py for --minutes at 10 Hz, one table row per 10 minutes.
 
-    python -m bench.soak --minutes 120 [--rate 10] [--param NAME:=VALUE ...]
+    python -m bench.soak --minutes 120 [--rate 10] [--param NAME:=VALUE ...] [bench_node options]
 
 Prints per-window output count, latency p50/p95/max and node RSS, the RSS slope after warm-up
 (MiB/hour: flat means no leak) and the per-set accounting of every set the node completed.
@@ -19,10 +19,10 @@ def main() -> int:
     parser.add_argument('--rate', type=float, default=10.0)
     parser.add_argument('--window-minutes', type=float, default=10.0)
     parser.add_argument('--param', action='append', default=[])
-    args = parser.parse_args()
+    args, node_options = parser.parse_known_args()       # the rest (e.g. --width 224) go to bench_node
     command = [sys.executable, str(Path(__file__).with_name('bench_node.py')), '--seconds', str(args.minutes * 60),
                '--rate', str(args.rate), '--window', str(args.window_minutes * 60),
-               *[a for p in args.param for a in ('--param', p)]]
+               *[a for p in args.param for a in ('--param', p)], *node_options]
     return subprocess.call(command)
 
 

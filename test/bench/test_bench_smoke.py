@@ -5,6 +5,7 @@ does not install); the real Motorcycle pair needs scikit-image, so these runs le
 """
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from bench import accuracy, bench_interleaved, guided, outside_scenes
+from bench import accuracy, adapt, bench_inference, bench_interleaved, guided, outside_scenes, safety
 
 
 @pytest.fixture(scope='module')
@@ -53,3 +54,36 @@ def test_bench_interleaved(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     run(bench_interleaved, monkeypatch, '--rounds', '1', '--threads', '1')
     out = capsys.readouterr().out
     assert '| OpenCV SGBM 3-way, grey, 128 disp. (SGBM-128) |' in out and 'SGBM hints (full size)' in out
+
+
+def test_safety(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(safety, monkeypatch, '--road', '1', '--no-motorcycle', '--photos', str(photos), '--threads', '1',
+        '--texture', '0', '0.15', '--margin', '3', '--relative-su', '0', '--photo', '0')
+    out = capsys.readouterr().out
+    assert '| 0.15 | 0 | 3 | 0 | 0 |' in out and 'Reliability on road' in out and 'Motorcycle (no tests)' not in out
+
+
+def test_adapt(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(adapt, monkeypatch, '--set', 'road', '--road', '1', '--photos', str(photos), '--max-steps', '2',
+        '--threads', '1', '--crop', '64', '128')
+    out = capsys.readouterr().out
+    assert '| before adaptation |' in out and '| after 2 steps |' in out
+
+
+def test_bench_inference(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(bench_inference, monkeypatch, '--runs', '1', '--presets', 'fast', '--size', '224x128', '--threads', '1')
+    out = capsys.readouterr().out
+    assert '| OpenCV SGBM 3-way, 128 disp. |' in out and 'DDL-Net `fast`, PyTorch' in out
+
+
+@pytest.mark.integration
+def test_soak_runs_the_node_under_a_stream() -> None:
+    # soak -> bench_node -> a stereo_depth_node process, all on loopback (bench_node sets it).
+    command = [sys.executable, '-m', 'bench.soak', '--minutes', '0.25', '--window-minutes', '0.125', '--rate', '4',
+               '--width', '224', '--height', '128', '--frames', '2']
+    done = subprocess.run(command, capture_output=True, text=True, timeout=240, check=False,
+                          cwd=Path(__file__).resolve().parents[2])
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert 'depth images' in done.stdout and 'accounting:' in done.stdout and 'node peak RSS:' in done.stdout
+    received = int(done.stdout.split('received ')[1].split()[0])
+    assert received > 0, done.stdout
