@@ -1,5 +1,7 @@
+"""Fixtures of the node tests: the shipped checkpoint, and a driver node on the loopback graph."""
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -12,3 +14,14 @@ def node_checkpoint() -> Path:
     """The shipped checkpoint (the node's default)."""
     assert DEFAULT_CHECKPOINT.is_file(), f'{DEFAULT_CHECKPOINT} is missing from the checkout'
     return DEFAULT_CHECKPOINT
+
+
+@pytest.fixture(scope='module')
+def graph_driver() -> Iterator[object]:
+    """A ``graph_driver.Driver`` (its own rclpy context) for the module's tests, closed after them."""
+    from graph_driver import Driver
+    driver = Driver()
+    try:
+        yield driver
+    finally:
+        driver.close()

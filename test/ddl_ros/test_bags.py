@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
-from drivingstereo_fixture import SEQ, make_sequence, write_calibration
+from drivingstereo_fixture import SEQ
 from rclpy.context import Context
 
 from ddl_ros.bag_cli import main as bag_main
@@ -27,9 +27,7 @@ def convert(tmp_path: Path, *extra: str) -> tuple[int, Path]:
     return code, out
 
 
-def test_convert_drivingstereo(tmp_path: Path) -> None:
-    make_sequence(tmp_path)
-    write_calibration(tmp_path / 'calib.txt')
+def test_convert_drivingstereo(drivingstereo, tmp_path: Path) -> None:
     code, out = convert(tmp_path)
     assert code == 0
     messages = list(read_messages(out))
@@ -56,9 +54,8 @@ def test_convert_drivingstereo(tmp_path: Path) -> None:
     assert values[5, 7] == 43.75 and np.isnan(values[0, 0])
 
 
-def test_convert_bad_fixtures(tmp_path: Path, capsys) -> None:
-    folders = make_sequence(tmp_path)
-    write_calibration(tmp_path / 'calib.txt')
+def test_convert_bad_fixtures(drivingstereo, tmp_path: Path, capsys) -> None:
+    folders = drivingstereo.folders
     missing = sorted(folders['right'].glob('*.jpg'))[1]
     missing.unlink()
     code, out = convert(tmp_path)

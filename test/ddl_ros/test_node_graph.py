@@ -46,17 +46,13 @@ def node_process(node_checkpoint: Path, tmp_path_factory):
 
 
 @pytest.fixture(scope='module')
-def driver(node_process):
+def driver(node_process, graph_driver: Driver) -> Driver:
     process, log = node_process
-    driver = Driver()
-    try:
-        # Discovery: the node subscribes to all four inputs and publishes all outputs.
-        ready = driver.wait_for(lambda: all(p.get_subscription_count() for p in driver.pubs.values())
-                                and driver.node.count_publishers('depth/image') > 0, timeout=60)
-        assert ready, f'node did not come up; its log:\n{log.read_text()}'
-        yield driver
-    finally:
-        driver.close()
+    # Discovery: the node subscribes to all four inputs and publishes all outputs.
+    ready = graph_driver.wait_for(lambda: all(p.get_subscription_count() for p in graph_driver.pubs.values())
+                                  and graph_driver.node.count_publishers('depth/image') > 0, timeout=60)
+    assert ready, f'node did not come up; its log:\n{log.read_text()}'
+    return graph_driver
 
 
 def test_outputs_have_the_right_encoding_size_header_and_geometry(driver: Driver) -> None:

@@ -25,10 +25,8 @@ TRIES = int(os.environ.get('DDL_SHUTDOWN_TRIES', '4'))
 
 
 @pytest.fixture(scope='module')
-def driver():
-    driver = Driver()
-    yield driver
-    driver.close()
+def driver(graph_driver: Driver) -> Driver:
+    return graph_driver
 
 
 def stop_at(driver: Driver, log: Path, delay: float, signals: list[int]) -> tuple[int, str]:

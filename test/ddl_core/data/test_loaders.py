@@ -5,7 +5,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from drivingstereo_fixture import FX_HALF, SEQ, make_sequence, write_calibration
+from drivingstereo_fixture import FX_HALF, SEQ, write_calibration
 
 from ddl_core.data.drivingstereo import DrivingStereoError, DrivingStereoFrames, read_calibration, read_disparity_png
 from ddl_core.data.sceneflow import PFMError, SceneFlowFrames, read_pfm, write_pfm
@@ -19,10 +19,10 @@ def test_calibration_baseline_trap_and_camera(tmp_path: Path) -> None:
     assert (camera.width, camera.height) == (64, 32)
 
 
-def test_frames_depth_values_and_stamps(tmp_path: Path) -> None:
-    folders = make_sequence(tmp_path)
+def test_frames_depth_values_and_stamps(drivingstereo) -> None:
+    folders = drivingstereo.folders
     frames = DrivingStereoFrames(left_dir=folders['left'], right_dir=folders['right'],
-                                 depth_dir=folders['depth'], calibration=write_calibration(tmp_path / 'c.txt'))
+                                 depth_dir=folders['depth'], calibration=drivingstereo.calibration)
     assert len(frames) == 3
     left, right, depth, camera = frames.read(1)
     assert left.shape == (32, 64, 3) and depth.shape == (32, 64)
@@ -31,9 +31,8 @@ def test_frames_depth_values_and_stamps(tmp_path: Path) -> None:
     assert stamps == sorted(stamps) and stamps[1] - stamps[0] == 100_000_000
 
 
-def test_bad_fixtures_name_the_file_or_are_skipped(tmp_path: Path) -> None:
-    folders = make_sequence(tmp_path)
-    calibration = write_calibration(tmp_path / 'c.txt')
+def test_bad_fixtures_name_the_file_or_are_skipped(drivingstereo, tmp_path: Path) -> None:
+    folders, calibration = drivingstereo.folders, drivingstereo.calibration
     missing = sorted(folders['right'].glob('*.jpg'))[0]
     missing.unlink()
     with pytest.raises(DrivingStereoError, match=missing.name):
