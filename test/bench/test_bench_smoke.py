@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from bench import accuracy, adapt, bench_inference, bench_interleaved, guided, outside_scenes, safety
+from bench import accuracy, adapt, bench_inference, bench_interleaved, error_sources, guided, outside_scenes, safety
 
 
 @pytest.fixture(scope='module')
@@ -54,6 +54,13 @@ def test_bench_interleaved(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     run(bench_interleaved, monkeypatch, '--rounds', '1', '--threads', '1')
     out = capsys.readouterr().out
     assert '| OpenCV SGBM 3-way, grey, 128 disp. (SGBM-128) |' in out and 'SGBM hints (full size)' in out
+
+
+def test_error_sources(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(error_sources, monkeypatch, '--road', '1', '--photos', str(photos), '--threads', '1')
+    out = capsys.readouterr().out
+    shares = [float(line.split('|')[2]) for line in out.splitlines() if line.startswith(('| hint', '| network', '| neither'))]
+    assert len(shares) == 4 and sum(shares) == pytest.approx(1.0, abs=0.002)    # the classes cover every pixel
 
 
 def test_safety(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
