@@ -13,7 +13,17 @@ import cv2
 import numpy as np
 import pytest
 
-from bench import accuracy, adapt, bench_inference, bench_interleaved, error_sources, guided, outside_scenes, safety
+from bench import (
+    accuracy,
+    adapt,
+    bench_inference,
+    bench_interleaved,
+    error_sources,
+    guided,
+    matching_floor,
+    outside_scenes,
+    safety,
+)
 
 
 @pytest.fixture(scope='module')
@@ -61,6 +71,14 @@ def test_error_sources(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) ->
     out = capsys.readouterr().out
     shares = [float(line.split('|')[2]) for line in out.splitlines() if line.startswith(('| hint', '| network', '| neither'))]
     assert len(shares) == 4 and sum(shares) == pytest.approx(1.0, abs=0.002)    # the classes cover every pixel
+
+
+def test_matching_floor(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(matching_floor, monkeypatch, '--road', '1', '--photos', str(photos))
+    rows = {line.split('|')[1].strip(): float(line.split('|')[2]) for line in capsys.readouterr().out.splitlines()
+            if line.startswith('| oracle') or line.startswith('| SGBM')}
+    # Started from the truth, the oracle is the more accurate of the two.
+    assert rows['oracle window matcher (from the truth)'] < rows['SGBM in range, smoothed']
 
 
 def test_safety(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
