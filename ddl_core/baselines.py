@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['disparities_to_reach', 'sgbm_depth', 'sgbm_disparity', 'smooth_disparity']
+__all__ = ['banded_sgbm_disparity', 'disparities_to_reach', 'sgbm_depth', 'sgbm_disparity', 'smooth_disparity']
 
 
 def disparities_to_reach(camera: StereoCamera, min_depth: float) -> int:
@@ -51,6 +51,48 @@ def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], ca
     valid = fixed_point > (matcher.getMinDisparity() - 1) * 16
     disparity = np.where(valid, fixed_point.astype(np.float32) / 16.0, np.float32(np.nan)).astype(np.float32)
     return np.ascontiguousarray(disparity[:, border:])
+
+
+def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
+                          num_disparities: int, full_size_disparities: int = 128,
+                          margin: float = 8.0) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
+    """(disparity px, from_half_size) over ``num_disparities`` for a fraction of ``sgbm_disparity``'s cost.
+
+    SGBM's cost grows with the disparities searched; the near end of a range needs most of them
+    (1-80 m on an 881-wide image: 560), yet its depth needs the least disparity precision (dZ =
+    Z^2 / fB * dd). So SGBM matches the pair at half size over the whole range, and at full size
+    over the first ``full_size_disparities`` only. A pixel whose half-size disparity lies within
+    ``margin`` px of the band's end or beyond takes the half-size match (x2); any other takes the
+    full-size match, if it has one inside the band within the range of the half-size matches
+    around it (5x5, +-1.5 px; a plain per-pixel agreement lost good full-size matches at object
+    edges, where the half-size ones blur). ``from_half_size`` marks the first kind. On the outside
+    road scenes (1-80 m, 128 at full size) the hints cost 0.4 of the time, and the guided default
+    is as accurate with them (docs/benchmarks.md).
+    """
+    if full_size_disparities % 16 or full_size_disparities <= 0:
+        raise ValueError(f'full_size_disparities must be a positive multiple of 16, got {full_size_disparities}')
+    height, width = left.shape[:2]
+    size = (max(16, int(round(width * 0.5))), max(16, int(round(height * 0.5))))
+    small = camera.resized(*size)
+    small_pair = [np.asarray(cv2.resize(image, size, interpolation=cv2.INTER_AREA), np.uint8) for image in (left, right)]
+    half_count = max(16, int(math.ceil(num_disparities * small.width / width / 16.0)) * 16)
+    half = sgbm_disparity(small_pair[0], small_pair[1], small, num_disparities=half_count)
+    full = sgbm_disparity(left, right, camera, num_disparities=full_size_disparities)
+    # Half-size disparities in full-size pixels (the offset scales with the image too).
+    half_up = np.asarray(cv2.resize(half, (width, height), interpolation=cv2.INTER_NEAREST), np.float32) * (width / small.width)
+    band_end = math.floor(camera.cx_offset) + full_size_disparities
+    with np.errstate(invalid='ignore'):
+        near = np.isfinite(half_up) & (half_up > band_end - margin)
+        # A full-size match must fall within the range of the half-size ones around it (+-1.5 px):
+        # an object nearer than the band still gets a (wrong) match inside it at full size, and
+        # at half size often none; the neighbourhood's range keeps edges, where the half size blurs.
+        kernel = np.ones((5, 5), np.uint8)
+        highest = cv2.dilate(np.where(np.isfinite(half_up), half_up, -np.inf).astype(np.float32), kernel)
+        lowest = cv2.erode(np.where(np.isfinite(half_up), half_up, np.inf).astype(np.float32), kernel)
+        supported = (full >= lowest - 1.5) & (full <= highest + 1.5)
+        in_band = np.isfinite(full) & ~near & (full < band_end - 1) & supported
+    disparity = np.where(in_band, full, np.where(near, half_up, np.nan)).astype(np.float32)
+    return disparity, near
 
 
 def smooth_disparity(disparity: npt.NDArray[np.floating], *, sigma: float = 3.0,

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from ddl_core.baselines import disparities_to_reach, sgbm_disparity, smooth_disparity
+from ddl_core.baselines import banded_sgbm_disparity, disparities_to_reach, sgbm_disparity, smooth_disparity
 from ddl_core.geometry import StereoCamera
 
 __all__ = ['GUIDANCE_MODES', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints', 'fuse_hints', 'lidar_like_hints',
@@ -82,7 +82,8 @@ def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike
 
 def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
                min_depth: float, max_depth: float, scale: float = 1.0,
-               max_disparities: int | None = None, smoothing: float = 3.0) -> Hints:
+               max_disparities: int | None = None, smoothing: float = 3.0,
+               full_size_disparities: int = 0) -> Hints:
     """SGBM's surviving matches (left-right check, uniqueness, speckle filter) within the depth range.
 
     ``scale`` resizes the pair first (area filter; 0.5 = half size). The search covers
@@ -90,6 +91,9 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     matching resolution) of a rejected pixel get confidence 0.5: SGBM's errors cluster there
     (occlusion edges, texture edges). ``smoothing`` > 0: SGBM's disparities pass through
     ``ddl_core.baselines.smooth_disparity`` with this sigma (px at the matching resolution; 0 = off).
+    ``full_size_disparities`` > 0 (at full size, where the range needs more): SGBM matches only
+    that many disparities at full size and the nearer part of the range at half size
+    (``banded_sgbm_disparity``; those hints get twice the sigma).
     ``sigma`` = Z^2 / fB * SGBM_DISPARITY_SIGMA / scale.
     """
     if smoothing < 0:
@@ -110,7 +114,12 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     count = disparities_to_reach(small, min_depth)
     if max_disparities is not None:
         count = min(count, max(16, max_disparities // 16 * 16))
-    disparity = sgbm_disparity(left, right, small, num_disparities=count)
+    coarse: npt.NDArray[np.bool_] | None = None
+    if scale == 1.0 and 0 < full_size_disparities < count:
+        disparity, coarse = banded_sgbm_disparity(left, right, small, num_disparities=count,
+                                                  full_size_disparities=full_size_disparities)
+    else:
+        disparity = sgbm_disparity(left, right, small, num_disparities=count)
     if smoothing:
         disparity = smooth_disparity(disparity, sigma=smoothing)
     depth = small.disparity_to_depth(disparity)
@@ -119,6 +128,8 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     interior = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     confidence = np.where(interior, 1.0, 0.5) * valid
     sigma = depth * depth / small.focal_baseline * SGBM_DISPARITY_SIGMA
+    if coarse is not None:
+        sigma = np.where(coarse, 2.0 * sigma, sigma)
     hints = _hints(np.where(valid, depth, np.nan), confidence, sigma)
     return hints.resized(width, height)
 

@@ -68,8 +68,8 @@ def _float_range(low: float, high: float) -> list[FloatingPointRange]:
     return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
 
 
-def _int_range(low: int, high: int) -> list[IntegerRange]:
-    return [IntegerRange(from_value=low, to_value=high, step=1)]
+def _int_range(low: int, high: int, step: int = 1) -> list[IntegerRange]:
+    return [IntegerRange(from_value=low, to_value=high, step=step)]
 
 
 # name -> (default, description, read_only, extra descriptor fields)
@@ -118,6 +118,11 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                            "robust smoothing of 'sgbm' hints (Gaussian sigma in px; edges kept; "
                            'ddl_core.baselines.smooth_disparity); 0 = off', False,
                            {'floating_point_range': _float_range(0.0, 20.0)}),
+    'guidance_full_size_disparities': (PostProcessing().hint_full_size_disparities,
+                                       "'sgbm' hints at full size: SGBM matches this many disparities at full size "
+                                       'and the nearer part of the range at half size (faster; a multiple of 16); '
+                                       '0 = the whole range at full size', False,
+                                       {'integer_range': _int_range(0, 1024, 16)}),
     'hint_agreement': (PostProcessing().hint_agreement,
                        "an unguided checkpoint keeps a hint's own value where its disparity is within this many px "
                        '(its uncertainty is then the hint\'s precision); 0 = never', False,
@@ -163,7 +168,8 @@ def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> Depth
     """The estimator's settings from the node's parameters (the one place the two are mapped)."""
     post = PostProcessing(
         guidance=p['guidance'], hint_scale=float(p['guidance_scale']),
-        hint_smoothing=float(p['guidance_smoothing']), hint_agreement=float(p['hint_agreement']),
+        hint_smoothing=float(p['guidance_smoothing']),
+        hint_full_size_disparities=int(p['guidance_full_size_disparities']), hint_agreement=float(p['hint_agreement']),
         hint_trust=float(p['hint_trust']),
         subpixel_radius=int(p['subpixel_radius']), min_texture=float(p['min_texture']),
         texture_margin=int(p['texture_margin']), texture_noise_ratio=float(p['texture_noise_ratio']),

@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ddl_core.baselines import disparities_to_reach, sgbm_depth, smooth_disparity
+from ddl_core.baselines import banded_sgbm_disparity, disparities_to_reach, sgbm_depth, sgbm_disparity, smooth_disparity
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
 
 
@@ -62,3 +62,26 @@ def test_smooth_disparity_averages_noise_and_keeps_edges_and_holes() -> None:
     assert np.isnan(smoothed[20:24, 10:14]).all()                            # holes stay holes
     with pytest.raises(ValueError, match='sigma'):
         smooth_disparity(noisy, sigma=0.0)
+
+
+def test_banded_sgbm_matches_far_at_full_size_and_near_at_half() -> None:
+    camera = DRIVINGSTEREO_HALF.resized(440, 200)                 # fB 273 px m
+    sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
+    count = disparities_to_reach(camera, 1.5)                    # 192
+    full = sgbm_disparity(sample.left, sample.right, camera, num_disparities=count)
+    banded, from_half = banded_sgbm_disparity(sample.left, sample.right, camera, num_disparities=count,
+                                              full_size_disparities=48)
+    truth = camera.depth_to_disparity(np.where(np.isfinite(sample.depth), sample.depth, np.nan))
+    with np.errstate(invalid='ignore'):
+        far, near = np.isfinite(truth) & (truth < 30), np.isfinite(truth) & (truth > 60)
+    assert near.mean() > 0.02 and far.mean() > 0.3               # the scene has both
+    # Far: the full-size matches themselves.
+    same = far & np.isfinite(full) & np.isfinite(banded)
+    assert same.sum() > 0.9 * (far & np.isfinite(full)).sum()
+    assert np.mean(banded[same] == full[same]) > 0.95
+    # Near (beyond the band): half-size matches, twice as coarse but right.
+    matched = near & np.isfinite(banded)
+    assert matched.sum() > 0.5 * near.sum() and from_half[matched].mean() > 0.95
+    assert np.median(np.abs(banded[matched] - truth[matched])) < 1.0
+    with pytest.raises(ValueError, match='multiple of 16'):
+        banded_sgbm_disparity(sample.left, sample.right, camera, num_disparities=count, full_size_disparities=40)

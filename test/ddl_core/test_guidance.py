@@ -92,3 +92,18 @@ def test_fuse_keeps_the_hint_where_the_network_agrees() -> None:
     np.testing.assert_array_equal(kept, [[True, False, False, True]])
     np.testing.assert_allclose(depth, [[10.2, 10.0, 10.0, 10.1]], rtol=1e-6)
     np.testing.assert_allclose(scale, [[0.05, 2.0, 2.0, 0.07]], rtol=1e-6)
+
+
+def test_banded_sgbm_hints_are_coarser_only_beyond_the_band(sample) -> None:
+    hints = sgbm_hints(sample.left, sample.right, CAMERA, min_depth=1.5, max_depth=60.0, full_size_disparities=48)
+    valid = hints.valid
+    precision = hints.depth ** 2 / CAMERA.focal_baseline * SGBM_DISPARITY_SIGMA
+    with np.errstate(invalid='ignore'):
+        near = valid & (hints.depth < CAMERA.focal_baseline / 60)         # > 60 px: matched at half size
+        far = valid & (hints.depth > CAMERA.focal_baseline / 30)          # < 30 px: at full size
+    assert near.sum() > 100 and far.sum() > 1000
+    np.testing.assert_allclose(hints.sigma[far], precision[far], rtol=1e-4)
+    np.testing.assert_allclose(hints.sigma[near], 2 * precision[near], rtol=1e-4)
+    truth = sample.depth
+    both = valid & np.isfinite(truth)
+    assert np.median(np.abs(hints.depth[both] - truth[both]) / truth[both]) < 0.03
