@@ -98,7 +98,8 @@ class DepthEstimator:
     fields of ``post`` (``min_texture=None`` or 0 turns the texture test off, and so on).
     ``input_scale`` resizes both images (and the camera, exactly) before the network; maps come back
     at the input resolution (``output_resolution='input'``, nearest-neighbour so no depth is mixed
-    across edges) or at the network's. ``min_depth``/``max_depth``/``num_planes`` override the
+    across edges, and then post-processed with the images and hints at that resolution) or at the
+    network's (post-processed there). ``min_depth``/``max_depth``/``num_planes`` override the
     checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
     ``guidance`` says where depth hints come from: ``none``; ``sgbm`` (``ddl_core.guidance.sgbm_hints``
     on the same pair, matched at ``hint_scale`` of the size); ``topic`` (only those passed to
@@ -248,26 +249,27 @@ class DepthEstimator:
         if hints is None and self.guidance_mode(post) == 'sgbm':
             hints = self.make_hints(left_arr, right_arr, camera, settings)
         net_camera = self.network_camera(camera)
-        if hints is not None:
-            hints = hints.resized(net_camera.width, net_camera.height)
+        net_hints = None if hints is None else hints.resized(net_camera.width, net_camera.height)
         images = [_network_image(image, camera, net_camera) for image in (left_arr, right_arr)]
-        (depth, scale, confidence, coarse), trust = self._run_network(images, net_camera, settings, hints)
-        # The post-processing looks at the network's input (after input_scale), like the maps.
-        left_rgb, right_rgb = (image.permute(1, 2, 0).numpy() for image in images)
-        done = post.apply(depth, scale, left_rgb, right_rgb, net_camera, min_depth=settings.min_depth,
+        (depth, scale, confidence, coarse), trust = self._run_network(images, net_camera, settings, net_hints)
+        if settings.output_resolution == 'input' and net_camera is not camera:
+            # Maps to the input's size first (nearest: no depth mixed across edges), so the
+            # post-processing sees the images and the hints at their own resolution: a full-size
+            # SGBM match keeps its precision however small the network's input.
+            out_size = (camera.width, camera.height)
+            depth, scale, confidence, coarse = (cv2.resize(m, out_size, interpolation=cv2.INTER_NEAREST)
+                                                for m in (depth, scale, confidence, coarse))
+            if trust is not None:
+                trust = cv2.resize(trust, out_size, interpolation=cv2.INTER_NEAREST)
+            left_rgb, right_rgb = _as_rgb_float(left_arr), _as_rgb_float(right_arr)
+            out_camera = camera
+        else:
+            # The post-processing looks at the network's input (after input_scale), like the maps.
+            left_rgb, right_rgb = (image.permute(1, 2, 0).numpy() for image in images)
+            out_camera, hints = net_camera, net_hints
+        done = post.apply(depth, scale, left_rgb, right_rgb, out_camera, min_depth=settings.min_depth,
                           max_depth=settings.max_depth, hints=hints, trust=trust)
         depth, scale, filled, hinted = done.depth, done.scale_uncertainty, done.filled, done.hinted
-        out_camera = net_camera
-        if settings.output_resolution == 'input' and net_camera is not camera:
-            out_size = (camera.width, camera.height)
-            depth, scale, confidence, coarse = (
-                cv2.resize(m, out_size, interpolation=cv2.INTER_NEAREST)
-                for m in (depth, scale, confidence, coarse))
-            if filled is not None:
-                filled = cv2.resize(filled.astype(np.uint8), out_size, interpolation=cv2.INTER_NEAREST) > 0
-            if hinted is not None:
-                hinted = cv2.resize(hinted.astype(np.uint8), out_size, interpolation=cv2.INTER_NEAREST) > 0
-            out_camera = camera
         return DepthResult(depth=depth.astype(np.float32), scale_uncertainty=scale.astype(np.float32),
                            confidence=confidence.astype(np.float32),
                            coarse_depth=coarse.astype(np.float32), camera=out_camera, filled=filled,

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -91,9 +92,24 @@ def test_input_scaling_scales_the_camera(model: DDLNet, sample) -> None:
     net_res.settings = net_res.with_changes(output_resolution='input')   # same estimator: same kernels
     full = net_res.predict(sample.left, sample.right, CAMERA)
     assert full.depth.shape == (67, 150) and full.camera == CAMERA
-    # Nearest-neighbour upsampling: every output depth is one of the network's depths.
-    values = set(np.round(result.depth[np.isfinite(result.depth)], 5).tolist())
-    assert set(np.round(full.depth[np.isfinite(full.depth)], 5).tolist()) <= values
+    # Nearest-neighbour upsampling: each output depth is the network's depth of its nearest cell.
+    nearest = cv2.resize(result.depth, (150, 67), interpolation=cv2.INTER_NEAREST)
+    both = np.isfinite(nearest) & np.isfinite(full.depth)
+    assert both.sum() > 0.75 * np.isfinite(nearest).sum()      # (the texture test now judges at full size)
+    np.testing.assert_array_equal(full.depth[both], nearest[both])
+
+
+def test_a_smaller_network_input_keeps_full_size_hints_exact(sample) -> None:
+    from ddl_core.guidance import depth_hints
+    torch.manual_seed(0)
+    guided = DDLNet(TINY.replace(guidance='hints')).eval()
+    truth = depth_hints(np.where(np.isfinite(sample.depth), sample.depth, np.nan))
+    result = DepthEstimator(guided, guidance='topic', input_scale=0.5, min_texture=0.0).predict(
+        sample.left, sample.right, CAMERA, hints=truth)
+    assert result.depth.shape == (67, 150) and result.hinted is not None
+    # Fused at the input's resolution: every hinted pixel has its own hint, not a neighbour's.
+    assert result.hinted.sum() > 0.9 * (truth.valid & np.isfinite(result.depth)).sum()
+    np.testing.assert_array_equal(result.depth[result.hinted], truth.depth[result.hinted])
 
 
 def test_runtime_range_and_uncertainty_threshold(model: DDLNet, sample) -> None:
