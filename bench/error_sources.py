@@ -2,7 +2,7 @@
 
 The node's default publishes SGBM's own (smoothed) value wherever a hint survives its tests, so the
 network's own depth is what the user gets only in SGBM's holes. This splits every ground-truth pixel
-of the road scenes (``bench/outside_scenes.py``) into four classes and scores, on each, the guided
+of the road scenes (``bench/outside_scenes.py``) or of the real Motorcycle pair into four classes and scores, on each, the guided
 default after the background fill against SGBM's in-range, smoothed matches + the same fill (the
 guided default's hints on their own; "classical"):
 
@@ -15,6 +15,7 @@ guided default's hints on their own; "classical"):
 network earns its place where its column is below classical's.
 
     python -m bench.error_sources --road 8 --road-seed 7100000
+    python -m bench.error_sources --set motorcycle
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.accuracy import motorcycle_frames
 from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.fill import background_fill
 from ddl_core.inference import DepthEstimator
@@ -58,18 +60,23 @@ def error_sources(estimator: DepthEstimator, frames: list, *, min_depth: float, 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--checkpoint', type=Path, nargs='+', default=[Path('ddl_core/weights/ddlnet_fast.pt')])
+    parser.add_argument('--set', choices=('road', 'motorcycle'), default='road',
+                        help='the road scenes (1-80 m) or the real Motorcycle pair (2-6 m; scikit-image)')
     parser.add_argument('--road', type=int, default=8)
     parser.add_argument('--road-seed', type=int, default=7_100_000)
     parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS)
     parser.add_argument('--threads', type=int, default=None)
     args = parser.parse_args()
-    frames = outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed)
+    if args.set == 'road':
+        frames, (low, high) = outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed), (1.0, 80.0)
+        title = f'{args.road} road scenes (seeds {args.road_seed}+)'
+    else:
+        frames, (low, high), title = motorcycle_frames(), (2.0, 6.0), 'Middlebury 2014 Motorcycle'
     for path in args.checkpoint:
-        estimator = DepthEstimator.from_checkpoint(path, num_threads=args.threads, min_depth=1.0, max_depth=80.0,
+        estimator = DepthEstimator.from_checkpoint(path, num_threads=args.threads, min_depth=low, max_depth=high,
                                                    guidance='sgbm')
-        rows = error_sources(estimator, frames, min_depth=1.0, max_depth=80.0)
-        print(f'{path}: {args.road} road scenes (seeds {args.road_seed}+), 1-80 m, the node\'s defaults; '
-              'metres\n')
+        rows = error_sources(estimator, frames, min_depth=low, max_depth=high)
+        print(f"{path}: {title}, {low:g}-{high:g} m, the node's defaults; metres\n")
         print('| pixels | share | default | classical | contribution: default | classical |')
         print('|---|---|---|---|---|---|')
         for name, r in rows.items():
