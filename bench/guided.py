@@ -12,7 +12,8 @@ Scene sets as in ``bench/accuracy.py`` (the real Middlebury Motorcycle pair; roa
 * each checkpoint with the node's defaults (texture test), for each ``--guidance`` mode; ``sgbm``
   with hints matched at half size (the default) and, with ``--full-size-hints``, at full size.
 * ``--lidar D``: the first guided checkpoint with LiDAR-like hints (``lidar_like_hints``, density D,
-  3 cm noise) from the ground truth, and without hints, on the road scenes.
+  3 cm noise) from the ground truth, alone and with SGBM's (``guidance: sgbm+topic``), on the road
+  scenes.
 
 Scored with accuracy.py's ``score_frames``; besides accuracy.py's columns it prints, per 10 m bin
 beyond 40 m and overall, the method's error on the pixels where it and SGBM both answer next to
@@ -111,8 +112,9 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
                             'hint_smoothing': smoothing})  # type: ignore[arg-type]
                         methods[f'{label} guidance {mode}{suffix}{named}'] = network(estimator)
     if lidar and first_guided is not None:
-        estimator = DepthEstimator.from_checkpoint(first_guided, **{**options, 'guidance': 'topic'})  # type: ignore[arg-type]
-        methods[f'{first_guided.parent.name}/{first_guided.stem} LiDAR {lidar:.0%}'] = network(estimator, lidar)
+        for mode, named in (('topic', ''), ('sgbm+topic', ' + SGBM')):
+            estimator = DepthEstimator.from_checkpoint(first_guided, **{**options, 'guidance': mode})  # type: ignore[arg-type]
+            methods[f'{first_guided.parent.name}/{first_guided.stem} LiDAR {lidar:.0%}{named}'] = network(estimator, lidar)
     return methods
 
 

@@ -23,7 +23,7 @@
     max_photometric_error: 0.0  # grey levels; no depth where the warped right image differs from the left; 0 = off
     subpixel_radius: 0          # px; 3: refine depth by matching at full resolution (more accurate at range, slower); 0 = off
     # Depth hints (changeable at run time; README "Guided DDL-Net"):
-    guidance: auto              # auto: sgbm for a guided checkpoint, else none; none; sgbm: OpenCV SGBM on the pair; topic: hints/depth or hints/points
+    guidance: auto              # auto: sgbm for a guided checkpoint, else none; none; sgbm: OpenCV SGBM on the pair; topic: hints/depth or hints/points; sgbm+topic: both
     guidance_scale: 1.0         # size at which sgbm hints are matched (0.5: half size, faster, less precise)
     guidance_smoothing: 3.0     # robust smoothing of sgbm hints (px; 0 = off)
     guidance_full_size_disparities: 128  # sgbm hints: disparities matched at full size, the nearer range at half (0 = all)

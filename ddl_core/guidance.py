@@ -25,13 +25,13 @@ from ddl_core.baselines import banded_sgbm_disparity, disparities_to_reach, sgbm
 from ddl_core.geometry import StereoCamera
 
 __all__ = ['GUIDANCE_MODES', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints', 'fuse_hints', 'lidar_like_hints',
-           'points_to_hints', 'sgbm_hints']
+           'merge_hints', 'points_to_hints', 'sgbm_hints']
 
 FloatMap = npt.NDArray[np.float32]
 
 #: Where hints come from: ``auto`` (SGBM for a guided checkpoint, none for another), none, SGBM on
-#: the same pair, or the caller (a topic, a LiDAR).
-GUIDANCE_MODES = ('auto', 'none', 'sgbm', 'topic')
+#: the same pair, the caller (a topic, a LiDAR), or both (the caller's where it has one, SGBM's elsewhere).
+GUIDANCE_MODES = ('auto', 'none', 'sgbm', 'topic', 'sgbm+topic')
 #: SGBM's disparity error (px, 1 sigma, at the resolution it matched at) on its surviving pixels:
 #: OpenCV's 1/16-px output is good to about a quarter pixel on textured surfaces.
 SGBM_DISPARITY_SIGMA = 0.25
@@ -187,6 +187,16 @@ def lidar_like_hints(depth: npt.ArrayLike, rng: np.random.Generator, *, density:
         mask &= np.isfinite(truth) & (truth > 0)
     noisy = truth + rng.normal(0.0, noise, truth.shape).astype(np.float32)
     return depth_hints(np.where(mask, np.maximum(noisy, 1e-3), np.nan), sigma=noise)
+
+
+def merge_hints(primary: Hints, fallback: Hints) -> Hints:
+    """``primary``'s hints where it has one (e.g. a LiDAR's), ``fallback``'s elsewhere (e.g. SGBM's)."""
+    if primary.depth.shape != fallback.depth.shape:
+        raise ValueError(f'hints of {primary.depth.shape} and {fallback.depth.shape} cannot be merged')
+    take = primary.valid
+    return Hints(depth=np.where(take, primary.depth, fallback.depth).astype(np.float32),
+                 confidence=np.where(take, primary.confidence, fallback.confidence).astype(np.float32),
+                 sigma=np.where(take, primary.sigma, fallback.sigma).astype(np.float32))
 
 
 def fuse_hints(depth: FloatMap, scale_uncertainty: FloatMap, hints: Hints, camera: StereoCamera, *,

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 
 from ddl_core.geometry import StereoCamera
-from ddl_core.guidance import Hints, sgbm_hints
+from ddl_core.guidance import Hints, merge_hints, sgbm_hints
 from ddl_core.model import DDLNet, DepthNetwork
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
@@ -103,9 +103,10 @@ class DepthEstimator:
     checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
     ``guidance`` says where depth hints come from: ``none``; ``sgbm`` (``ddl_core.guidance.sgbm_hints``
     on the same pair, matched at ``hint_scale`` of the size); ``topic`` (only those passed to
-    ``predict``). A guided checkpoint takes them into its planes and publishes a hint's own value
-    where its trust head prefers the hint to its own depth; an unguided one keeps a hint's value
-    where its disparity is within ``hint_agreement`` px of the hint's (0 = never).
+    ``predict``); ``sgbm+topic`` (those passed, SGBM's where they have none). A guided checkpoint
+    takes them into its planes and publishes a hint's own value where its trust head prefers the
+    hint to its own depth; an unguided one keeps a hint's value where its disparity is within
+    ``hint_agreement`` px of the hint's (0 = never).
     """
 
     def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
@@ -238,7 +239,8 @@ class DepthEstimator:
         """Depth of the left image. left/right: (H, W, 3) RGB or (H, W) mono, same size as camera.
 
         ``hints``: depth hints registered to the left image (e.g. ``ddl_core.guidance.depth_hints``
-        of a LiDAR); without them, ``guidance: sgbm`` makes its own.
+        of a LiDAR); without them, ``guidance: sgbm`` makes its own; ``sgbm+topic`` makes its own
+        and takes the given ones where they have a hint.
         """
         settings = self.settings          # read once: a swap mid-frame takes effect from the next frame
         post = settings.post
@@ -246,8 +248,12 @@ class DepthEstimator:
         if hints is not None and hints.depth.shape != left_arr.shape[:2]:
             raise ValueError(f'hints are {hints.depth.shape[1]}x{hints.depth.shape[0]}, the images '
                              f'{left_arr.shape[1]}x{left_arr.shape[0]}')
-        if hints is None and self.guidance_mode(post) == 'sgbm':
+        mode = self.guidance_mode(post)
+        if mode == 'sgbm' and hints is None:
             hints = self.make_hints(left_arr, right_arr, camera, settings)
+        elif mode == 'sgbm+topic':
+            own = self.make_hints(left_arr, right_arr, camera, settings)
+            hints = own if hints is None else merge_hints(hints, own)
         net_camera = self.network_camera(camera)
         net_hints = None if hints is None else hints.resized(net_camera.width, net_camera.height)
         images = [_network_image(image, camera, net_camera) for image in (left_arr, right_arr)]

@@ -110,7 +110,8 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                  "depth hints for the network: 'auto' (sgbm for a guided checkpoint, else none); 'none'; "
                  "'sgbm' (OpenCV SGBM on the same pair, each set); "
                  "'topic' (hints/depth 32FC1 metres registered to the left image, or hints/points in the left "
-                 'optical frame, paired by stamp like the images)', False, {}),
+                 "optical frame, paired by stamp like the images); 'sgbm+topic' (the topic's hints, SGBM's "
+                 'where it has none: a LiDAR and the cameras together)', False, {}),
     'guidance_scale': (PostProcessing().hint_scale,
                        "size at which 'sgbm' hints are matched (1 = full size: more precise, slower)", False,
                        {'floating_point_range': _float_range(0.1, 1.0)}),
@@ -454,7 +455,7 @@ class _StereoDepth:
         if problem:
             raise CalibrationError(problem)
         hints = self._topic_hints(stereo_set.stamp, left_msg.header.frame_id, camera) \
-            if self.estimator.guidance_mode() == 'topic' else None
+            if self.estimator.guidance_mode() in ('topic', 'sgbm+topic') else None
         result = self.estimator.predict(left, right, camera, hints=hints)
         self.last_hint_density = result.hint_density
         if self.adaptation is not None and self.stats.published % self._params['adaptation.every_n_sets'] == 0:

@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
-from ddl_core.guidance import SGBM_DISPARITY_SIGMA, Hints, depth_hints, fuse_hints, lidar_like_hints, points_to_hints, sgbm_hints
+from ddl_core.guidance import (
+    SGBM_DISPARITY_SIGMA,
+    Hints,
+    depth_hints,
+    fuse_hints,
+    lidar_like_hints,
+    merge_hints,
+    points_to_hints,
+    sgbm_hints,
+)
 
 CAMERA = DRIVINGSTEREO_HALF.resized(440, 200)
 
@@ -107,3 +116,14 @@ def test_banded_sgbm_hints_are_coarser_only_beyond_the_band(sample) -> None:
     truth = sample.depth
     both = valid & np.isfinite(truth)
     assert np.median(np.abs(hints.depth[both] - truth[both]) / truth[both]) < 0.03
+
+
+def test_merge_hints_prefers_the_primary_where_it_has_one() -> None:
+    lidar = depth_hints(np.array([[5.0, np.nan], [np.nan, 7.0]]), sigma=0.03)
+    sgbm = depth_hints(np.array([[6.0, 8.0], [np.nan, 9.0]]), confidence=0.5, sigma=0.2)
+    merged = merge_hints(lidar, sgbm)
+    np.testing.assert_array_equal(merged.depth, np.array([[5.0, 8.0], [np.nan, 7.0]], np.float32))
+    np.testing.assert_array_equal(merged.confidence, np.array([[1.0, 0.5], [0.0, 1.0]], np.float32))
+    np.testing.assert_allclose(merged.sigma[merged.valid], [0.03, 0.2, 0.03])
+    with pytest.raises(ValueError, match='cannot be merged'):
+        merge_hints(lidar, depth_hints(np.ones((3, 2))))

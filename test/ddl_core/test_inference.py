@@ -99,6 +99,28 @@ def test_input_scaling_scales_the_camera(model: DDLNet, sample) -> None:
     np.testing.assert_array_equal(full.depth[both], nearest[both])
 
 
+def test_sgbm_and_topic_hints_together(sample) -> None:
+    from ddl_core.guidance import depth_hints
+    torch.manual_seed(0)
+    guided = DDLNet(TINY.replace(guidance='hints')).eval()
+    truth = np.where(np.isfinite(sample.depth), sample.depth, np.nan)
+    sparse = depth_hints(np.where(np.arange(truth.shape[0])[:, None] % 8 == 0, truth, np.nan))   # scan lines
+    both = DepthEstimator(guided, guidance='sgbm+topic', min_texture=0.0)
+    own = both.make_hints(sample.left, sample.right, CAMERA)
+    result = both.predict(sample.left, sample.right, CAMERA, hints=sparse)
+    assert result.hint_density > max(own.density, sparse.density)
+    # A fresh trust head keeps every hint: the given ones where they exist, SGBM's elsewhere.
+    assert result.hinted is not None
+    given = result.hinted & sparse.valid
+    np.testing.assert_array_equal(result.depth[given], sparse.depth[given])
+    from_sgbm = result.hinted & ~sparse.valid
+    assert from_sgbm.any()
+    np.testing.assert_array_equal(result.depth[from_sgbm], own.depth[from_sgbm])
+    # Without given hints it is guidance sgbm.
+    alone = both.predict(sample.left, sample.right, CAMERA)
+    assert alone.hint_density == pytest.approx(own.density)
+
+
 def test_a_smaller_network_input_keeps_full_size_hints_exact(sample) -> None:
     from ddl_core.guidance import depth_hints
     torch.manual_seed(0)

@@ -307,6 +307,8 @@ def test_guidance_switches_at_run_time_and_topic_hints_pair_by_stamp(context: Co
     try:
         assert node.estimator.post.guidance == 'auto' and node.estimator.guidance_mode() == 'none'   # unguided checkpoint
         assert not node.set_parameters([Parameter('guidance', value='lidar')])[0].successful
+        assert node.set_parameters([Parameter('guidance', value='sgbm+topic')])[0].successful
+        assert node.estimator.guidance_mode() == 'sgbm+topic'        # a LiDAR's hints and SGBM's together
         assert node.set_parameters([Parameter('guidance', value='topic'), Parameter('guidance_scale', value=1.0),
                                     Parameter('hint_agreement', value=2.0)])[0].successful
         post = node.estimator.post
