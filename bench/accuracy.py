@@ -76,9 +76,17 @@ class Scores:
     """
 
     def __init__(self, gt_range: tuple[float, float] = RANGE) -> None:
-        bins = ((gt_range[0], FAR_BINS[0][0]), *FAR_BINS) if gt_range[1] > FAR_BINS[0][0] else (gt_range,)
+        low, high = gt_range
+        far_start = FAR_BINS[0][0]
+        # The bins tile gt_range exactly: [low, 40), then FAR_BINS cut at high, then [80, high) if any.
+        far = [(a, min(b, high)) for a, b in FAR_BINS if a < high]
+        if high > FAR_BINS[-1][1]:
+            far.append((FAR_BINS[-1][1], high))
+        if not low < min(far_start, high):
+            raise ValueError(f'gt_range must start below {far_start:g} m and end above its start, got {gt_range}')
+        bins = ((low, min(far_start, high)), *far)
         self.dense, self.own, self.both, self.reference_both = (DepthErrorAccumulator(bins) for _ in range(4))
-        self.far_own = DepthErrorAccumulator(((min(FAR_BINS[0][0], gt_range[1]), gt_range[1]),))  # density beyond 40 m
+        self.far_own = DepthErrorAccumulator(((far_start, high),)) if high > far_start else None  # density >= 40 m
         self.counts: dict[str, list[int]] = {}
         self.gt_range = gt_range
 
@@ -94,7 +102,8 @@ class Scores:
         filled, _ = background_fill(depth)
         self.dense.update(np.where(np.isfinite(filled), filled, _UNFILLED), gt)
         self.own.update(depth, gt)
-        self.far_own.update(depth, gt)
+        if self.far_own is not None:
+            self.far_own.update(depth, gt)
         if reference is not None:
             with np.errstate(invalid='ignore'):
                 reference_valid = np.isfinite(reference) & (reference > 0)
@@ -125,8 +134,17 @@ class Scores:
         return float((errors * counts).sum() / counts.sum()) if counts.sum() else float('nan')
 
     def far_bin(self, accumulator: DepthErrorAccumulator, index: int) -> float:
-        """PMAE of ``FAR_BINS[index]``."""
-        return accumulator.result().pmae[1 + index]
+        """PMAE of ``FAR_BINS[index]`` (NaN where gt_range ends before it)."""
+        pmae = accumulator.result().pmae
+        return pmae[1 + index] if 1 + index < len(pmae) else float('nan')
+
+    def far_share(self, index: int) -> float:
+        """The share of ``FAR_BINS[index]``'s ground truth the method answers."""
+        own, dense = self.own.result().bin_counts, self.dense.result().bin_counts
+        return own[1 + index] / max(dense[1 + index], 1) if 1 + index < len(own) else float('nan')
+
+    def far_density(self) -> float:
+        return self.far_own.result().density if self.far_own is not None else float('nan')
 
 
 def score_frames(frames: list[Frame], methods: dict[str, Predictor],
@@ -170,7 +188,7 @@ def table(title: str, scores: dict[str, Scores], seconds: dict[str, float], coun
         own = s.own.result()
         row = f'| {name} | {s.dense.result().mae:.3f} | {own.mae:.3f} ({own.density:.2f}) | {s.both.result().mae:.3f} |'
         if far:
-            row += (f' {s.far_mae(s.dense):.2f} | {s.far_mae(s.own):.2f} ({s.far_own.result().density:.2f}) |'
+            row += (f' {s.far_mae(s.dense):.2f} | {s.far_mae(s.own):.2f} ({s.far_density():.2f}) |'
                     f' {s.share("sky_near"):.0%} |')
         row += f' {s.share("beyond_2su"):.0%} |' if 'beyond_2su' in s.counts else ' |'
         lines.append(row + f' {1000 * seconds[name] / count:.0f} |')
@@ -182,11 +200,8 @@ def far_bins_table(scores: dict[str, Scores]) -> str:
     head = '| method | ' + ' | '.join(f'[{low:g}, {high:g}) dense / own (density)' for low, high in FAR_BINS) + ' |'
     lines = [head, '|---|' + '---|' * len(FAR_BINS)]
     for name, s in scores.items():
-        dense, own = s.dense.result(), s.own.result()
-        cells = []
-        for index in range(len(FAR_BINS)):
-            share = own.bin_counts[1 + index] / max(dense.bin_counts[1 + index], 1)
-            cells.append(f'{dense.pmae[1 + index]:.2f} / {own.pmae[1 + index]:.2f} ({share:.2f})')
+        cells = [f'{s.far_bin(s.dense, index):.2f} / {s.far_bin(s.own, index):.2f} ({s.far_share(index):.2f})'
+                 for index in range(len(FAR_BINS))]
         lines.append(f'| {name} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 

@@ -6,8 +6,10 @@ of the road scenes (``bench/outside_scenes.py``) or of the real Motorcycle pair 
 default after the background fill against SGBM's in-range, smoothed matches + the same fill (the
 guided default's hints on their own; "classical"):
 
-* ``hint kept``: SGBM answers and the default publishes it;
-* ``hint removed``: SGBM answers but the default does not (the texture test; the fill guesses);
+* ``hint kept``: SGBM answers and the default publishes its value;
+* ``hint replaced``: SGBM answers but the network's own depth is published (the trust head, or an
+  unguided checkpoint's agreement test, rejected the hint);
+* ``hint removed``: SGBM answers but the default publishes nothing (the texture test; the fill guesses);
 * ``network``: SGBM has a hole and the network's own depth is published;
 * ``neither``: both leave a hole (the fill guesses for both).
 
@@ -29,7 +31,7 @@ from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.fill import background_fill
 from ddl_core.inference import DepthEstimator
 
-CLASSES = ('hint kept', 'hint removed', 'network', 'neither')
+CLASSES = ('hint kept', 'hint replaced', 'hint removed', 'network', 'neither')
 
 
 def error_sources(estimator: DepthEstimator, frames: list, *, min_depth: float, max_depth: float
@@ -40,14 +42,16 @@ def error_sources(estimator: DepthEstimator, frames: list, *, min_depth: float, 
     total = 0
     for left, right, gt, camera in frames:
         hints = estimator.make_hints(left, right, camera)
-        published = estimator.predict(left, right, camera, hints=hints).depth
+        result = estimator.predict(left, right, camera, hints=hints)
+        published = result.depth
         with np.errstate(invalid='ignore'):
             has_gt = np.isfinite(gt) & (gt >= min_depth) & (gt < max_depth)
-        answered, kept = hints.valid, np.isfinite(published)
+        answered, shown = hints.valid, np.isfinite(published)
+        kept = shown & (result.hinted if result.hinted is not None else np.zeros_like(shown))
         default_error = np.abs(np.nan_to_num(background_fill(published)[0]) - np.nan_to_num(gt))
         classical_error = np.abs(np.nan_to_num(background_fill(hints.depth)[0]) - np.nan_to_num(gt))
-        masks = {'hint kept': answered & kept, 'hint removed': answered & ~kept,
-                 'network': ~answered & kept, 'neither': ~answered & ~kept}
+        masks = {'hint kept': answered & kept, 'hint replaced': answered & shown & ~kept,
+                 'hint removed': answered & ~shown, 'network': ~answered & shown, 'neither': ~answered & ~shown}
         for name, mask in masks.items():
             mask = mask & has_gt
             sums[name] += (mask.sum(), default_error[mask].sum(), classical_error[mask].sum())

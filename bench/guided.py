@@ -46,9 +46,8 @@ def versus_table(scores: dict[str, Scores], *, reference: str) -> str:
     for name, s in scores.items():
         if name == reference:
             continue
-        method, sgbm = s.both.result(), s.reference_both.result()
-        cells = [f'{method.mae:.3f} / {sgbm.mae:.3f}'] + [
-            f'{method.pmae[1 + index]:.3f} / {sgbm.pmae[1 + index]:.3f}' for index in range(len(FAR_BINS))]
+        cells = [f'{s.both.result().mae:.3f} / {s.reference_both.result().mae:.3f}'] + [
+            f'{s.far_bin(s.both, index):.3f} / {s.far_bin(s.reference_both, index):.3f}' for index in range(len(FAR_BINS))]
         lines.append(f'| {name} | ' + ' | '.join(cells) + f' | {s.share("reference_pixels"):.2f} |')
     return '\n'.join(lines)
 
@@ -57,8 +56,7 @@ def dense_bins_table(scores: dict[str, Scores]) -> str:
     head = '| method | ' + ' | '.join(f'[{low:g}, {high:g}) dense' for low, high in FAR_BINS) + ' |'
     lines = [head, '|---|' + '---|' * len(FAR_BINS)]
     for name, s in scores.items():
-        dense = s.dense.result()
-        lines.append(f'| {name} | ' + ' | '.join(f'{dense.pmae[1 + index]:.2f}' for index in range(len(FAR_BINS))) + ' |')
+        lines.append(f'| {name} | ' + ' | '.join(f'{s.far_bin(s.dense, index):.2f}' for index in range(len(FAR_BINS))) + ' |')
     return '\n'.join(lines)
 
 

@@ -71,6 +71,11 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     """
     if full_size_disparities % 16 or full_size_disparities <= 0:
         raise ValueError(f'full_size_disparities must be a positive multiple of 16, got {full_size_disparities}')
+    if margin < 0:
+        raise ValueError(f'margin must be >= 0 px, got {margin}')
+    if full_size_disparities >= num_disparities:          # the band covers the range: plain SGBM
+        whole = sgbm_disparity(left, right, camera, num_disparities=num_disparities)
+        return whole, np.zeros(whole.shape, bool)
     height, width = left.shape[:2]
     size = (max(16, int(round(width * 0.5))), max(16, int(round(height * 0.5))))
     small = camera.resized(*size)
@@ -104,8 +109,8 @@ def smooth_disparity(disparity: npt.NDArray[np.floating], *, sigma: float = 3.0,
     Gaussian-weighted mean (``sigma`` px) of its neighbours within ``gate`` px of the
     neighbourhood's mean, where enough of them are and the result stays within ``gate`` of its own
     value. A depth edge (neighbours more than ``gate`` apart) is left as it is; holes stay holes.
-    On the outside road scenes this takes SGBM's error on its own pixels from 0.50 to 0.45 m (the
-    Motorcycle pair: 0.0512 -> 0.0506 m).
+    On the 8 selection road scenes (bench/outside_scenes.py, seeds 7100000+) this takes SGBM's
+    error on its own pixels from 0.50 to 0.45 m (the Motorcycle pair: 0.0512 -> 0.0506 m).
     """
     if not sigma > 0 or not gate > 0:
         raise ValueError(f'sigma and gate must be > 0, got {sigma} and {gate}')

@@ -83,7 +83,7 @@ def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike
 def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
                min_depth: float, max_depth: float, scale: float = 1.0,
                max_disparities: int | None = None, smoothing: float = 3.0,
-               full_size_disparities: int = 0) -> Hints:
+               full_size_disparities: int = 128) -> Hints:
     """SGBM's surviving matches (left-right check, uniqueness, speckle filter) within the depth range.
 
     ``scale`` resizes the pair first (area filter; 0.5 = half size). The search covers
@@ -93,7 +93,9 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     ``ddl_core.baselines.smooth_disparity`` with this sigma (px at the matching resolution; 0 = off).
     ``full_size_disparities`` > 0 (at full size, where the range needs more): SGBM matches only
     that many disparities at full size and the nearer part of the range at half size
-    (``banded_sgbm_disparity``; those hints get twice the sigma).
+    (``banded_sgbm_disparity``; those hints get twice the sigma); 0 = the whole range at full size.
+    The defaults are the estimator's (``PostProcessing``), so training, adaptation and the
+    benchmarks make the hints the node makes.
     ``sigma`` = Z^2 / fB * SGBM_DISPARITY_SIGMA / scale.
     """
     if smoothing < 0:

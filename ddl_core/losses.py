@@ -63,7 +63,8 @@ def hole_loss(depth: Tensor, hint_depth: Tensor, hint_confidence: Tensor, depth_
               sample_weight: Tensor | None = None) -> Tensor:
     """L1 of the final depth where the ground truth is known and no hint is (the hint is NaN or has
     no confidence): the pixels whose published depth is the network's alone when every hint is
-    kept. depth, depth_gt: (B, H, W) m; hint_depth, hint_confidence: (B, 1, H, W)."""
+    kept. In metres, for depth supervision (the guided recipe's). depth, depth_gt: (B, H, W) m;
+    hint_depth, hint_confidence: (B, 1, H, W)."""
     no_hint = ~torch.isfinite(hint_depth[:, 0]) | (hint_confidence[:, 0] <= 0)
     mask = valid_depth_mask(depth_gt, min_depth=min_depth, max_depth=max_depth) & no_hint
     return masked_l1(depth, depth_gt, mask, sample_weight=sample_weight)

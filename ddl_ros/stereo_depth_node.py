@@ -84,7 +84,8 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'min_depth': (1.0, 'nearest depth of the cost volume (m)', False, {'floating_point_range': _float_range(0.05, 1000.0)}),
     'max_depth': (80.0, 'farthest depth of the cost volume (m)', False, {'floating_point_range': _float_range(0.1, 5000.0)}),
     'num_planes': (0, "depth planes of the cost volume (0 = the checkpoint's)", False, {'integer_range': _int_range(0, 512)}),
-    'output_resolution': ('input', "'input' (the camera's) or 'network' (after input_scale)", False, {}),
+    'output_resolution': ('input', "'input' (the camera's; post-processing and hints at that size too) or "
+                          "'network' (after input_scale)", False, {}),
     'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres (0 = none)", False, {}),
     'uncertainty_threshold': (0.0, 'mask depth whose scale uncertainty (m) exceeds this; 0 = off', False,
                               {'floating_point_range': _float_range(0.0, 1000.0)}),

@@ -7,6 +7,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -57,12 +58,15 @@ def test_colcon_build_installs_a_runnable_node(tmp_path: Path) -> None:
     node = subprocess.Popen([sys.executable, str(executable), '--ros-args', '--params-file',
                              str(share / 'config' / 'stereo_depth.yaml')], env=env, cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    # A reader thread: a node that hangs silently must not block the test past its deadline.
+    reader = threading.Thread(target=lambda: lines.extend(iter(node.stdout.readline, '')), daemon=True)
+    reader.start()
     try:
-        deadline, log = time.monotonic() + 120, ''
-        assert node.stdout is not None
-        while time.monotonic() < deadline and 'ready:' not in log and node.poll() is None:
-            log += node.stdout.readline()
-        assert 'ready: ddlnet_fast.pt' in log, log
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not any('ready:' in line for line in lines) and node.poll() is None:
+            time.sleep(0.2)
+        assert any('ready: ddlnet_fast.pt' in line for line in lines), ''.join(lines)
     finally:
         node.send_signal(signal.SIGINT)
         code = node.wait(timeout=30)

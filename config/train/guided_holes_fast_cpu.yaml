@@ -3,7 +3,8 @@
 # plain surfaces). From the shipped guided weights (stage 2b), an extra L1 there
 # (`loss.hole_weight`, ddl_core.losses.hole_loss), the trust head also taught to distrust hints
 # on the sky (SGBM's phantoms), and SGBM hints mostly at full size (the default). Hints are made
-# exactly as the estimator makes them, robust smoothing included.
+# as the estimator makes them, robust smoothing included (the first run of this config predates the
+# banded SGBM hints, which differ only nearer than fB/128: 4.3 m on the DrivingStereo camera).
 model:
   preset: fast
   feature_normalisation: l2
@@ -30,7 +31,7 @@ loss:
   uncertainty_weight: 0.1
   unknown_weight: 0.2
   trust_weight: 0.5
-  hole_weight: 2.0
+  hole_weight: 2.0                # (metres: depth supervision)
 schedule:
   phases: [0, 0, 46]
   steps_per_epoch: 100

@@ -51,9 +51,9 @@ class PostProcessed(NamedTuple):
 class PostProcessing:
     """The estimator's per-pixel steps and their settings (validated once)."""
 
-    guidance: str = 'auto'                  # where hints come from: auto | none | sgbm | topic
+    guidance: str = 'auto'                  # where hints come from: auto | none | sgbm | topic | sgbm+topic
     hint_scale: float = 1.0                 # the size sgbm hints are matched at, (0, 1]
-    hint_smoothing: float = 3.0             # px; sgbm hints' robust smoothing (baselines.smooth_disparity); 0 = off
+    hint_smoothing: float = 3.0             # px at the matching size; sgbm hints' robust smoothing; 0 = off
     hint_full_size_disparities: int = 128   # sgbm hints: disparities matched at full size, the rest at half; 0 = all
     hint_agreement: float = 1.0             # px; unguided checkpoints keep a hint this close (0 = never)
     hint_trust: float = 0.0                 # guided checkpoints keep a hint whose trust exceeds this (1 = none)
@@ -78,8 +78,10 @@ class PostProcessing:
             if not (isinstance(value, (int, float)) and not isinstance(value, bool)) or not value >= 0:
                 raise ValueError(f'{name} must be a number >= 0 (0 = off), got {value!r}')
         band = self.hint_full_size_disparities
-        if isinstance(band, bool) or not isinstance(band, int) or band < 0 or band % 16:
+        if isinstance(band, bool) or not isinstance(band, (int, float, np.integer)) or band != int(band) \
+                or band < 0 or int(band) % 16:
             raise ValueError(f'hint_full_size_disparities must be 0 or a positive multiple of 16, got {band!r}')
+        object.__setattr__(self, 'hint_full_size_disparities', int(band))
         if int(self.subpixel_radius) != self.subpixel_radius or int(self.texture_margin) != self.texture_margin:
             raise ValueError('subpixel_radius and texture_margin must be whole pixels')
 

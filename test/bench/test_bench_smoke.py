@@ -68,9 +68,14 @@ def test_bench_interleaved(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
 
 def test_error_sources(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     run(error_sources, monkeypatch, '--road', '1', '--photos', str(photos), '--threads', '1')
-    out = capsys.readouterr().out
-    shares = [float(line.split('|')[2]) for line in out.splitlines() if line.startswith(('| hint', '| network', '| neither'))]
-    assert len(shares) == 4 and sum(shares) == pytest.approx(1.0, abs=0.002)    # the classes cover every pixel
+    rows = {line.split('|')[1].strip(): [float(v) for v in line.split('|')[2:5]]
+            for line in capsys.readouterr().out.splitlines() if line.startswith(('| hint', '| network', '| neither'))}
+    assert set(rows) == set(error_sources.CLASSES)
+    assert sum(share for share, _, _ in rows.values()) == pytest.approx(1.0, abs=0.002)
+    # Where the hint is published, the default and SGBM + fill are the same depth.
+    share, default, classical = rows['hint kept']
+    assert share > 0.5 and default == pytest.approx(classical, abs=1e-3)
+    assert rows['hint replaced'][0] == 0.0          # the default (hint_trust 0) keeps every hint it publishes
 
 
 def test_matching_floor(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
