@@ -8,8 +8,9 @@ round, round after round, on one rendered 881x400 pair, so drift hits all alike;
 medians to SGBM-128's: OpenCV SGBM 3-way on the grey images, 128 disparities, unpadded (the unit
 the speed budget has always been stated in). The strongest SGBM (colour, left-padded, reaching 1 m)
 is timed beside it. Variants per checkpoint: the network alone, with the node's default texture
-test, with that plus the sub-pixel refinement (``subpixel_radius`` 3), and with SGBM hints
-(``guidance: sgbm``) matched at half and at full size, hint computation included.
+test, with that plus the sub-pixel refinement (``subpixel_radius`` 3), with SGBM hints
+(``guidance: sgbm``) matched at half and at full size (banded, the default, and unbanded), hint
+computation included, and the node's defaults as they are (also at ``input_scale`` 0.5).
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ import torch
 from ddl_core.baselines import disparities_to_reach, sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
+from ddl_core.guidance import sgbm_hints
 from ddl_core.inference import NODE_DEFAULTS, PRECISE_SUBPIXEL_RADIUS, DepthEstimator
 from ddl_core.postprocess import PostProcessing
 
@@ -45,16 +47,24 @@ def main() -> int:
     methods: dict[str, Callable[[], object]] = {
         REFERENCE: lambda: sgbm_depth(grey[0], grey[1], sample.camera, num_disparities=128, pad=False),
         f'OpenCV SGBM 3-way, colour, padded, {reach} disp. (1-80 m)':
-            lambda: sgbm_depth(sample.left, sample.right, sample.camera, num_disparities=reach)}
+            lambda: sgbm_depth(sample.left, sample.right, sample.camera, num_disparities=reach),
+        'the default\'s SGBM hints alone (banded: 128 disp. at full size, the rest at half; smoothed)':
+            lambda: sgbm_hints(sample.left, sample.right, sample.camera, min_depth=1.0, max_depth=80.0)}
     texture = {**NODE_DEFAULTS, 'guidance': 'none'}
     variants = (('network', {}), ('+ texture test', texture),
                 ('+ texture test + sub-pixel 3 px', {**texture, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}),
                 ('+ texture test + SGBM hints (half size)', {**texture, 'guidance': 'sgbm', 'hint_scale': 0.5}),
+                ('+ texture test + SGBM hints (full size, unbanded)',
+                 {**texture, 'guidance': 'sgbm', 'hint_scale': 1.0, 'hint_full_size_disparities': 0}),
                 ('+ texture test + SGBM hints (full size)', {**texture, 'guidance': 'sgbm', 'hint_scale': 1.0}))
     for path in args.checkpoint:
         model, _ = load_checkpoint(path)
         for label, options in variants:
             estimator = DepthEstimator(model, post=PostProcessing.bare(), **options)  # type: ignore[arg-type]
+            methods[f'`{path}` {label}'] = lambda estimator=estimator: estimator.predict(
+                sample.left, sample.right, sample.camera)
+        for label, scale in (('the node\'s default', 1.0), ('the node\'s default at input_scale 0.5', 0.5)):
+            estimator = DepthEstimator(model, input_scale=scale)
             methods[f'`{path}` {label}'] = lambda estimator=estimator: estimator.predict(
                 sample.left, sample.right, sample.camera)
     for call in methods.values():       # warm-up

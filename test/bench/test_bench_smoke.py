@@ -63,7 +63,8 @@ def test_guided(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
 def test_bench_interleaved(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     run(bench_interleaved, monkeypatch, '--rounds', '1', '--threads', '1')
     out = capsys.readouterr().out
-    assert '| OpenCV SGBM 3-way, grey, 128 disp. (SGBM-128) |' in out and 'SGBM hints (full size)' in out
+    assert '| OpenCV SGBM 3-way, grey, 128 disp. (SGBM-128) |' in out and 'SGBM hints (full size) |' in out
+    assert "the node's default at input_scale 0.5" in out
 
 
 def test_error_sources(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
