@@ -64,8 +64,8 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     over the first ``full_size_disparities`` only. A pixel whose half-size disparity lies within
     ``margin`` px of the band's end or beyond takes the half-size match (x2); any other takes the
     full-size match, if it has one inside the band within the range of the half-size matches
-    around it (5x5, +-1.5 px; a plain per-pixel agreement lost good full-size matches at object
-    edges, where the half-size ones blur). ``from_half_size`` marks the first kind. On the outside
+    around it (5x5, +-3 px: a plain per-pixel agreement, or +-1.5 px, lost good full-size matches at
+    object edges and at range, where the half-size ones blur). ``from_half_size`` marks the first kind. On the outside
     road scenes (1-80 m, 128 at full size) the hints cost 0.4 of the time, and the guided default
     is as accurate with them (docs/benchmarks.md).
     """
@@ -88,13 +88,13 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     band_end = math.floor(camera.cx_offset) + full_size_disparities
     with np.errstate(invalid='ignore'):
         near = np.isfinite(half_up) & (half_up > band_end - margin)
-        # A full-size match must fall within the range of the half-size ones around it (+-1.5 px):
+        # A full-size match must fall within the range of the half-size ones around it (+-3 px):
         # an object nearer than the band still gets a (wrong) match inside it at full size, and
         # at half size often none; the neighbourhood's range keeps edges, where the half size blurs.
         kernel = np.ones((5, 5), np.uint8)
         highest = cv2.dilate(np.where(np.isfinite(half_up), half_up, -np.inf).astype(np.float32), kernel)
         lowest = cv2.erode(np.where(np.isfinite(half_up), half_up, np.inf).astype(np.float32), kernel)
-        supported = (full >= lowest - 1.5) & (full <= highest + 1.5)
+        supported = (full >= lowest - 3.0) & (full <= highest + 3.0)
         in_band = np.isfinite(full) & ~near & (full < band_end - 1) & supported
     disparity = np.where(in_band, full, np.where(near, half_up, np.nan)).astype(np.float32)
     return disparity, near
