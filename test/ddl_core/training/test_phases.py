@@ -77,3 +77,11 @@ def test_hazard_streets_need_photos() -> None:
         TrainConfig.from_dict({'data': {'hazard_street_count': 10}})
     config = TrainConfig.from_dict({'data': {'train_count': 0, 'hazard_street_count': 3, 'photo_dir': '/photos'}})
     assert config.data.hazard_street_count == 3
+
+
+@pytest.mark.parametrize('path', sorted((Path(__file__).resolve().parents[3] / 'config' / 'train').glob('*.yaml')),
+                         ids=lambda path: path.name)
+def test_every_shipped_training_config_loads(path: Path) -> None:
+    # A config the docs tell a user to run (or resume) must at least parse and validate.
+    config = load_train_config(path)
+    assert sum(config.schedule.phases) > 0 and TrainConfig.from_dict(config.to_dict()) == config
