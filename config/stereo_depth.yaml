@@ -13,16 +13,16 @@
     max_depth: 80.0             # metres, farthest plane
     num_planes: 0               # depth planes; 0 = the checkpoint's (fast: 24)
     # Outputs (changeable at run time)
-    output_resolution: input    # input: the camera's resolution; network: after input_scale
+    output_resolution: input    # input: the camera's resolution (post-processing there too); network: after input_scale
     depth_encoding: 32FC1       # 32FC1 metres with NaN = no estimate (REP 118), or 16UC1 millimetres, 0 = none
     uncertainty_threshold: 0.0  # metres; depth whose scale uncertainty exceeds this becomes NaN; 0 = off
-    # No depth where stereo cannot know (on by default; README "Trading density for safety"):
+    # No depth where stereo cannot know (on by default; docs/history.md "No phantom obstacles"):
     min_texture: 0.15           # grey levels; no depth where the image has less horizontal detail (sky); 0 = off
     texture_margin: 5           # pixels around such plain regions that get no depth either
     texture_noise_ratio: 0.13   # raise min_texture to this x the frame's noise sigma where higher; 0 = off
     max_photometric_error: 0.0  # grey levels; no depth where the warped right image differs from the left; 0 = off
     subpixel_radius: 0          # px; 3: refine depth by matching at full resolution (more accurate at range, slower); 0 = off
-    # Depth hints (changeable at run time; README "Guided DDL-Net"):
+    # Depth hints (changeable at run time; docs/training.md "Guided DDL-Net"):
     guidance: auto              # auto: sgbm for a guided checkpoint, else none; none; sgbm: OpenCV SGBM on the pair; topic: hints/depth or hints/points; sgbm+topic: both
     guidance_scale: 1.0         # size at which sgbm hints are matched (0.5: half size, faster, less precise)
     guidance_smoothing: 3.0     # robust smoothing of sgbm hints (px; 0 = off)

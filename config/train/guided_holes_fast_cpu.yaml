@@ -1,10 +1,13 @@
 # Guided DDL-Net, stage 3: completion. With every hint kept (the node's default), the published
 # depth is the network's own only where no hint is: SGBM's holes (occlusions, the left border,
-# plain surfaces). From the shipped guided weights (stage 2b), an extra L1 there
+# plain surfaces). From stage 2b's weights (the guided checkpoint of release 0.2.0:
+#   git show e286e3d:ddl_core/weights/ddlnet_fast.pt > out/ddlnet_fast_stage2b.pt
+# ), an extra L1 there
 # (`loss.hole_weight`, ddl_core.losses.hole_loss), the trust head also taught to distrust hints
 # on the sky (SGBM's phantoms), and SGBM hints mostly at full size (the default). Hints are made
 # as the estimator makes them, robust smoothing included (the first run of this config predates the
 # banded SGBM hints, which differ only nearer than fB/128: 4.3 m on the DrivingStereo camera).
+# Its epoch 44 is the shipped ddlnet_fast.pt.
 model:
   preset: fast
   feature_normalisation: l2
@@ -48,4 +51,4 @@ run:
   max_minutes: 100
   val_every_epochs: 4
   log_every_steps: 20
-  init_checkpoint: ddl_core/weights/ddlnet_fast.pt
+  init_checkpoint: out/ddlnet_fast_stage2b.pt
