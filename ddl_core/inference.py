@@ -256,7 +256,8 @@ class DepthEstimator:
             hints = own if hints is None else merge_hints(hints, own)
         net_camera = self.network_camera(camera)
         net_hints = None if hints is None else hints.resized(net_camera.width, net_camera.height)
-        images = [_network_image(image, camera, net_camera) for image in (left_arr, right_arr)]
+        rgb_pair = [_as_rgb_float(image) for image in (left_arr, right_arr)]     # once: also the post's input
+        images = [_network_image(image, camera, net_camera) for image in rgb_pair]
         (depth, scale, confidence, coarse), trust = self._run_network(images, net_camera, settings, net_hints)
         if settings.output_resolution == 'input' and net_camera is not camera:
             # Maps to the input's size first (nearest: no depth mixed across edges), so the
@@ -267,7 +268,7 @@ class DepthEstimator:
                                                 for m in (depth, scale, confidence, coarse))
             if trust is not None:
                 trust = cv2.resize(trust, out_size, interpolation=cv2.INTER_NEAREST)
-            left_rgb, right_rgb = _as_rgb_float(left_arr), _as_rgb_float(right_arr)
+            left_rgb, right_rgb = rgb_pair
             out_camera = camera
         else:
             # The post-processing looks at the network's input (after input_scale), like the maps.
@@ -335,11 +336,10 @@ def _checked_pair(left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
     return left_arr, right_arr
 
 
-def _network_image(image: npt.NDArray[Any], camera: StereoCamera, net_camera: StereoCamera) -> torch.Tensor:
-    """(3, h, w) float RGB in [0, 1] at the network camera's size."""
-    rgb: npt.NDArray[Any] = _as_rgb_float(image)
+def _network_image(rgb: npt.NDArray[np.float32], camera: StereoCamera, net_camera: StereoCamera) -> torch.Tensor:
+    """(3, h, w) float RGB in [0, 1] at the network camera's size, from ``_as_rgb_float``'s (H, W, 3)."""
     size = (net_camera.width, net_camera.height)
     if size != (camera.width, camera.height):
         shrink = size[0] < camera.width
-        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+        rgb = np.asarray(cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR), np.float32)
     return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)
