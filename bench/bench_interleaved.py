@@ -10,7 +10,8 @@ the speed budget has always been stated in). The strongest SGBM (colour, left-pa
 is timed beside it. Variants per checkpoint: the network alone, with the node's default texture
 test, with that plus the sub-pixel refinement (``subpixel_radius`` 3), with SGBM hints
 (``guidance: sgbm``) matched at half and at full size (banded, the default, and unbanded), hint
-computation included, and the node's defaults as they are (also at ``input_scale`` 0.5).
+computation included, and the node's defaults as they are (also with one SGBM phase,
+``hint_phases: 1``, and at ``input_scale`` 0.5).
 """
 from __future__ import annotations
 
@@ -48,8 +49,10 @@ def main() -> int:
         REFERENCE: lambda: sgbm_depth(grey[0], grey[1], sample.camera, num_disparities=128, pad=False),
         f'OpenCV SGBM 3-way, colour, padded, {reach} disp. (1-80 m)':
             lambda: sgbm_depth(sample.left, sample.right, sample.camera, num_disparities=reach),
-        'the default\'s SGBM hints alone (banded: 128 disp. at full size, the rest at half; smoothed)':
-            lambda: sgbm_hints(sample.left, sample.right, sample.camera, min_depth=1.0, max_depth=80.0)}
+        'the default\'s SGBM hints alone (banded: 128 disp. at full size, the rest at half; 2 phases; smoothed)':
+            lambda: sgbm_hints(sample.left, sample.right, sample.camera, min_depth=1.0, max_depth=80.0),
+        'the default\'s SGBM hints alone, 1 phase':
+            lambda: sgbm_hints(sample.left, sample.right, sample.camera, min_depth=1.0, max_depth=80.0, phases=1)}
     texture = {**NODE_DEFAULTS, 'guidance': 'none'}
     variants = (('network', {}), ('+ texture test', texture),
                 ('+ texture test + sub-pixel 3 px', {**texture, 'subpixel_radius': PRECISE_SUBPIXEL_RADIUS}),
@@ -63,8 +66,9 @@ def main() -> int:
             estimator = DepthEstimator(model, post=PostProcessing.bare(), **options)  # type: ignore[arg-type]
             methods[f'`{path}` {label}'] = lambda estimator=estimator: estimator.predict(
                 sample.left, sample.right, sample.camera)
-        for label, scale in (('the node\'s default', 1.0), ('the node\'s default at input_scale 0.5', 0.5)):
-            estimator = DepthEstimator(model, input_scale=scale)
+        for label, scale, phases in (('the node\'s default', 1.0, 2), ('the node\'s default, 1 phase', 1.0, 1),
+                                     ('the node\'s default at input_scale 0.5', 0.5, 2)):
+            estimator = DepthEstimator(model, input_scale=scale, hint_phases=phases)
             methods[f'`{path}` {label}'] = lambda estimator=estimator: estimator.predict(
                 sample.left, sample.right, sample.camera)
     for call in methods.values():       # warm-up

@@ -7,8 +7,10 @@ Scene sets as in ``bench/accuracy.py`` (the real Middlebury Motorcycle pair; roa
   near end; its ``dense`` column is SGBM + the KITTI background fill. ``SGBM (scene range)``
   reaches only the nearest ground truth of each frame: fewer left-border columns lost, the
   strongest SGBM + fill we found. ``SGBM in range, smoothed``: the guided default's hints on
-  their own: SGBM's matches within the depth range only (the rest are holes for the fill) through
-  ``smooth_disparity``; the strongest classical configuration we have.
+  their own: SGBM's matches within the depth range only (the rest are holes for the fill), its
+  sub-pixel bias cancelled over the default's ``hint_phases`` (``--phases 1 2``: a row each, and
+  one for each guided default), through ``smooth_disparity``; the strongest classical
+  configuration we have.
 * each checkpoint with the node's defaults (texture test), for each ``--guidance`` mode; ``sgbm``
   with hints matched at half size (the default) and, with ``--full-size-hints``, at full size.
 * ``--lidar D``: the first guided checkpoint with LiDAR-like hints (``lidar_like_hints``, density D,
@@ -63,9 +65,10 @@ def dense_bins_table(scores: dict[str, Scores]) -> str:
 def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: float, max_depth: float,
                 guidance: list[str], full_size_hints: bool, lidar: float, threads: int | None,
                 agreement: float, trusts: list[float] | None = None,
-                smoothings: list[float] | None = None) -> dict[str, Predictor]:
+                smoothings: list[float] | None = None, phases: list[int] | None = None) -> dict[str, Predictor]:
     trusts = trusts or [0.5]
     smoothings = smoothings or [PostProcessing().hint_smoothing]
+    phases = phases or [PostProcessing().hint_phases]
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
 
@@ -73,12 +76,18 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
         nearest = float(np.nanmin(np.where(frames[index][2] >= RANGE[0], frames[index][2], np.nan)))
         return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, max(nearest, min_depth)))
 
-    def sgbm_as_hints(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
-        return sgbm_hints(left, right, camera, min_depth=min_depth, max_depth=max_depth,
-                          smoothing=PostProcessing().hint_smoothing).depth
+    def sgbm_as_hints(count: int) -> Predictor:
+        def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
+            return sgbm_hints(left, right, camera, min_depth=min_depth, max_depth=max_depth,
+                              smoothing=PostProcessing().hint_smoothing, phases=count).depth
+        return predict
 
-    methods: dict[str, Predictor] = {'SGBM': sgbm, 'SGBM (scene range)': sgbm_scene,
-                                     'SGBM in range, smoothed': sgbm_as_hints}
+    def phase_label(count: int) -> str:
+        return f', {count} phase{"s" * (count > 1)}' if len(phases) > 1 else ''
+
+    methods: dict[str, Predictor] = {'SGBM': sgbm, 'SGBM (scene range)': sgbm_scene}
+    for count in phases:
+        methods[f'SGBM in range, smoothed{phase_label(count)}'] = sgbm_as_hints(count)
     options = dict(NODE_DEFAULTS, num_threads=threads, min_depth=min_depth, max_depth=max_depth,
                    hint_agreement=agreement, hint_trust=trusts[0])
 
@@ -103,12 +112,14 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
             for suffix, scale in variants:
                 for trust in (trusts if guided and mode == 'sgbm' else trusts[:1]):
                     for smoothing in (smoothings if mode == 'sgbm' else smoothings[:1]):
-                        named = f' trust {trust:g}' if guided and mode == 'sgbm' and len(trusts) > 1 else ''
-                        named += f' smoothing {smoothing:g}' if mode == 'sgbm' and len(smoothings) > 1 else ''
-                        estimator = DepthEstimator.from_checkpoint(path, **{
-                            **options, 'guidance': mode, 'hint_scale': scale, 'hint_trust': trust,
-                            'hint_smoothing': smoothing})  # type: ignore[arg-type]
-                        methods[f'{label} guidance {mode}{suffix}{named}'] = network(estimator)
+                        for count in (phases if mode == 'sgbm' else phases[:1]):
+                            named = f' trust {trust:g}' if guided and mode == 'sgbm' and len(trusts) > 1 else ''
+                            named += f' smoothing {smoothing:g}' if mode == 'sgbm' and len(smoothings) > 1 else ''
+                            named += phase_label(count) if mode == 'sgbm' else ''
+                            estimator = DepthEstimator.from_checkpoint(path, **{
+                                **options, 'guidance': mode, 'hint_scale': scale, 'hint_trust': trust,
+                                'hint_smoothing': smoothing, 'hint_phases': count})  # type: ignore[arg-type]
+                            methods[f'{label} guidance {mode}{suffix}{named}'] = network(estimator)
     if lidar and first_guided is not None:
         for mode, named in (('topic', ''), ('sgbm+topic', ' + SGBM')):
             estimator = DepthEstimator.from_checkpoint(first_guided, **{**options, 'guidance': mode})  # type: ignore[arg-type]
@@ -124,6 +135,8 @@ def main() -> int:
     parser.add_argument('--agreement', type=float, default=1.0, help="estimator's hint_agreement (px)")
     parser.add_argument('--smoothing', type=float, nargs='+', default=None,
                         help="estimator's hint_smoothing for sgbm hints (several: one row each; default: the node's)")
+    parser.add_argument('--phases', type=int, nargs='+', default=None,
+                        help="estimator's hint_phases for sgbm hints (several: one row each; default: the node's)")
     parser.add_argument('--trust', type=float, nargs='+', default=[0.5],
                         help="estimator's hint_trust for guided checkpoints (several: one row each)")
     parser.add_argument('--lidar', type=float, default=0.0, help='also LiDAR-like hints of this density (road)')
@@ -148,7 +161,7 @@ def main() -> int:
         methods = methods_for(args.checkpoint, frames, min_depth=low, max_depth=high, guidance=args.guidance,
                               full_size_hints=args.full_size_hints, lidar=args.lidar if far else 0.0,
                               threads=args.threads, agreement=args.agreement, trusts=args.trust,
-                              smoothings=args.smoothing)
+                              smoothings=args.smoothing, phases=args.phases)
         scores, seconds = score_frames(frames, methods, reference='SGBM')
         reports.append(table(f'{title}, range {low:g}-{high:g} m; MAE in metres; "dense" = after the background '
                              f'fill (SGBM dense = SGBM + fill)', scores, seconds, len(frames), far=far))

@@ -15,7 +15,11 @@ import numpy.typing as npt
 
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['banded_sgbm_disparity', 'disparities_to_reach', 'sgbm_depth', 'sgbm_disparity', 'smooth_disparity']
+__all__ = ['PHASE_AGREEMENT', 'banded_sgbm_disparity', 'disparities_to_reach', 'sgbm_depth', 'sgbm_disparity',
+           'shifted_right', 'smooth_disparity']
+
+#: Phases (``sgbm_disparity(phases=n)``) further apart than this (px) at a pixel leave it without a match.
+PHASE_AGREEMENT = 1.0
 
 
 def disparities_to_reach(camera: StereoCamera, min_depth: float) -> int:
@@ -23,8 +27,24 @@ def disparities_to_reach(camera: StereoCamera, min_depth: float) -> int:
     return int(math.ceil(camera.focal_baseline / min_depth / 16.0)) * 16
 
 
+def shifted_right(image: npt.NDArray[np.uint8], shift: float) -> npt.NDArray[np.uint8]:
+    """``image`` resampled at columns x + ``shift`` (0 <= shift < 1 px; linear, the last column repeated).
+
+    A point at column x_r of ``image`` is at x_r - shift in the result, so a disparity matched
+    against it is larger by ``shift``.
+    """
+    if not 0 <= shift < 1:
+        raise ValueError(f'shift must be in [0, 1) px, got {shift}')
+    if shift == 0:
+        return image
+    source = image.astype(np.float32)
+    following = np.concatenate((source[:, 1:], source[:, -1:]), axis=1)
+    return np.asarray(np.clip((1.0 - shift) * source + shift * following + 0.5, 0, 255), np.uint8)
+
+
 def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
-                   num_disparities: int = 128, block_size: int = 5, pad: bool = True) -> npt.NDArray[np.float32]:
+                   num_disparities: int = 128, block_size: int = 5, pad: bool = True,
+                   phases: int = 1) -> npt.NDArray[np.float32]:
     """Disparity x_l - x_r (px, NaN where SGBM has no match) from OpenCV StereoSGBM in 3-way mode.
 
     The search starts at the principal-point offset (disparity of a point at infinity) and covers
@@ -34,9 +54,32 @@ def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], ca
     many replicated columns, so those pixels are matched too (the left-right check and uniqueness
     reject most matches that would need the padding). On the outside road scenes this takes SGBM
     from 0.38 to 0.97 density at 1-80 m (bench/guided.py).
+
+    ``phases`` > 1 cancels most of SGBM's sub-pixel bias (its parabola fit pulls disparities toward
+    whole pixels; Shimizu and Okutomi, "Sub-pixel estimation error cancellation on area-based
+    matching", IJCV 2005): SGBM also matches the pair with the right image shifted by k / phases px
+    (``shifted_right``, k = 1 .. phases - 1), each result is shifted back, and a pixel gets their
+    mean where all of them match within ``PHASE_AGREEMENT`` px of each other (none otherwise). Each
+    phase costs one more SGBM. As the guided default's hints (``ddl_core.guidance.sgbm_hints``:
+    banded, smoothed) on the 8 selection road scenes (``bench/guided.py --phases 1 2 3 --road 8
+    --road-seed 7100000``) two phases take SGBM's error on its own pixels from 0.451 to 0.378 m
+    (beyond 40 m 1.23 -> 1.03 m; three phases 0.362 m) and on the Motorcycle pair from 0.051 to
+    0.047 m, for 1 % fewer matches. Cubic or Lanczos resampling instead of linear gave about the
+    same; shifting both images by a quarter pixel each way was worse (docs/history.md).
     """
     if num_disparities % 16 or num_disparities <= 0:
         raise ValueError(f'num_disparities must be a positive multiple of 16, got {num_disparities}')
+    if phases < 1:
+        raise ValueError(f'phases must be >= 1, got {phases}')
+    if phases > 1:
+        matches = np.stack([sgbm_disparity(left, shifted_right(right, k / phases), camera,
+                                           num_disparities=num_disparities, block_size=block_size, pad=pad) - k / phases
+                            for k in range(phases)])
+        everywhere = np.all(np.isfinite(matches), axis=0)
+        with np.errstate(invalid='ignore'):
+            spread = matches.max(axis=0) - matches.min(axis=0)
+            agreed = everywhere & (spread < PHASE_AGREEMENT)
+        return np.where(agreed, matches.mean(axis=0), np.float32(np.nan)).astype(np.float32)
     border = num_disparities + max(0, math.floor(camera.cx_offset)) if pad else 0
     if border:
         left, right = (np.asarray(cv2.copyMakeBorder(image, 0, 0, border, 0, cv2.BORDER_REPLICATE), np.uint8)
@@ -55,7 +98,7 @@ def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], ca
 
 def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
                           num_disparities: int, full_size_disparities: int = 128,
-                          margin: float = 8.0) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
+                          margin: float = 8.0, phases: int = 1) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
     """(disparity px, from_half_size) over ``num_disparities`` for a fraction of ``sgbm_disparity``'s cost.
 
     SGBM's cost grows with the disparities searched; the near end of a range needs most of them
@@ -67,14 +110,15 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     around it (5x5, +-3 px: a plain per-pixel agreement, or +-1.5 px, lost good full-size matches at
     object edges and at range, where the half-size ones blur). ``from_half_size`` marks the first kind. On the outside
     road scenes (1-80 m, 128 at full size) the hints cost 0.4 of the time, and the guided default
-    is as accurate with them (docs/benchmarks.md).
+    is as accurate with them (docs/benchmarks.md). ``phases`` (``sgbm_disparity``) applies to the
+    full-size band, where the range is far and a disparity's precision matters most.
     """
     if full_size_disparities % 16 or full_size_disparities <= 0:
         raise ValueError(f'full_size_disparities must be a positive multiple of 16, got {full_size_disparities}')
     if margin < 0:
         raise ValueError(f'margin must be >= 0 px, got {margin}')
     if full_size_disparities >= num_disparities:          # the band covers the range: plain SGBM
-        whole = sgbm_disparity(left, right, camera, num_disparities=num_disparities)
+        whole = sgbm_disparity(left, right, camera, num_disparities=num_disparities, phases=phases)
         return whole, np.zeros(whole.shape, bool)
     height, width = left.shape[:2]
     size = (max(16, int(round(width * 0.5))), max(16, int(round(height * 0.5))))
@@ -82,7 +126,7 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     small_pair = [np.asarray(cv2.resize(image, size, interpolation=cv2.INTER_AREA), np.uint8) for image in (left, right)]
     half_count = max(16, int(math.ceil(num_disparities * small.width / width / 16.0)) * 16)
     half = sgbm_disparity(small_pair[0], small_pair[1], small, num_disparities=half_count)
-    full = sgbm_disparity(left, right, camera, num_disparities=full_size_disparities)
+    full = sgbm_disparity(left, right, camera, num_disparities=full_size_disparities, phases=phases)
     # Half-size disparities in full-size pixels (the offset scales with the image too).
     half_up = np.asarray(cv2.resize(half, (width, height), interpolation=cv2.INTER_NEAREST), np.float32) * (width / small.width)
     band_end = math.floor(camera.cx_offset) + full_size_disparities

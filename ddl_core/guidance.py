@@ -24,7 +24,7 @@ import numpy.typing as npt
 from ddl_core.baselines import banded_sgbm_disparity, disparities_to_reach, sgbm_disparity, smooth_disparity
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['GUIDANCE_MODES', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints', 'fuse_hints', 'lidar_like_hints',
+__all__ = ['GUIDANCE_MODES', 'RANGE_TOLERANCE', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints', 'fuse_hints', 'lidar_like_hints',
            'merge_hints', 'points_to_hints', 'sgbm_hints']
 
 FloatMap = npt.NDArray[np.float32]
@@ -35,6 +35,9 @@ GUIDANCE_MODES = ('auto', 'none', 'sgbm', 'topic', 'sgbm+topic')
 #: SGBM's disparity error (px, 1 sigma, at the resolution it matched at) on its surviving pixels:
 #: OpenCV's 1/16-px output is good to about a quarter pixel on textured surfaces.
 SGBM_DISPARITY_SIGMA = 0.25
+#: px of disparity (at the matching resolution) beyond an end of the depth range within which an
+#: SGBM match is clamped to that end instead of dropped.
+RANGE_TOLERANCE = 0.5
 
 
 @dataclass(frozen=True)
@@ -83,8 +86,9 @@ def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike
 def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
                min_depth: float, max_depth: float, scale: float = 1.0,
                max_disparities: int | None = None, smoothing: float = 3.0,
-               full_size_disparities: int = 128) -> Hints:
-    """SGBM's surviving matches (left-right check, uniqueness, speckle filter) within the depth range.
+               full_size_disparities: int = 128, phases: int = 2) -> Hints:
+    """SGBM's surviving matches (left-right check, uniqueness, speckle filter) within the depth range
+    (those within ``RANGE_TOLERANCE`` px of disparity beyond an end clamped to it).
 
     ``scale`` resizes the pair first (area filter; 0.5 = half size). The search covers
     ``min_depth`` (at most ``max_disparities``, a multiple of 16). Matches within 2 px (at the
@@ -94,6 +98,8 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     ``full_size_disparities`` > 0 (at full size, where the range needs more): SGBM matches only
     that many disparities at full size and the nearer part of the range at half size
     (``banded_sgbm_disparity``; those hints get twice the sigma); 0 = the whole range at full size.
+    ``phases`` > 1: SGBM's sub-pixel bias cancelled over that many shifted matches
+    (``ddl_core.baselines.sgbm_disparity``; when banded, in the full-size band only).
     The defaults are the estimator's (``PostProcessing``), so training, adaptation and the
     benchmarks make the hints the node makes.
     ``sigma`` = Z^2 / fB * SGBM_DISPARITY_SIGMA / scale.
@@ -119,14 +125,19 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     coarse: npt.NDArray[np.bool_] | None = None
     if scale == 1.0 and 0 < full_size_disparities < count:
         disparity, coarse = banded_sgbm_disparity(left, right, small, num_disparities=count,
-                                                  full_size_disparities=full_size_disparities)
+                                                  full_size_disparities=full_size_disparities, phases=phases)
     else:
-        disparity = sgbm_disparity(left, right, small, num_disparities=count)
+        disparity = sgbm_disparity(left, right, small, num_disparities=count, phases=phases)
     if smoothing:
         disparity = smooth_disparity(disparity, sigma=smoothing)
     depth = small.disparity_to_depth(disparity)
+    # A match within RANGE_TOLERANCE px of disparity beyond an end of the range is that end: SGBM's
+    # noise there, not a point outside (dropped, its pixel would be left to the network's guess).
+    near_end, far_end = (float(small.depth_to_disparity(z)) for z in (min_depth, max_depth))
     with np.errstate(invalid='ignore'):
-        valid = np.isfinite(depth) & (depth >= min_depth) & (depth <= max_depth)
+        valid = (np.isfinite(depth) & (disparity >= far_end - RANGE_TOLERANCE)
+                 & (disparity <= near_end + RANGE_TOLERANCE))
+    depth = np.clip(depth, min_depth, max_depth)
     interior = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     confidence = np.where(interior, 1.0, 0.5) * valid
     sigma = depth * depth / small.focal_baseline * SGBM_DISPARITY_SIGMA

@@ -120,14 +120,15 @@ class DepthEstimator:
                  texture_noise_ratio: float | object = _KEEP, max_photometric_error: float | None | object = _KEEP,
                  subpixel_radius: int | object = _KEEP, guidance: str | object = _KEEP,
                  hint_scale: float | object = _KEEP, hint_smoothing: float | object = _KEEP,
-                 hint_full_size_disparities: int | object = _KEEP, hint_agreement: float | object = _KEEP,
-                 hint_trust: float | object = _KEEP):
+                 hint_full_size_disparities: int | object = _KEEP, hint_phases: int | object = _KEEP,
+                 hint_agreement: float | object = _KEEP, hint_trust: float | object = _KEEP):
         config = model.config
         options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes, min_texture=min_texture,
                        texture_margin=texture_margin, texture_noise_ratio=texture_noise_ratio,
                        max_photometric_error=max_photometric_error, subpixel_radius=subpixel_radius,
                        guidance=guidance, hint_scale=hint_scale, hint_smoothing=hint_smoothing,
-                       hint_full_size_disparities=hint_full_size_disparities, hint_agreement=hint_agreement,
+                       hint_full_size_disparities=hint_full_size_disparities, hint_phases=hint_phases,
+                       hint_agreement=hint_agreement,
                        hint_trust=hint_trust)
         # None (the old "off") is 0 for the thresholds.
         changes = {name: (0.0 if value is None else value) for name, value in options.items() if value is not _KEEP}
@@ -232,7 +233,8 @@ class DepthEstimator:
             np.clip(_as_rgb_float(image) * 255.0 + 0.5, 0, 255).astype(np.uint8) for image in (left, right)]
         return sgbm_hints(pair[0], pair[1], camera, min_depth=settings.min_depth, max_depth=settings.max_depth,
                           scale=settings.post.hint_scale, smoothing=settings.post.hint_smoothing,
-                          full_size_disparities=settings.post.hint_full_size_disparities)
+                          full_size_disparities=settings.post.hint_full_size_disparities,
+                          phases=settings.post.hint_phases)
 
     def predict(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
                 camera: StereoCamera, hints: Hints | None = None) -> DepthResult:

@@ -125,6 +125,12 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                                        'and the nearer part of the range at half size (faster; a multiple of 16); '
                                        '0 = the whole range at full size', False,
                                        {'integer_range': _int_range(0, 1024, 16)}),
+    'guidance_phases': (PostProcessing().hint_phases,
+                        "'sgbm' hints: SGBM also matches the pair with the right image shifted by 1/n px, n-1 "
+                        "times, and takes the mean, which cancels most of its sub-pixel bias (on the outside road "
+                        "scenes 16 % less error on SGBM's pixels; one more SGBM per phase; "
+                        'ddl_core.baselines.sgbm_disparity); 1 = off',
+                        False, {'integer_range': _int_range(1, 4)}),
     'hint_agreement': (PostProcessing().hint_agreement,
                        "an unguided checkpoint keeps a hint's own value where its disparity is within this many px "
                        '(its uncertainty is then the hint\'s precision); 0 = never', False,
@@ -171,7 +177,8 @@ def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> Depth
     post = PostProcessing(
         guidance=p['guidance'], hint_scale=float(p['guidance_scale']),
         hint_smoothing=float(p['guidance_smoothing']),
-        hint_full_size_disparities=int(p['guidance_full_size_disparities']), hint_agreement=float(p['hint_agreement']),
+        hint_full_size_disparities=int(p['guidance_full_size_disparities']), hint_phases=int(p['guidance_phases']),
+        hint_agreement=float(p['hint_agreement']),
         hint_trust=float(p['hint_trust']),
         subpixel_radius=int(p['subpixel_radius']), min_texture=float(p['min_texture']),
         texture_margin=int(p['texture_margin']), texture_noise_ratio=float(p['texture_noise_ratio']),

@@ -55,6 +55,7 @@ class PostProcessing:
     hint_scale: float = 1.0                 # the size sgbm hints are matched at, (0, 1]
     hint_smoothing: float = 3.0             # px at the matching size; sgbm hints' robust smoothing; 0 = off
     hint_full_size_disparities: int = 128   # sgbm hints: disparities matched at full size, the rest at half; 0 = all
+    hint_phases: int = 2                    # sgbm hints: shifted matches averaged against SGBM's sub-pixel bias; 1 = off
     hint_agreement: float = 1.0             # px; unguided checkpoints keep a hint this close (0 = never)
     hint_trust: float = 0.0                 # guided checkpoints keep a hint whose trust exceeds this (1 = none)
     subpixel_radius: int = 0                # px; 0 = off
@@ -82,6 +83,10 @@ class PostProcessing:
                 or band < 0 or int(band) % 16:
             raise ValueError(f'hint_full_size_disparities must be 0 or a positive multiple of 16, got {band!r}')
         object.__setattr__(self, 'hint_full_size_disparities', int(band))
+        phases = self.hint_phases
+        if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= 4:
+            raise ValueError(f'hint_phases must be a whole number in [1, 4] (1 = off), got {phases!r}')
+        object.__setattr__(self, 'hint_phases', int(phases))
         if int(self.subpixel_radius) != self.subpixel_radius or int(self.texture_margin) != self.texture_margin:
             raise ValueError('subpixel_radius and texture_margin must be whole pixels')
 

@@ -6,7 +6,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ddl_core.baselines import banded_sgbm_disparity, disparities_to_reach, sgbm_depth, sgbm_disparity, smooth_disparity
+from ddl_core.baselines import (
+    banded_sgbm_disparity,
+    disparities_to_reach,
+    sgbm_depth,
+    sgbm_disparity,
+    shifted_right,
+    smooth_disparity,
+)
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
 
 
@@ -85,3 +92,42 @@ def test_banded_sgbm_matches_far_at_full_size_and_near_at_half() -> None:
     assert np.median(np.abs(banded[matched] - truth[matched])) < 1.0
     with pytest.raises(ValueError, match='multiple of 16'):
         banded_sgbm_disparity(sample.left, sample.right, camera, num_disparities=count, full_size_disparities=40)
+
+
+def test_shifted_right_resamples_columns_and_moves_matches_by_the_shift() -> None:
+    ramp = np.tile(np.arange(0, 200, 2, dtype=np.uint8), (4, 1))              # 2 grey levels per column
+    assert shifted_right(ramp, 0.0) is ramp
+    shifted = shifted_right(ramp, 0.25).astype(int)
+    assert np.array_equal(shifted[:, :-1], ramp[:, :-1].astype(int) + 1)      # x + 0.25: half a level, rounded up
+    assert shifted[0, -1] == ramp[0, -1]                                     # the last column repeated
+    with pytest.raises(ValueError, match='shift'):
+        shifted_right(ramp, 1.0)
+    camera = DRIVINGSTEREO_HALF.resized(440, 200)
+    sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
+    count = disparities_to_reach(camera, 3.0)
+    plain = sgbm_disparity(sample.left, sample.right, camera, num_disparities=count)
+    moved = sgbm_disparity(sample.left, shifted_right(sample.right, 0.5), camera, num_disparities=count)
+    both = np.isfinite(plain) & np.isfinite(moved)
+    assert both.mean() > 0.5
+    assert abs(float(np.median(moved[both] - plain[both])) - 0.5) < 0.1
+
+
+def test_phases_cancel_sgbm_sub_pixel_bias() -> None:
+    camera = DRIVINGSTEREO_HALF.resized(440, 200)
+    errors = {}
+    for seed in (5, 6):
+        sample = render_pair(random_street_scene(seed), camera, noise_std=1.0, seed=seed)
+        truth = camera.depth_to_disparity(np.where(np.isfinite(sample.depth), sample.depth, np.nan))
+        count = disparities_to_reach(camera, 3.0)
+        maps = {phases: sgbm_disparity(sample.left, sample.right, camera, num_disparities=count, phases=phases)
+                for phases in (1, 2)}
+        both = np.isfinite(truth) & np.isfinite(maps[1]) & np.isfinite(maps[2])
+        assert both.sum() > 0.97 * (np.isfinite(truth) & np.isfinite(maps[1])).sum()   # few matches lost
+        with np.errstate(invalid='ignore'):
+            both &= np.abs(maps[1] - truth) < 1.0          # the bias, not the outliers (occlusions, sky)
+        for phases, disparity in maps.items():
+            errors.setdefault(phases, []).append(np.abs(disparity[both] - truth[both]))
+    plain, cancelled = (float(np.mean(np.concatenate(errors[p]))) for p in (1, 2))
+    assert cancelled < 0.92 * plain, (plain, cancelled)      # 0.217 -> 0.188 px here
+    with pytest.raises(ValueError, match='phases'):
+        sgbm_disparity(np.zeros((8, 32), np.uint8), np.zeros((8, 32), np.uint8), camera, phases=0)

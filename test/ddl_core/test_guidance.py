@@ -8,6 +8,7 @@ import pytest
 
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
 from ddl_core.guidance import (
+    RANGE_TOLERANCE,
     SGBM_DISPARITY_SIGMA,
     Hints,
     depth_hints,
@@ -127,3 +128,20 @@ def test_merge_hints_prefers_the_primary_where_it_has_one() -> None:
     np.testing.assert_allclose(merged.sigma[merged.valid], [0.03, 0.2, 0.03])
     with pytest.raises(ValueError, match='cannot be merged'):
         merge_hints(lidar, depth_hints(np.ones((3, 2))))
+
+
+def test_sgbm_hints_just_beyond_the_far_end_are_clamped_to_it(sample) -> None:
+    from ddl_core.baselines import disparities_to_reach, sgbm_disparity
+    disparity = sgbm_disparity(sample.left, sample.right, CAMERA, num_disparities=disparities_to_reach(CAMERA, 2.0))
+    max_depth = 30.0
+    far_end = float(CAMERA.depth_to_disparity(max_depth))
+    hints = sgbm_hints(sample.left, sample.right, CAMERA, min_depth=2.0, max_depth=max_depth, smoothing=0.0,
+                       full_size_disparities=0, phases=1)
+    with np.errstate(invalid='ignore'):
+        inside = disparity >= far_end
+        within = (disparity < far_end) & (disparity >= far_end - RANGE_TOLERANCE)
+        beyond = disparity < far_end - RANGE_TOLERANCE
+    assert within.sum() > 50 and beyond.sum() > 50 and inside.sum() > 1000
+    assert hints.valid[within].all() and np.all(hints.depth[within] == np.float32(max_depth))
+    assert not hints.valid[beyond].any()
+    assert hints.valid[inside].mean() > 0.99 and np.nanmax(hints.depth) <= max_depth

@@ -121,6 +121,18 @@ def test_sgbm_and_topic_hints_together(sample) -> None:
     assert alone.hint_density == pytest.approx(own.density)
 
 
+def test_the_estimators_hints_are_sgbm_hints_with_its_settings(model: DDLNet, sample) -> None:
+    from ddl_core.guidance import sgbm_hints
+    settings = dict(min_depth=model.config.min_depth, max_depth=model.config.max_depth)
+    for phases in (1, 2):
+        made = DepthEstimator(model, hint_phases=phases).make_hints(sample.left, sample.right, CAMERA)
+        direct = sgbm_hints(sample.left, sample.right, CAMERA, phases=phases, **settings)
+        np.testing.assert_array_equal(made.depth, direct.depth)
+    plain = sgbm_hints(sample.left, sample.right, CAMERA, phases=1, **settings)
+    both = made.valid & plain.valid
+    assert both.mean() > 0.3 and not np.array_equal(made.depth[both], plain.depth[both])   # phases do something
+
+
 def test_a_smaller_network_input_keeps_full_size_hints_exact(sample) -> None:
     from ddl_core.guidance import depth_hints
     torch.manual_seed(0)
@@ -205,6 +217,9 @@ def test_guidance_options_and_hint_sizes_are_checked(model: DDLNet, sample) -> N
         DepthEstimator(model, guidance='lidar')
     with pytest.raises(ValueError, match='hint_scale'):
         DepthEstimator(model, hint_scale=1.5)
+    for phases in (0, 5, 1.5, True):
+        with pytest.raises(ValueError, match='hint_phases'):
+            DepthEstimator(model, hint_phases=phases)
     with pytest.raises(ValueError, match='hints are 10x10'):
         DepthEstimator(model).predict(sample.left, sample.right, CAMERA, hints=depth_hints(np.ones((10, 10))))
 

@@ -314,6 +314,11 @@ def test_guidance_switches_at_run_time_and_topic_hints_pair_by_stamp(context: Co
         assert (node.estimator.post.hint_smoothing, node.estimator.post.hint_full_size_disparities) == (1.5, 64)
         assert not node.set_parameters([Parameter('guidance_full_size_disparities', value=40)])[0].successful
         assert node.estimator.post.hint_full_size_disparities == 64             # refused: a multiple of 16
+        assert node.estimator.post.hint_phases == 2                              # the default: bias cancelled
+        assert node.set_parameters([Parameter('guidance_phases', value=1)])[0].successful
+        assert node.estimator.post.hint_phases == 1
+        assert not node.set_parameters([Parameter('guidance_phases', value=5)])[0].successful
+        assert node.estimator.post.hint_phases == 1
         assert node.set_parameters([Parameter('guidance', value='topic'), Parameter('guidance_scale', value=1.0),
                                     Parameter('hint_agreement', value=2.0)])[0].successful
         post = node.estimator.post
