@@ -1,7 +1,8 @@
 # Guided DDL-Net, stage 4 (in progress, not shipped): stage 3 (config/train/guided_holes_fast_cpu.yaml)
 # continued from the shipped weights with its hints banded as the estimator now makes them, a
 # heavier hole loss (3) and a longer schedule (90 epochs at lr 5e-5), 45 minutes per session,
-# resumed across sessions:
+# resumed across sessions (epochs 1-24 with one-phase hints, later ones with the estimator's
+# two-phase hints):
 #   ddl-train --config config/train/guided_holes2_fast_cpu.yaml --resume train_state/guided_holes2_fast_cpu_state.pt
 # Judge it as stage 3 was (docs/benchmarks.md: bench.guided on the selection scenes, bench.error_sources
 # on the road scenes and the Motorcycle pair) before shipping it.
