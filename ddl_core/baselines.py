@@ -69,8 +69,9 @@ def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], ca
     """
     if num_disparities % 16 or num_disparities <= 0:
         raise ValueError(f'num_disparities must be a positive multiple of 16, got {num_disparities}')
-    if phases < 1:
-        raise ValueError(f'phases must be >= 1, got {phases}')
+    if isinstance(phases, bool) or int(phases) != phases or phases < 1:
+        raise ValueError(f'phases must be a whole number >= 1, got {phases!r}')
+    phases = int(phases)
     if phases > 1:
         matches = np.stack([sgbm_disparity(left, shifted_right(right, k / phases), camera,
                                            num_disparities=num_disparities, block_size=block_size, pad=pad) - k / phases
@@ -176,11 +177,11 @@ def smooth_disparity(disparity: npt.NDArray[np.floating], *, sigma: float = 3.0,
 
 def sgbm_depth(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
                num_disparities: int = 128, block_size: int = 5, pad: bool = True,
-               smoothing: float = 0.0) -> npt.NDArray[np.float32]:
-    """Depth (m, NaN where SGBM has no match, or none in front of the camera) from ``sgbm_disparity``;
-    ``smoothing`` > 0: through ``smooth_disparity`` with that sigma (px)."""
+               smoothing: float = 0.0, phases: int = 1) -> npt.NDArray[np.float32]:
+    """Depth (m, NaN where SGBM has no match, or none in front of the camera) from ``sgbm_disparity``
+    (``phases`` as there); ``smoothing`` > 0: through ``smooth_disparity`` with that sigma (px)."""
     disparity = sgbm_disparity(left, right, camera, num_disparities=num_disparities, block_size=block_size,
-                               pad=pad)
+                               pad=pad, phases=phases)
     if smoothing:
         disparity = smooth_disparity(disparity, sigma=smoothing)
     with np.errstate(invalid='ignore'):

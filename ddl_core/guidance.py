@@ -35,8 +35,8 @@ GUIDANCE_MODES = ('auto', 'none', 'sgbm', 'topic', 'sgbm+topic')
 #: SGBM's disparity error (px, 1 sigma, at the resolution it matched at) on its surviving pixels:
 #: OpenCV's 1/16-px output is good to about a quarter pixel on textured surfaces.
 SGBM_DISPARITY_SIGMA = 0.25
-#: px of disparity (at the matching resolution) beyond an end of the depth range within which an
-#: SGBM match is clamped to that end instead of dropped.
+#: px of disparity beyond an end of the depth range within which an SGBM match is clamped to that
+#: end instead of dropped (at the matching resolution; banded hints: at full size).
 RANGE_TOLERANCE = 0.5
 
 

@@ -19,10 +19,17 @@ def _run(lifecycle: bool) -> int:
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
-    from ddl_ros import stereo_depth_node  # the heavy imports, now interruptible cleanly
-    if stop.is_set():
-        return 0
-    return stereo_depth_node.main(sys.argv, lifecycle=lifecycle, stop=stop)
+    try:
+        from ddl_ros import stereo_depth_node  # the heavy imports, now interruptible cleanly
+        if stop.is_set():
+            return 0
+        return stereo_depth_node.main(sys.argv, lifecycle=lifecycle, stop=stop)
+    finally:
+        # Stopped: ignore further signals. Python's finalisation restores the default action of a
+        # signal with a Python handler, so a second Ctrl-C arriving then (30 ms after the first,
+        # as a terminal under ros2 launch sends them) would kill the exiting process (-2).
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN)
 
 
 def main() -> int:

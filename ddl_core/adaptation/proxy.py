@@ -12,16 +12,19 @@ __all__ = ['sgbm_proxy']
 
 
 def sgbm_proxy(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
-               min_depth: float, max_depth: float) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+               min_depth: float, max_depth: float, phases: int = 2) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """(depth with NaN where there is no confident match, confidence in [0, 1]).
 
     SGBM runs with its left-right check (disp12MaxDiff 1), uniqueness 10 and speckle filter; kept
     pixels lie inside [min_depth, max_depth] and at least 2 px from a rejected one (SGBM's errors
     cluster at the borders of what it rejects: occlusion edges, texture edges). The confidence
     grows with local texture (gradient energy in a 5x5 window), 0 on flat areas where any match is luck.
+    ``phases``: SGBM's sub-pixel bias cancelled as in the estimator's hints (``sgbm_disparity``), so
+    a guided network is not taught the bias its hints no longer have.
     """
     # Unpadded: labels only where OpenCV's own search fits inside the image (no left-border guesses).
-    depth = sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth), pad=False)
+    depth = sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth), pad=False,
+                       phases=phases)
     valid = np.isfinite(depth) & (depth >= min_depth) & (depth <= max_depth)
     kept = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     grey = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY) if left.ndim == 3 else left

@@ -129,5 +129,20 @@ def test_phases_cancel_sgbm_sub_pixel_bias() -> None:
             errors.setdefault(phases, []).append(np.abs(disparity[both] - truth[both]))
     plain, cancelled = (float(np.mean(np.concatenate(errors[p]))) for p in (1, 2))
     assert cancelled < 0.92 * plain, (plain, cancelled)      # 0.217 -> 0.188 px here
-    with pytest.raises(ValueError, match='phases'):
-        sgbm_disparity(np.zeros((8, 32), np.uint8), np.zeros((8, 32), np.uint8), camera, phases=0)
+    for phases in (0, 1.5, True):
+        with pytest.raises(ValueError, match='phases'):
+            sgbm_disparity(np.zeros((8, 32), np.uint8), np.zeros((8, 32), np.uint8), camera, phases=phases)
+
+
+def test_banded_sgbm_cancels_the_bias_in_its_full_size_band() -> None:
+    camera = DRIVINGSTEREO_HALF.resized(440, 200)
+    sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
+    count = disparities_to_reach(camera, 1.5)                    # 192: banded at 48
+    banded, from_half = banded_sgbm_disparity(sample.left, sample.right, camera, num_disparities=count,
+                                              full_size_disparities=48, phases=2)
+    band = sgbm_disparity(sample.left, sample.right, camera, num_disparities=48, phases=2)
+    plain = sgbm_disparity(sample.left, sample.right, camera, num_disparities=48)
+    full = np.isfinite(banded) & ~from_half
+    assert full.sum() > 1000
+    np.testing.assert_array_equal(banded[full], band[full])              # the two-phase band's matches
+    assert np.mean(banded[full] != plain[full]) > 0.5
