@@ -1,9 +1,9 @@
-# Guided DDL-Net, stage 4 (in progress, not shipped): stage 3 (config/train/guided_holes_fast_cpu.yaml)
+# Guided DDL-Net, stage 4 (stopped after epoch 45, not shipped: no better than stage 3 on the
+# selection scenes, docs/history.md; log train_state/guided_holes2_fast_cpu_log.csv): stage 3 (config/train/guided_holes_fast_cpu.yaml)
 # continued from the shipped weights with its hints banded as the estimator now makes them, a
 # heavier hole loss (3) and a longer schedule (90 epochs at lr 5e-5), 45 minutes per session,
-# resumed across sessions (epochs 1-24 with one-phase hints, later ones with the estimator's
-# two-phase hints):
-#   ddl-train --config config/train/guided_holes2_fast_cpu.yaml --resume train_state/guided_holes2_fast_cpu_state.pt
+# resumed across sessions (epochs 1-24 with one-phase hints, 25-45 with the estimator's
+# two-phase hints). Rerun from the start: ddl-train --config config/train/guided_holes2_fast_cpu.yaml
 # Judge it as stage 3 was (docs/benchmarks.md: bench.guided on the selection scenes, bench.error_sources
 # on the road scenes and the Motorcycle pair) before shipping it.
 model:
