@@ -31,6 +31,7 @@
     hint_agreement: 1.0         # px; keep a hint's value where the network's disparity is this close; 0 = never
     hint_trust: 0.0             # a guided checkpoint keeps a hint's value where its trust exceeds this; 0 = every hint
     max_input_pixels: 4000000   # sets larger than this (after input_scale) are rejected before decoding
+    occlusion_fill: true        # with hints: occlusion strips (left of a nearer object) take the background hint's depth
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
     point_cloud.use_color: true # packed rgb from the left image
     point_cloud.stride: 1       # keep every stride-th row and column

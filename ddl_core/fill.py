@@ -12,7 +12,10 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ['background_fill']
+__all__ = ['OCCLUSION_SLACK', 'background_fill', 'occlusion_fill']
+
+#: px beyond the disparity jump an occlusion run may be wide (``occlusion_fill``).
+OCCLUSION_SLACK = 1.0
 
 
 def _fill_rows(values: npt.NDArray[np.float32], valid: npt.NDArray[np.bool_]) -> npt.NDArray[np.float32]:
@@ -49,3 +52,41 @@ def background_fill(depth: npt.ArrayLike) -> tuple[npt.NDArray[np.float32], npt.
     if not row_has.all():
         filled = _fill_rows(filled.T.copy(), np.broadcast_to(row_has[None, :], filled.T.shape)).T
     return np.ascontiguousarray(filled, dtype=np.float32), hole
+
+
+def occlusion_fill(depth: npt.ArrayLike, anchored: npt.ArrayLike, focal_baseline: float, *,
+                   slack: float = OCCLUSION_SLACK) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
+    """(depth, replaced): runs that look like occlusions take the background's depth.
+
+    ``depth`` (H, W) metres, NaN = none; ``anchored`` (H, W) marks trusted estimates (e.g. kept
+    stereo matches). In the left image the strip a foreground object hides from the right camera
+    lies just left of the object's left edge, and is as wide as the jump in disparity there. So a
+    run of unanchored estimates in a row, bounded by anchored ones, whose left bound is farther
+    than its right and whose width is at most fB / z_right - fB / z_left + ``slack`` px, is
+    such a strip: it takes the left (background) bound's depth. Nothing else changes; no hole is
+    filled (a NaN inside a run disqualifies it).
+    """
+    values = np.asarray(depth, dtype=np.float32)
+    anchors = np.asarray(anchored, dtype=bool)
+    if values.ndim != 2 or anchors.shape != values.shape:
+        raise ValueError(f'depth and anchored must be (H, W) of one size, got {values.shape} and {anchors.shape}')
+    if not focal_baseline > 0 or slack < 0:
+        raise ValueError(f'focal_baseline must be > 0 and slack >= 0, got {focal_baseline} and {slack}')
+    height, width = values.shape
+    present = np.isfinite(values)
+    anchors = anchors & present
+    columns = np.broadcast_to(np.arange(width), (height, width))
+    left = np.maximum.accumulate(np.where(anchors, columns, -1), axis=1)
+    right = np.minimum.accumulate(np.where(anchors, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    rows = np.arange(height)[:, None]
+    # Missing estimates up to each column: a run must have none between its bounds.
+    missing = np.cumsum(~present, axis=1)
+    bounded = (left >= 0) & (right < width)
+    left_c, right_c = np.clip(left, 0, width - 1), np.clip(right, 0, width - 1)
+    gapless = (missing[rows, right_c] - missing[rows, left_c]) == 0
+    far, near = values[rows, left_c], values[rows, right_c]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        jump = focal_baseline / near - focal_baseline / far
+        replaced = (present & ~anchors & bounded & gapless & (far > near)
+                    & (right - left - 1 <= jump + slack))
+    return np.where(replaced, far, values).astype(np.float32), replaced

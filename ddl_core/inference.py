@@ -116,6 +116,7 @@ class DepthEstimator:
                  output_resolution: Literal['input', 'network'] = 'input',
                  compile: bool = False, post: PostProcessing | None = None,
                  max_scale_uncertainty: float | None | object = _KEEP, fill_holes: bool | object = _KEEP,
+                 occlusion_fill: bool | object = _KEEP,
                  min_texture: float | None | object = _KEEP, texture_margin: int | object = _KEEP,
                  texture_noise_ratio: float | object = _KEEP, max_photometric_error: float | None | object = _KEEP,
                  subpixel_radius: int | object = _KEEP, guidance: str | object = _KEEP,
@@ -123,7 +124,8 @@ class DepthEstimator:
                  hint_full_size_disparities: int | object = _KEEP, hint_phases: int | object = _KEEP,
                  hint_agreement: float | object = _KEEP, hint_trust: float | object = _KEEP):
         config = model.config
-        options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes, min_texture=min_texture,
+        options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes,
+                       occlusion_fill=occlusion_fill, min_texture=min_texture,
                        texture_margin=texture_margin, texture_noise_ratio=texture_noise_ratio,
                        max_photometric_error=max_photometric_error, subpixel_radius=subpixel_radius,
                        guidance=guidance, hint_scale=hint_scale, hint_smoothing=hint_smoothing,

@@ -141,6 +141,10 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
                          'this many pixels, before decoding them (memory)', False,
                          {'integer_range': _int_range(1024, 100_000_000)}),
+    'occlusion_fill': (PostProcessing().occlusion_fill,
+                       "with hints: a run of the network's depth between two published hints, farther on the left "
+                       'and as wide as the disparity jump between them (the strip the nearer object hides from the '
+                       "right camera), takes the farther hint's depth (ddl_core.fill.occlusion_fill)", False, {}),
     'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
                    'their uncertainty is +inf', False, {}),
     'adaptation.enabled': (False, 'adapt the network to this camera while running (SGBM proxy labels); '
@@ -183,7 +187,8 @@ def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> Depth
         subpixel_radius=int(p['subpixel_radius']), min_texture=float(p['min_texture']),
         texture_margin=int(p['texture_margin']), texture_noise_ratio=float(p['texture_noise_ratio']),
         max_photometric_error=float(p['max_photometric_error']),
-        max_scale_uncertainty=float(p['uncertainty_threshold']), fill_holes=bool(p['fill_holes']))
+        max_scale_uncertainty=float(p['uncertainty_threshold']), occlusion_fill=bool(p['occlusion_fill']),
+        fill_holes=bool(p['fill_holes']))
     # num_planes 0 = the checkpoint's.
     return DepthSettings(min_depth=float(p['min_depth']), max_depth=float(p['max_depth']),
                          num_planes=int(p['num_planes']) or default_planes,

@@ -12,7 +12,11 @@
    (``max_photometric_error``; ``ddl_core.consistency``); unknown pixels get an infinite SU;
 4. **the no-estimate mask** (``no_estimate_mask``): not finite, a match outside the right image,
    saturated at either end of the range, SU above ``max_scale_uncertainty``, or unknown;
-5. **hole filling** (``fill_holes``; ``ddl_core.fill``): the KITTI background fill, filled pixels
+5. **occlusion fill** (``occlusion_fill``, with hints; ``ddl_core.fill.occlusion_fill``): a run of
+   the network's own depth between two published hints, as wide as the disparity jump between
+   them with the farther on the left, is the strip the nearer object hides from the right camera;
+   it takes the farther hint's depth (its SU at least the change);
+6. **hole filling** (``fill_holes``; ``ddl_core.fill``): the KITTI background fill, filled pixels
    flagged and given an infinite SU.
 
 Thresholds are off at 0. ``PostProcessing()`` is the node's default; ``PostProcessing.bare()``
@@ -28,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ddl_core.consistency import photometric_error
-from ddl_core.fill import background_fill
+from ddl_core.fill import background_fill, occlusion_fill
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import GUIDANCE_MODES, Hints, fuse_hints
 from ddl_core.subpixel import refine_depth
@@ -64,6 +68,7 @@ class PostProcessing:
     texture_noise_ratio: float = 0.13       # x the frame's noise sigma, where higher; 0 = off
     max_photometric_error: float = 0.0      # grey levels; 0 = off
     max_scale_uncertainty: float = 0.0      # metres; 0 = off
+    occlusion_fill: bool = True             # with hints: occlusion strips take the background hint's depth
     fill_holes: bool = False
 
     def __post_init__(self) -> None:
@@ -93,7 +98,7 @@ class PostProcessing:
     @classmethod
     def bare(cls) -> PostProcessing:
         """The network's depth as it is: no hints, no tests, no refinement (only the no-estimate mask)."""
-        return cls(guidance='none', min_texture=0.0, texture_noise_ratio=0.0)
+        return cls(guidance='none', min_texture=0.0, texture_noise_ratio=0.0, occlusion_fill=False)
 
     def replace(self, **changes: object) -> PostProcessing:
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
@@ -126,6 +131,10 @@ class PostProcessing:
             scale = np.where(unknown, np.float32(np.inf), scale)
         if hinted is not None:
             hinted = hinted & np.isfinite(depth)
+            if self.occlusion_fill:
+                before = depth
+                depth, occluded = occlusion_fill(depth, hinted, camera.focal_baseline)
+                scale = np.where(occluded, np.maximum(scale, np.abs(depth - before)), scale).astype(np.float32)
         filled: BoolMap | None = None
         if self.fill_holes:
             depth, filled = background_fill(depth)

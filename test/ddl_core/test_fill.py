@@ -36,3 +36,36 @@ def test_nothing_to_fill_from_and_bad_shapes() -> None:
     assert np.array_equal(background_fill(full)[0], full)
     with pytest.raises(ValueError):
         background_fill(np.ones(3))
+
+
+def test_occlusion_fill_gives_an_occlusion_strip_the_background_depth() -> None:
+    from ddl_core.fill import occlusion_fill
+    focal_baseline = 100.0
+    # One row: background at 10 m (disparity 10), a 4 px strip of the network's guesses, then a
+    # foreground object at 5 m (disparity 20): the strip the object hides is 10 px wide at most.
+    row = np.array([10, 10, 7, 6, 6, 7, 5, 5], np.float32)
+    anchored = np.array([1, 1, 0, 0, 0, 0, 1, 1], bool)
+    depth, replaced = occlusion_fill(row[None], anchored[None], focal_baseline)
+    np.testing.assert_array_equal(depth[0], [10, 10, 10, 10, 10, 10, 5, 5])
+    np.testing.assert_array_equal(replaced[0], ~anchored)
+    # The mirror image (nearer on the left) is no occlusion of the left view: unchanged.
+    mirrored, replaced = occlusion_fill(row[None, ::-1].copy(), anchored[None, ::-1].copy(), focal_baseline)
+    np.testing.assert_array_equal(mirrored[0], row[::-1])
+    assert not replaced.any()
+    # As wide as the jump allows (fB/5 - fB/8 = 7.5 px, plus 1 px of slack): 8 px is, 9 px is not.
+    for run, expected in ((8, True), (9, False)):
+        values = np.array([8] + [6] * run + [5], np.float32)
+        kept = np.zeros(values.shape, bool)
+        kept[[0, -1]] = True
+        out, replaced = occlusion_fill(values[None], kept[None], focal_baseline)
+        assert replaced.sum() == (run if expected else 0)
+        np.testing.assert_array_equal(out[0, 1:-1], 8 if expected else 6)
+    # A hole inside a run, or an unbounded run, is left alone.
+    holed = row.copy()
+    holed[3] = np.nan
+    left_open = anchored.copy()
+    left_open[:2] = False
+    for values, anchors in ((holed, anchored), (row, left_open)):
+        out, replaced = occlusion_fill(values[None], anchors[None], focal_baseline)
+        assert not replaced.any()
+        np.testing.assert_array_equal(out[0], values)

@@ -66,6 +66,32 @@ def test_no_estimate_mask_on_hand_made_depths() -> None:
     np.testing.assert_array_equal(mask, expected)
 
 
+
+def test_post_processing_gives_occlusion_strips_the_background_hint() -> None:
+    from ddl_core.guidance import depth_hints
+    from ddl_core.postprocess import PostProcessing
+    # fB = 100 px*m; background at 10 m left of a 5 m object: the 4 px strip between them has no
+    # hint (the right camera cannot see it) and the network guessed 7 m there.
+    camera = StereoCamera(fx=100, fy=100, cx_left=20, cx_right=20, cy=1, baseline=1.0, width=40, height=2)
+    hint_row = np.r_[np.full(26, 10.0), np.full(4, np.nan), np.full(10, 5.0)]
+    hints = depth_hints(np.tile(hint_row, (2, 1)), sigma=0.05)
+    network = np.full((2, 40), 7.0, np.float32)
+    scale = np.full((2, 40), 0.5, np.float32)
+    images = np.zeros((2, 40, 3), np.float32)
+    strip = np.zeros((2, 40), bool)
+    strip[:, 26:30] = True
+    for post, expected in ((PostProcessing(guidance='topic', min_texture=0.0, texture_noise_ratio=0.0), 10.0),
+                           (PostProcessing(guidance='topic', min_texture=0.0, texture_noise_ratio=0.0,
+                                           occlusion_fill=False), 7.0)):
+        done = post.apply(network, scale, images, images, camera, min_depth=1.0, max_depth=80.0,
+                          hints=hints, trust=np.ones((2, 40), np.float32))
+        np.testing.assert_array_equal(done.depth[strip], expected)
+        np.testing.assert_array_equal(done.depth[~strip & np.isfinite(done.depth)],
+                                      hints.depth[~strip & np.isfinite(done.depth)])
+        assert done.hinted is not None and not done.hinted[strip].any()
+        assert np.all(done.scale_uncertainty[strip] >= (3.0 if expected == 10.0 else 0.5))
+    assert not PostProcessing.bare().occlusion_fill
+
 def test_result_carries_the_range_and_planes_that_made_it(model: DDLNet, sample) -> None:
     estimator = DepthEstimator(model, min_depth=2.0, max_depth=30.0, num_planes=6)
     result = estimator.predict(sample.left, sample.right, CAMERA)

@@ -319,6 +319,9 @@ def test_guidance_switches_at_run_time_and_topic_hints_pair_by_stamp(context: Co
         assert node.estimator.post.hint_phases == 1
         assert not node.set_parameters([Parameter('guidance_phases', value=5)])[0].successful
         assert node.estimator.post.hint_phases == 1
+        assert node.estimator.post.occlusion_fill
+        assert node.set_parameters([Parameter('occlusion_fill', value=False)])[0].successful
+        assert not node.estimator.post.occlusion_fill
         assert node.set_parameters([Parameter('guidance', value='topic'), Parameter('guidance_scale', value=1.0),
                                     Parameter('hint_agreement', value=2.0)])[0].successful
         post = node.estimator.post
