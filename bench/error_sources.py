@@ -18,6 +18,7 @@ network earns its place where its column is below classical's.
 
     python -m bench.error_sources --road 8 --road-seed 7100000
     python -m bench.error_sources --set motorcycle
+    python -m bench.error_sources --set motorcycle --no-occlusion-fill
 """
 from __future__ import annotations
 
@@ -70,6 +71,7 @@ def main() -> int:
     parser.add_argument('--road-seed', type=int, default=7_100_000)
     parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS)
     parser.add_argument('--threads', type=int, default=None)
+    parser.add_argument('--no-occlusion-fill', action='store_true', help="the default without its occlusion fill")
     args = parser.parse_args()
     if args.set == 'road':
         frames, (low, high) = outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed), (1.0, 80.0)
@@ -78,7 +80,7 @@ def main() -> int:
         frames, (low, high), title = motorcycle_frames(), (2.0, 6.0), 'Middlebury 2014 Motorcycle'
     for path in args.checkpoint:
         estimator = DepthEstimator.from_checkpoint(path, num_threads=args.threads, min_depth=low, max_depth=high,
-                                                   guidance='sgbm')
+                                                   guidance='sgbm', occlusion_fill=not args.no_occlusion_fill)
         rows = error_sources(estimator, frames, min_depth=low, max_depth=high)
         print(f"{path}: {title}, {low:g}-{high:g} m, the node's defaults; metres\n")
         print('| pixels | share | default | classical | contribution: default | classical |')

@@ -135,6 +135,9 @@ class PostProcessing:
                 before = depth
                 depth, occluded = occlusion_fill(depth, hinted, camera.focal_baseline)
                 scale = np.where(occluded, np.maximum(scale, np.abs(depth - before)), scale).astype(np.float32)
+                if self.max_scale_uncertainty:      # the mask's SU threshold holds for the new values too
+                    dropped = occluded & (scale > self.max_scale_uncertainty)
+                    depth = np.where(dropped, np.float32(np.nan), depth).astype(np.float32)
         filled: BoolMap | None = None
         if self.fill_holes:
             depth, filled = background_fill(depth)

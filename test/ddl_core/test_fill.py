@@ -63,9 +63,10 @@ def test_occlusion_fill_gives_an_occlusion_strip_the_background_depth() -> None:
     # A hole inside a run, or an unbounded run, is left alone.
     holed = row.copy()
     holed[3] = np.nan
-    left_open = anchored.copy()
+    left_open, right_open = anchored.copy(), anchored.copy()
     left_open[:2] = False
-    for values, anchors in ((holed, anchored), (row, left_open)):
+    right_open[6:] = False
+    for values, anchors in ((holed, anchored), (row, left_open), (row, right_open)):
         out, replaced = occlusion_fill(values[None], anchors[None], focal_baseline)
         assert not replaced.any()
         np.testing.assert_array_equal(out[0], values)

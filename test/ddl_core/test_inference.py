@@ -66,7 +66,6 @@ def test_no_estimate_mask_on_hand_made_depths() -> None:
     np.testing.assert_array_equal(mask, expected)
 
 
-
 def test_post_processing_gives_occlusion_strips_the_background_hint() -> None:
     from ddl_core.guidance import depth_hints
     from ddl_core.postprocess import PostProcessing
@@ -91,6 +90,12 @@ def test_post_processing_gives_occlusion_strips_the_background_hint() -> None:
         assert done.hinted is not None and not done.hinted[strip].any()
         assert np.all(done.scale_uncertainty[strip] >= (3.0 if expected == 10.0 else 0.5))
     assert not PostProcessing.bare().occlusion_fill
+    # The uncertainty threshold holds for the strip's new values too (SU >= the 3 m change).
+    strict = PostProcessing(guidance='topic', min_texture=0.0, texture_noise_ratio=0.0, max_scale_uncertainty=1.0)
+    done = strict.apply(network, scale, images, images, camera, min_depth=1.0, max_depth=80.0,
+                        hints=hints, trust=np.ones((2, 40), np.float32))
+    assert np.isnan(done.depth[strip]).all()
+
 
 def test_result_carries_the_range_and_planes_that_made_it(model: DDLNet, sample) -> None:
     estimator = DepthEstimator(model, min_depth=2.0, max_depth=30.0, num_planes=6)
@@ -246,6 +251,7 @@ def test_guidance_options_and_hint_sizes_are_checked(model: DDLNet, sample) -> N
     for phases in (0, 5, 1.5, True):
         with pytest.raises(ValueError, match='hint_phases'):
             DepthEstimator(model, hint_phases=phases)
+    assert DepthEstimator(model).post.occlusion_fill and not DepthEstimator(model, occlusion_fill=False).post.occlusion_fill
     with pytest.raises(ValueError, match='hints are 10x10'):
         DepthEstimator(model).predict(sample.left, sample.right, CAMERA, hints=depth_hints(np.ones((10, 10))))
 
