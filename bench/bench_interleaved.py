@@ -45,11 +45,12 @@ def main() -> int:
     sample = render_random_pair(0, DRIVINGSTEREO_HALF)
     grey = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (sample.left, sample.right)]
     reach = disparities_to_reach(sample.camera, 1.0)
+    phases = PostProcessing().hint_phases
     methods: dict[str, Callable[[], object]] = {
         REFERENCE: lambda: sgbm_depth(grey[0], grey[1], sample.camera, num_disparities=128, pad=False),
         f'OpenCV SGBM 3-way, colour, padded, {reach} disp. (1-80 m)':
             lambda: sgbm_depth(sample.left, sample.right, sample.camera, num_disparities=reach),
-        'the default\'s SGBM hints alone (banded: 128 disp. at full size, the rest at half; 2 phases; smoothed)':
+        f'the default\'s SGBM hints alone (banded: 128 disp. at full size, the rest at half; {phases} phases; smoothed)':
             lambda: sgbm_hints(sample.left, sample.right, sample.camera, min_depth=1.0, max_depth=80.0),
         'the default\'s SGBM hints alone, 1 phase':
             lambda: sgbm_hints(sample.left, sample.right, sample.camera, min_depth=1.0, max_depth=80.0, phases=1)}
@@ -66,9 +67,9 @@ def main() -> int:
             estimator = DepthEstimator(model, post=PostProcessing.bare(), **options)  # type: ignore[arg-type]
             methods[f'`{path}` {label}'] = lambda estimator=estimator: estimator.predict(
                 sample.left, sample.right, sample.camera)
-        for label, scale, phases in (('the node\'s default', 1.0, 2), ('the node\'s default, 1 phase', 1.0, 1),
-                                     ('the node\'s default at input_scale 0.5', 0.5, 2)):
-            estimator = DepthEstimator(model, input_scale=scale, hint_phases=phases)
+        for label, scale, count in (('the node\'s default', 1.0, phases), ('the node\'s default, 1 phase', 1.0, 1),
+                                    ('the node\'s default at input_scale 0.5', 0.5, phases)):
+            estimator = DepthEstimator(model, input_scale=scale, hint_phases=count)
             methods[f'`{path}` {label}'] = lambda estimator=estimator: estimator.predict(
                 sample.left, sample.right, sample.camera)
     for call in methods.values():       # warm-up

@@ -18,13 +18,20 @@ __all__ = ['OCCLUSION_SLACK', 'background_fill', 'occlusion_fill']
 OCCLUSION_SLACK = 1.0
 
 
+def _row_neighbours(marked: npt.NDArray[np.bool_]) -> tuple[npt.NDArray[np.int_], npt.NDArray[np.int_]]:
+    """Per pixel, the column of the last ``marked`` pixel at or before it in its row (-1: none) and
+    of the first at or after it (width: none)."""
+    height, width = marked.shape
+    columns = np.broadcast_to(np.arange(width), (height, width))
+    previous = np.maximum.accumulate(np.where(marked, columns, -1), axis=1)
+    following = np.minimum.accumulate(np.where(marked, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    return previous, following
+
+
 def _fill_rows(values: npt.NDArray[np.float32], valid: npt.NDArray[np.bool_]) -> npt.NDArray[np.float32]:
     """Fill invalid entries of each row with max(previous valid, next valid); rows without any stay NaN."""
     height, width = values.shape
-    columns = np.broadcast_to(np.arange(width), (height, width))
-    # Index of the last valid column at or before each column (-1: none), and the first at or after.
-    previous = np.maximum.accumulate(np.where(valid, columns, -1), axis=1)
-    following = np.minimum.accumulate(np.where(valid, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    previous, following = _row_neighbours(valid)
     rows = np.arange(height)[:, None]
     before = np.where(previous >= 0, values[rows, np.clip(previous, 0, width - 1)], np.nan)
     after = np.where(following < width, values[rows, np.clip(following, 0, width - 1)], np.nan)
@@ -75,9 +82,7 @@ def occlusion_fill(depth: npt.ArrayLike, anchored: npt.ArrayLike, focal_baseline
     height, width = values.shape
     present = np.isfinite(values)
     anchors = anchors & present
-    columns = np.broadcast_to(np.arange(width), (height, width))
-    left = np.maximum.accumulate(np.where(anchors, columns, -1), axis=1)
-    right = np.minimum.accumulate(np.where(anchors, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    left, right = _row_neighbours(anchors)
     rows = np.arange(height)[:, None]
     # Missing estimates up to each column: a run must have none between its bounds.
     missing = np.cumsum(~present, axis=1)

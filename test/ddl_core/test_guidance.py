@@ -145,3 +145,15 @@ def test_sgbm_hints_just_beyond_the_far_end_are_clamped_to_it(sample) -> None:
     assert hints.valid[within].all() and np.all(hints.depth[within] == np.float32(max_depth))
     assert not hints.valid[beyond].any()
     assert hints.valid[inside].mean() > 0.99 and np.nanmax(hints.depth) <= max_depth
+
+
+def test_sgbm_hints_defaults_are_the_estimators() -> None:
+    # Training, adaptation and the benchmarks call sgbm_hints with its defaults: they must make the
+    # hints the node makes.
+    import inspect
+
+    from ddl_core.postprocess import PostProcessing
+    defaults = {name: p.default for name, p in inspect.signature(sgbm_hints).parameters.items()}
+    post = PostProcessing()
+    assert (defaults['scale'], defaults['smoothing'], defaults['full_size_disparities'], defaults['phases']) == (
+        post.hint_scale, post.hint_smoothing, post.hint_full_size_disparities, post.hint_phases)
