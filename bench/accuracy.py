@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
-from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.baselines import sgbm_depth
 from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
@@ -214,7 +214,7 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
     methods: dict[str, Predictor] = {}
 
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
-        return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
+        return sgbm_depth(left, right, camera, min_depth=min_depth, max_depth=max_depth)
     methods['SGBM'] = sgbm
     safety = dict(min_texture=min_texture or None, texture_margin=texture_margin,
                   texture_noise_ratio=texture_noise_ratio, max_photometric_error=max_photometric_error or None)

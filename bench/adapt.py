@@ -23,7 +23,7 @@ import torch
 from bench.accuracy import motorcycle_frames, score_frames, table
 from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
 from ddl_core.adaptation import AdaptConfig, Adapter, sgbm_proxy
-from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.baselines import sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.geometry import StereoCamera
 from ddl_core.inference import NODE_DEFAULTS, DepthEstimator
@@ -81,7 +81,7 @@ def main() -> int:
     after = DepthEstimator(model, min_depth=low, max_depth=high, post=PostProcessing.bare(), **options)
 
     def sgbm(left: np.ndarray, right: np.ndarray, camera, index: int) -> np.ndarray:  # type: ignore[no-untyped-def]
-        return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, low))
+        return sgbm_depth(left, right, camera, min_depth=low, max_depth=high)
     methods = {'SGBM': sgbm,
                'before adaptation': lambda left, right, camera, index: before.predict(left, right, camera).depth,
                f'after {adapter.steps} steps': lambda left, right, camera, index: after.predict(left, right, camera).depth}

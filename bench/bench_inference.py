@@ -25,7 +25,7 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int, checkpo
     import cv2
     import torch
 
-    from ddl_core.baselines import disparities_to_reach, sgbm_depth
+    from ddl_core.baselines import sgbm_depth, sgbm_disparity
     from ddl_core.checkpoint import DEFAULT_CHECKPOINT
     from ddl_core.config import preset
     from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
@@ -39,10 +39,12 @@ def _worker(method: str, runs: int, size: tuple[int, int], threads: int, checkpo
     sample = render_random_pair(1000, camera)
     baseline_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     if method.startswith('sgbm'):
-        count = 128 if method == 'sgbm-128' else disparities_to_reach(camera, 1.0)
+        from ddl_core.search_window import SearchWindow
 
         def call() -> object:
-            return sgbm_depth(sample.left, sample.right, camera, num_disparities=count)
+            if method == 'sgbm-128':      # the speed reference: 128 disparities from 0
+                return sgbm_disparity(sample.left, sample.right, SearchWindow(0, 128, camera.width))
+            return sgbm_depth(sample.left, sample.right, camera, min_depth=1.0, max_depth=80.0)
     else:
         name, _, variant = method.partition(':')      # e.g. fast, fast:onnx, fast:half, fast:compile, fast:safe, fast:precise
         torch.manual_seed(0)
@@ -117,10 +119,10 @@ def _table(args: argparse.Namespace, width: int, height: int, threads: int) -> N
             print(f'{method}: failed\n{done.stderr}', file=sys.stderr)
             continue
         results[method] = json.loads(done.stdout.strip().splitlines()[-1])
-    from ddl_core.baselines import disparities_to_reach
     from ddl_core.data.synthetic import DRIVINGSTEREO_HALF
-    reach = disparities_to_reach(DRIVINGSTEREO_HALF.resized(width, height), 1.0)
-    names = {'sgbm-128': 'OpenCV SGBM 3-way, 128 disp.', 'sgbm-1m': f'OpenCV SGBM 3-way, {reach} disp. (reaches 1 m)'}
+    from ddl_core.search_window import search_window
+    reach = search_window(DRIVINGSTEREO_HALF.resized(width, height), min_depth=1.0, max_depth=80.0).num_disparities
+    names = {'sgbm-128': 'OpenCV SGBM 3-way, 128 disp.', 'sgbm-1m': f'OpenCV SGBM 3-way, {reach} disp. (1-80 m)'}
     reference = results.get('sgbm-128', {}).get('ms')
     print(f'{width}x{height}, {threads} threads, median of {args.runs} runs (paper: <= 2)')
     print('| method | ms/frame | x SGBM-128 | peak RSS MiB |')

@@ -24,12 +24,13 @@ from pathlib import Path
 import cv2
 import torch
 
-from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.baselines import sgbm_depth, sgbm_disparity
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.guidance import sgbm_hints
 from ddl_core.inference import NODE_DEFAULTS, PRECISE_SUBPIXEL_RADIUS, DepthEstimator
 from ddl_core.postprocess import PostProcessing
+from ddl_core.search_window import SearchWindow, search_window
 
 REFERENCE = 'OpenCV SGBM 3-way, grey, 128 disp. (SGBM-128)'
 
@@ -44,12 +45,13 @@ def main() -> int:
     cv2.setNumThreads(args.threads)
     sample = render_random_pair(0, DRIVINGSTEREO_HALF)
     grey = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (sample.left, sample.right)]
-    reach = disparities_to_reach(sample.camera, 1.0)
+    reach = search_window(sample.camera, min_depth=1.0, max_depth=80.0).num_disparities
+    reference_window = SearchWindow(0, 128, sample.camera.width)
     phases = PostProcessing().hint_phases
     methods: dict[str, Callable[[], object]] = {
-        REFERENCE: lambda: sgbm_depth(grey[0], grey[1], sample.camera, num_disparities=128, pad=False),
+        REFERENCE: lambda: sgbm_disparity(grey[0], grey[1], reference_window, pad=False),
         f'OpenCV SGBM 3-way, colour, padded, {reach} disp. (1-80 m)':
-            lambda: sgbm_depth(sample.left, sample.right, sample.camera, num_disparities=reach),
+            lambda: sgbm_depth(sample.left, sample.right, sample.camera, min_depth=1.0, max_depth=80.0),
         f'the default\'s SGBM hints alone (banded: 128 disp. at full size, the rest at half; {phases} phases; smoothed)':
             lambda: sgbm_hints(sample.left, sample.right, sample.camera, min_depth=1.0, max_depth=80.0),
         'the default\'s SGBM hints alone, 1 phase':

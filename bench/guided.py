@@ -32,7 +32,7 @@ import numpy as np
 
 from bench.accuracy import FAR_BINS, RANGE, Frame, Predictor, Scores, motorcycle_frames, score_frames, table, write_report
 from bench.outside_scenes import DEFAULT_PHOTOS, outside_road_frames
-from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.baselines import sgbm_depth
 from ddl_core.checkpoint import load_checkpoint
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import lidar_like_hints, sgbm_hints
@@ -70,11 +70,11 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
     smoothings = smoothings or [PostProcessing().hint_smoothing]
     phases = phases or [PostProcessing().hint_phases]
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
-        return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth))
+        return sgbm_depth(left, right, camera, min_depth=min_depth, max_depth=max_depth)
 
     def sgbm_scene(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:
         nearest = float(np.nanmin(np.where(frames[index][2] >= RANGE[0], frames[index][2], np.nan)))
-        return sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, max(nearest, min_depth)))
+        return sgbm_depth(left, right, camera, min_depth=max(nearest, min_depth), max_depth=max_depth)
 
     def sgbm_as_hints(count: int) -> Predictor:
         def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int) -> np.ndarray:

@@ -7,24 +7,20 @@ flatters any method compared against it.
 """
 from __future__ import annotations
 
-import math
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
 from ddl_core.geometry import StereoCamera
+from ddl_core.search_window import SearchWindow, search_window
 
-__all__ = ['PHASE_AGREEMENT', 'banded_sgbm_disparity', 'disparities_to_reach', 'sgbm_depth', 'sgbm_disparity',
-           'shifted_right', 'smooth_disparity']
+__all__ = ['PHASE_AGREEMENT', 'BandedMatches', 'Matches', 'banded_sgbm_disparity', 'sgbm_depth', 'sgbm_disparity',
+           'sgbm_matches', 'shifted_right', 'smooth_disparity']
 
 #: Phases (``sgbm_disparity(phases=n)``) further apart than this (px) at a pixel leave it without a match.
 PHASE_AGREEMENT = 1.0
-
-
-def disparities_to_reach(camera: StereoCamera, min_depth: float) -> int:
-    """SGBM's numDisparities (a multiple of 16) needed to see ``min_depth`` metres."""
-    return int(math.ceil(camera.focal_baseline / min_depth / 16.0)) * 16
 
 
 def shifted_right(image: npt.NDArray[np.uint8], shift: float) -> npt.NDArray[np.uint8]:
@@ -42,13 +38,12 @@ def shifted_right(image: npt.NDArray[np.uint8], shift: float) -> npt.NDArray[np.
     return np.asarray(np.clip((1.0 - shift) * source + shift * following + 0.5, 0, 255), np.uint8)
 
 
-def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
-                   num_disparities: int = 128, block_size: int = 5, pad: bool = True,
-                   phases: int = 1) -> npt.NDArray[np.float32]:
+def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], window: SearchWindow, *,
+                   block_size: int = 5, pad: bool = True, phases: int = 1) -> npt.NDArray[np.float32]:
     """Disparity x_l - x_r (px, NaN where SGBM has no match) from OpenCV StereoSGBM in 3-way mode.
 
-    The search starts at the principal-point offset (disparity of a point at infinity) and covers
-    ``num_disparities`` (a positive multiple of 16). OpenCV gives no match in the first
+    The search covers ``window`` (``ddl_core.search_window.search_window``: the depth range's
+    disparities, for any principal-point offset). OpenCV gives no match in the first
     minDisparity + numDisparities columns, although most of them see something far enough to have
     its match inside the right image; ``pad`` (the default) extends both images to the left by that
     many replicated columns, so those pixels are matched too (the left-right check and uniqueness
@@ -67,27 +62,51 @@ def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], ca
     0.047 m, for 1 % fewer matches. Cubic or Lanczos resampling instead of linear gave about the
     same; shifting both images by a quarter pixel each way was worse (docs/history.md).
     """
-    if num_disparities % 16 or num_disparities <= 0:
-        raise ValueError(f'num_disparities must be a positive multiple of 16, got {num_disparities}')
+    return sgbm_matches(left, right, window, block_size=block_size, pad=pad, phases=phases).disparity
+
+
+class Matches(NamedTuple):
+    """SGBM's matches (px, NaN = none): ``disparity`` passed every test (phases agreeing, the band's
+    support); ``raw``: SGBM's own answer (its left-right check, uniqueness and speckle filter, phase 0)
+    wherever it gave one, for the pixels those further tests reject."""
+
+    disparity: npt.NDArray[np.float32]
+    raw: npt.NDArray[np.float32]
+
+
+def sgbm_matches(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], window: SearchWindow, *,
+                 block_size: int = 5, pad: bool = True, phases: int = 1) -> Matches:
+    """``sgbm_disparity``'s result and SGBM's raw matches (``Matches``), from the same SGBM runs."""
     if isinstance(phases, bool) or int(phases) != phases or phases < 1:
         raise ValueError(f'phases must be a whole number >= 1, got {phases!r}')
+    if left.shape[1] != window.width:
+        raise ValueError(f'the window is for a {window.width}-px image, the pair is {left.shape[1]} px wide')
+    if not window.fits(pad=pad):
+        raise ValueError(f'OpenCV cannot search disparities {window.min_disparity}..{window.max_disparity} '
+                         f'in a {window.width}-px image{"" if pad else " unpadded"}')
     phases = int(phases)
     if phases > 1:
-        matches = np.stack([sgbm_disparity(left, shifted_right(right, k / phases), camera,
-                                           num_disparities=num_disparities, block_size=block_size, pad=pad) - k / phases
+        matches = np.stack([_opencv_sgbm(left, shifted_right(right, k / phases), window,
+                                         block_size=block_size, pad=pad) - k / phases
                             for k in range(phases)])
         everywhere = np.all(np.isfinite(matches), axis=0)
         with np.errstate(invalid='ignore'):
             spread = matches.max(axis=0) - matches.min(axis=0)
             agreed = everywhere & (spread < PHASE_AGREEMENT)
-        return np.where(agreed, matches.mean(axis=0), np.float32(np.nan)).astype(np.float32)
-    border = num_disparities + max(0, math.floor(camera.cx_offset)) if pad else 0
+        return Matches(np.where(agreed, matches.mean(axis=0), np.float32(np.nan)).astype(np.float32), matches[0])
+    disparity = _opencv_sgbm(left, right, window, block_size=block_size, pad=pad)
+    return Matches(disparity, disparity)
+
+
+def _opencv_sgbm(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], window: SearchWindow, *,
+                 block_size: int, pad: bool) -> npt.NDArray[np.float32]:
+    border = window.pad_columns(pad=pad)
     if border:
         left, right = (np.asarray(cv2.copyMakeBorder(image, 0, 0, border, 0, cv2.BORDER_REPLICATE), np.uint8)
                        for image in (left, right))
     channels = left.shape[2] if left.ndim == 3 else 1
     matcher = cv2.StereoSGBM.create(
-        minDisparity=int(math.floor(camera.cx_offset)), numDisparities=num_disparities,
+        minDisparity=window.min_disparity, numDisparities=window.num_disparities,
         blockSize=block_size, P1=8 * channels * block_size ** 2, P2=32 * channels * block_size ** 2,
         disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
         mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
@@ -97,19 +116,27 @@ def sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], ca
     return np.ascontiguousarray(disparity[:, border:])
 
 
+class BandedMatches(NamedTuple):
+    disparity: npt.NDArray[np.float32]
+    from_half_size: npt.NDArray[np.bool_]
+    raw: npt.NDArray[np.float32]
+
+
 def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
-                          num_disparities: int, full_size_disparities: int = 128,
-                          margin: float = 8.0, phases: int = 1) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
-    """(disparity px, from_half_size) over ``num_disparities`` for a fraction of ``sgbm_disparity``'s cost.
+                          min_depth: float, max_depth: float, full_size_disparities: int = 128,
+                          margin: float = 8.0, phases: int = 1) -> BandedMatches:
+    """(disparity px, from_half_size, raw) over the range's window for a fraction of ``sgbm_disparity``'s cost.
 
     SGBM's cost grows with the disparities searched; the near end of a range needs most of them
-    (1-80 m on an 881-wide image: 560), yet its depth needs the least disparity precision (dZ =
-    Z^2 / fB * dd). So SGBM matches the pair at half size over the whole range, and at full size
-    over the first ``full_size_disparities`` only. A pixel whose half-size disparity lies within
-    ``margin`` px of the band's end or beyond takes the half-size match (x2); any other takes the
-    full-size match, if it has one inside the band within the range of the half-size matches
-    around it (5x5, +-3 px: a plain per-pixel agreement, or +-1.5 px, lost good full-size matches at
-    object edges and at range, where the half-size ones blur). ``from_half_size`` marks the first kind. On the outside
+    (1-80 m on an 881-wide image: 544), yet its depth needs the least disparity precision (dZ =
+    Z^2 / fB * dd). So SGBM matches the pair at half size over the whole window, and at full size
+    over its first ``full_size_disparities`` only, from the range's far end. A pixel whose half-size
+    disparity lies within ``margin`` px of the band's end or beyond takes the half-size match (x2);
+    any other takes the full-size match, if it has one inside the band within the range of the
+    half-size matches around it (5x5, +-3 px: a plain per-pixel agreement, or +-1.5 px, lost good
+    full-size matches at object edges and at range, where the half-size ones blur). ``from_half_size``
+    marks the first kind; ``raw``: SGBM's own answers before those tests (``Matches``), the full-size
+    band's phase 0 where it answers inside the band, the half-size match elsewhere. On the outside
     road scenes (1-80 m, 128 at full size) the hints cost 0.4 of the time, and the guided default
     is as accurate with them (docs/benchmarks.md). ``phases`` (``sgbm_disparity``) applies to the
     full-size band, where the range is far and a disparity's precision matters most.
@@ -118,19 +145,20 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
         raise ValueError(f'full_size_disparities must be a positive multiple of 16, got {full_size_disparities}')
     if margin < 0:
         raise ValueError(f'margin must be >= 0 px, got {margin}')
-    if full_size_disparities >= num_disparities:          # the band covers the range: plain SGBM
-        whole = sgbm_disparity(left, right, camera, num_disparities=num_disparities, phases=phases)
-        return whole, np.zeros(whole.shape, bool)
+    window = search_window(camera, min_depth=min_depth, max_depth=max_depth)
+    if full_size_disparities >= window.num_disparities:          # the band covers the range: plain SGBM
+        whole = sgbm_matches(left, right, window, phases=phases)
+        return BandedMatches(whole.disparity, np.zeros(whole.disparity.shape, bool), whole.raw)
     height, width = left.shape[:2]
     size = (max(16, int(round(width * 0.5))), max(16, int(round(height * 0.5))))
     small = camera.resized(*size)
     small_pair = [np.asarray(cv2.resize(image, size, interpolation=cv2.INTER_AREA), np.uint8) for image in (left, right)]
-    half_count = max(16, int(math.ceil(num_disparities * small.width / width / 16.0)) * 16)
-    half = sgbm_disparity(small_pair[0], small_pair[1], small, num_disparities=half_count)
-    full = sgbm_disparity(left, right, camera, num_disparities=full_size_disparities, phases=phases)
+    half = sgbm_disparity(small_pair[0], small_pair[1], search_window(small, min_depth=min_depth, max_depth=max_depth))
+    band = window.band(full_size_disparities)
+    full, full_raw = sgbm_matches(left, right, band, phases=phases)
     # Half-size disparities in full-size pixels (the offset scales with the image too).
     half_up = np.asarray(cv2.resize(half, (width, height), interpolation=cv2.INTER_NEAREST), np.float32) * (width / small.width)
-    band_end = math.floor(camera.cx_offset) + full_size_disparities
+    band_end = band.min_disparity + band.num_disparities
     with np.errstate(invalid='ignore'):
         near = np.isfinite(half_up) & (half_up > band_end - margin)
         # A full-size match must fall within the range of the half-size ones around it (+-3 px):
@@ -141,8 +169,9 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
         lowest = cv2.erode(np.where(np.isfinite(half_up), half_up, np.inf).astype(np.float32), kernel)
         supported = (full >= lowest - 3.0) & (full <= highest + 3.0)
         in_band = np.isfinite(full) & ~near & (full < band_end - 1) & supported
+        raw_in_band = np.isfinite(full_raw) & ~near & (full_raw < band_end - 1)
     disparity = np.where(in_band, full, np.where(near, half_up, np.nan)).astype(np.float32)
-    return disparity, near
+    return BandedMatches(disparity, near, np.where(in_band | raw_in_band, full_raw, half_up).astype(np.float32))
 
 
 def smooth_disparity(disparity: npt.NDArray[np.floating], *, sigma: float = 3.0,
@@ -176,12 +205,13 @@ def smooth_disparity(disparity: npt.NDArray[np.floating], *, sigma: float = 3.0,
 
 
 def sgbm_depth(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
-               num_disparities: int = 128, block_size: int = 5, pad: bool = True,
+               min_depth: float, max_depth: float, block_size: int = 5, pad: bool = True,
                smoothing: float = 0.0, phases: int = 1) -> npt.NDArray[np.float32]:
     """Depth (m, NaN where SGBM has no match, or none in front of the camera) from ``sgbm_disparity``
-    (``phases`` as there); ``smoothing`` > 0: through ``smooth_disparity`` with that sigma (px)."""
-    disparity = sgbm_disparity(left, right, camera, num_disparities=num_disparities, block_size=block_size,
-                               pad=pad, phases=phases)
+    over the window of [min_depth, max_depth] (``search_window``; ``phases`` as there);
+    ``smoothing`` > 0: through ``smooth_disparity`` with that sigma (px)."""
+    window = search_window(camera, min_depth=min_depth, max_depth=max_depth, pad=pad)
+    disparity = sgbm_disparity(left, right, window, block_size=block_size, pad=pad, phases=phases)
     if smoothing:
         disparity = smooth_disparity(disparity, sigma=smoothing)
     with np.errstate(invalid='ignore'):

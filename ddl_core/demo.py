@@ -12,7 +12,7 @@ import argparse
 import time
 from pathlib import Path
 
-from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.baselines import sgbm_depth
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.cli import run_command
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
@@ -20,6 +20,7 @@ from ddl_core.errors import DDLError
 from ddl_core.inference import DepthEstimator
 from ddl_core.metrics import depth_metrics, format_pmae_table
 from ddl_core.reports import frame_sheet, pmae_chart
+from ddl_core.search_window import search_window
 from ddl_core.visualize import colorize_depth, colorize_error, write_png
 
 __all__ = ['main']
@@ -47,13 +48,13 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     result = estimator.predict(sample.left, sample.right, camera)
     network_ms = (time.perf_counter() - start) * 1000
-    sgbm_disparities = disparities_to_reach(camera, estimator.min_depth)
+    sgbm_window = search_window(camera, min_depth=estimator.min_depth, max_depth=estimator.max_depth)
     start = time.perf_counter()
-    sgbm = sgbm_depth(sample.left, sample.right, camera, num_disparities=sgbm_disparities)
+    sgbm = sgbm_depth(sample.left, sample.right, camera, min_depth=estimator.min_depth, max_depth=estimator.max_depth)
     sgbm_ms = (time.perf_counter() - start) * 1000
 
     fb = camera.focal_baseline
-    sgbm_name = f'OpenCV SGBM ({sgbm_disparities} disp.)'
+    sgbm_name = f'OpenCV SGBM ({sgbm_window.num_disparities} disp. from {sgbm_window.min_disparity})'
     rows = {model_name: depth_metrics(result.depth, sample.depth, focal_baseline=fb),
             sgbm_name: depth_metrics(sgbm, sample.depth, focal_baseline=fb)}
     table = format_pmae_table(rows)

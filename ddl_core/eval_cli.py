@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.baselines import sgbm_depth
 from ddl_core.cli import run_command
 from ddl_core.data.datasets import StereoFrames
 from ddl_core.data.sources import SOURCE_FIELDS, missing_fields, open_frames
@@ -77,9 +77,8 @@ def main(argv: list[str] | None = None) -> int:
             methods[f'{path.parent.name}/{path.name}'] = _depth_of(each)
         if not args.no_sgbm:
             def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
-                count = disparities_to_reach(camera, estimator.min_depth)
-                return sgbm_depth(left, right, camera, num_disparities=count)
-            methods['OpenCV SGBM (reaches min_depth)'] = sgbm
+                return sgbm_depth(left, right, camera, min_depth=estimator.min_depth, max_depth=estimator.max_depth)
+            methods["OpenCV SGBM (the range's window)"] = sgbm
         sheets: list[Path] = []
 
         def sheet(index: int, left: np.ndarray, truth: np.ndarray, predictions: dict[str, np.ndarray]) -> None:

@@ -21,8 +21,9 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from ddl_core.baselines import banded_sgbm_disparity, disparities_to_reach, sgbm_disparity, smooth_disparity
+from ddl_core.baselines import banded_sgbm_disparity, sgbm_matches, smooth_disparity
 from ddl_core.geometry import StereoCamera
+from ddl_core.search_window import search_window
 
 __all__ = ['GUIDANCE_MODES', 'RANGE_TOLERANCE', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints', 'fuse_hints', 'lidar_like_hints',
            'merge_hints', 'points_to_hints', 'sgbm_hints']
@@ -47,9 +48,15 @@ class Hints:
     depth: FloatMap        # metres along z; NaN where there is no hint
     confidence: FloatMap   # [0, 1]; 0 where there is no hint
     sigma: FloatMap        # the hint's own depth error, metres (1 sigma); inf where there is none
+    #: SGBM hints: SGBM's own answers inside the range (metres, NaN where it gave none), also where
+    #: the hints' further tests (phases, the band's support) rejected them; not given to the
+    #: network: the post-processing checks the network's depth against them. None otherwise.
+    classical: FloatMap | None = None
 
     def __post_init__(self) -> None:
         shapes = {self.depth.shape, self.confidence.shape, self.sigma.shape}
+        if self.classical is not None:
+            shapes.add(self.classical.shape)
         if len(shapes) != 1 or self.depth.ndim != 2:
             raise ValueError(f'hint maps must be (H, W) of one size, got {sorted(shapes)}')
 
@@ -66,13 +73,14 @@ class Hints:
         """The hints at another image size (nearest neighbour: no depth mixed across edges)."""
         if (width, height) == (self.depth.shape[1], self.depth.shape[0]):
             return self
-        depth, confidence, sigma = (
-            np.asarray(cv2.resize(m, (width, height), interpolation=cv2.INTER_NEAREST), np.float32)
-            for m in (self.depth, self.confidence, self.sigma))
-        return Hints(depth=depth, confidence=confidence, sigma=sigma)
+        def resize(m: FloatMap) -> FloatMap:
+            return np.asarray(cv2.resize(m, (width, height), interpolation=cv2.INTER_NEAREST), np.float32)
+        return Hints(depth=resize(self.depth), confidence=resize(self.confidence), sigma=resize(self.sigma),
+                     classical=None if self.classical is None else resize(self.classical))
 
 
-def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike) -> Hints:
+def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike,
+           classical: FloatMap | None = None) -> Hints:
     depth_map = np.asarray(depth, dtype=np.float32)
     with np.errstate(invalid='ignore'):
         valid = np.isfinite(depth_map) & (depth_map > 0)
@@ -80,7 +88,7 @@ def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike
     valid &= confidence_map > 0
     return Hints(depth=np.where(valid, depth_map, np.nan).astype(np.float32),
                  confidence=np.where(valid, confidence_map, 0.0).astype(np.float32),
-                 sigma=np.where(valid, np.asarray(sigma, np.float32), np.inf).astype(np.float32))
+                 sigma=np.where(valid, np.asarray(sigma, np.float32), np.inf).astype(np.float32), classical=classical)
 
 
 def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
@@ -90,8 +98,9 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     """SGBM's surviving matches (left-right check, uniqueness, speckle filter) within the depth range
     (those within ``RANGE_TOLERANCE`` px of disparity beyond an end clamped to it).
 
-    ``scale`` resizes the pair first (area filter; 0.5 = half size). The search covers
-    ``min_depth`` (at most ``max_disparities``, a multiple of 16). Matches within 2 px (at the
+    ``scale`` resizes the pair first (area filter; 0.5 = half size). The search covers the range's
+    window (``ddl_core.search_window.search_window``: from the far end, for any principal-point
+    offset), at most ``max_disparities`` of it (a multiple of 16) from the far end. Matches within 2 px (at the
     matching resolution) of a rejected pixel get confidence 0.5: SGBM's errors cluster there
     (occlusion edges, texture edges). ``smoothing`` > 0: SGBM's disparities pass through
     ``ddl_core.baselines.smooth_disparity`` with this sigma (px at the matching resolution; 0 = off).
@@ -119,31 +128,38 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
         small = camera.resized(*size)
         left, right = (np.asarray(cv2.resize(image, size, interpolation=cv2.INTER_AREA), np.uint8)
                        for image in (left, right))
-    count = disparities_to_reach(small, min_depth)
-    if max_disparities is not None:
-        count = min(count, max(16, max_disparities // 16 * 16))
+    window = search_window(small, min_depth=min_depth, max_depth=max_depth)
+    if max_disparities is not None:      # the cap, from the far end: nearer depths stay unmatched
+        window = window.band(max(16, max_disparities // 16 * 16))
+    # The nearest depth the window reaches, for the banded search (the same window from the range).
+    reach = window.max_disparity - small.cx_offset
+    nearest = max(min_depth, small.focal_baseline / reach) if reach > 0 else min_depth
     coarse: npt.NDArray[np.bool_] | None = None
-    if scale == 1.0 and 0 < full_size_disparities < count:
-        disparity, coarse = banded_sgbm_disparity(left, right, small, num_disparities=count,
-                                                  full_size_disparities=full_size_disparities, phases=phases)
+    if scale == 1.0 and 0 < full_size_disparities < window.num_disparities:
+        disparity, coarse, raw = banded_sgbm_disparity(left, right, small, min_depth=nearest, max_depth=max_depth,
+                                                       full_size_disparities=full_size_disparities, phases=phases)
     else:
-        disparity = sgbm_disparity(left, right, small, num_disparities=count, phases=phases)
+        disparity, raw = sgbm_matches(left, right, window, phases=phases)
     if smoothing:
         disparity = smooth_disparity(disparity, sigma=smoothing)
     depth = small.disparity_to_depth(disparity)
     # A match within RANGE_TOLERANCE px of disparity beyond an end of the range is that end: SGBM's
     # noise there, not a point outside (dropped, its pixel would be left to the network's guess).
     near_end, far_end = (float(small.depth_to_disparity(z)) for z in (min_depth, max_depth))
-    with np.errstate(invalid='ignore'):
-        valid = (np.isfinite(depth) & (disparity >= far_end - RANGE_TOLERANCE)
-                 & (disparity <= near_end + RANGE_TOLERANCE))
+
+    def in_range(disparity: npt.NDArray[np.float32]) -> npt.NDArray[np.bool_]:
+        with np.errstate(invalid='ignore'):
+            return (np.isfinite(disparity) & (disparity - small.cx_offset > 0) & (disparity >= far_end - RANGE_TOLERANCE)
+                    & (disparity <= near_end + RANGE_TOLERANCE))
+    valid = in_range(disparity)
     depth = np.clip(depth, min_depth, max_depth)
+    classical = np.where(in_range(raw), np.clip(small.disparity_to_depth(raw), min_depth, max_depth), np.nan)
     interior = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     confidence = np.where(interior, 1.0, 0.5) * valid
     sigma = depth * depth / small.focal_baseline * SGBM_DISPARITY_SIGMA
     if coarse is not None:
         sigma = np.where(coarse, 2.0 * sigma, sigma)
-    hints = _hints(np.where(valid, depth, np.nan), confidence, sigma)
+    hints = _hints(np.where(valid, depth, np.nan), confidence, sigma, classical.astype(np.float32))
     return hints.resized(width, height)
 
 
@@ -209,7 +225,8 @@ def merge_hints(primary: Hints, fallback: Hints) -> Hints:
     take = primary.valid
     return Hints(depth=np.where(take, primary.depth, fallback.depth).astype(np.float32),
                  confidence=np.where(take, primary.confidence, fallback.confidence).astype(np.float32),
-                 sigma=np.where(take, primary.sigma, fallback.sigma).astype(np.float32))
+                 sigma=np.where(take, primary.sigma, fallback.sigma).astype(np.float32),
+                 classical=fallback.classical if primary.classical is None else primary.classical)
 
 
 def fuse_hints(depth: FloatMap, scale_uncertainty: FloatMap, hints: Hints, camera: StereoCamera, *,

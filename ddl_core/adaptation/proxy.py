@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from ddl_core.baselines import disparities_to_reach, sgbm_depth
+from ddl_core.baselines import sgbm_depth
 from ddl_core.geometry import StereoCamera
 
 __all__ = ['sgbm_proxy']
@@ -22,10 +22,13 @@ def sgbm_proxy(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     ``phases``: SGBM's sub-pixel bias cancelled as in the estimator's hints (``sgbm_disparity``), so
     a guided network is not taught the bias its hints no longer have.
     """
-    # Unpadded: labels only where OpenCV's own search fits inside the image (no left-border guesses).
-    depth = sgbm_depth(left, right, camera, num_disparities=disparities_to_reach(camera, min_depth), pad=False,
-                       phases=phases)
-    valid = np.isfinite(depth) & (depth >= min_depth) & (depth <= max_depth)
+    depth = sgbm_depth(left, right, camera, min_depth=min_depth, max_depth=max_depth, phases=phases)
+    # Padded (OpenCV leaves the first min + num disparities columns unmatched otherwise: all of a
+    # near range's image), but no label whose match lies left of the right image: the padding's guess.
+    columns = np.arange(depth.shape[1], dtype=np.float64)[None, :]
+    with np.errstate(invalid='ignore'):
+        valid = (np.isfinite(depth) & (depth >= min_depth) & (depth <= max_depth)
+                 & (columns - camera.depth_to_disparity(depth) >= 0))
     kept = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     grey = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY) if left.ndim == 3 else left
     grey = grey.astype(np.float32) / 255.0

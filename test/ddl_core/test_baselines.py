@@ -6,23 +6,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ddl_core.baselines import (
-    banded_sgbm_disparity,
-    disparities_to_reach,
-    sgbm_depth,
-    sgbm_disparity,
-    shifted_right,
-    smooth_disparity,
-)
+from ddl_core.baselines import banded_sgbm_disparity, sgbm_depth, sgbm_disparity, shifted_right, smooth_disparity
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
+from ddl_core.search_window import SearchWindow, search_window
 
 
-def test_disparity_count_reaches_the_near_end() -> None:
-    camera = DRIVINGSTEREO_HALF            # f*B = 1003.556 * 0.5446 = 546.5 px*m
-    assert disparities_to_reach(camera, 5.0) == 112     # 109.3 px, rounded up to 16s
-    assert disparities_to_reach(camera, 1.0) == 560     # 546.5 px
+def test_sgbm_takes_the_window_of_its_image() -> None:
     with pytest.raises(ValueError, match='multiple of 16'):
-        sgbm_depth(np.zeros((8, 8), np.uint8), np.zeros((8, 8), np.uint8), camera, num_disparities=20)
+        SearchWindow(0, 20, 64)
+    with pytest.raises(ValueError, match='window is for a 64-px image'):
+        sgbm_disparity(np.zeros((8, 32), np.uint8), np.zeros((8, 32), np.uint8), SearchWindow(0, 16, 64))
+    with pytest.raises(ValueError, match='cannot search'):      # OpenCV would fail to allocate
+        sgbm_disparity(np.zeros((8, 64), np.uint8), np.zeros((8, 64), np.uint8), SearchWindow(40, 32, 64), pad=False)
 
 
 @pytest.mark.parametrize('cx_shift', [0.0, 6.0])
@@ -30,7 +25,7 @@ def test_depth_is_right_where_it_answers_also_with_a_principal_point_offset(cx_s
     base = DRIVINGSTEREO_HALF.resized(440, 200)
     camera = dataclasses.replace(base, cx_right=base.cx_right - cx_shift)     # cx_left - cx_right = shift
     sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
-    depth = sgbm_depth(sample.left, sample.right, camera, num_disparities=disparities_to_reach(camera, 3.0))
+    depth = sgbm_depth(sample.left, sample.right, camera, min_depth=3.0, max_depth=80.0)
     both = np.isfinite(depth) & np.isfinite(sample.depth) & (sample.depth < 40)
     assert both.mean() > 0.3
     relative = np.abs(depth[both] - sample.depth[both]) / sample.depth[both]
@@ -40,9 +35,10 @@ def test_depth_is_right_where_it_answers_also_with_a_principal_point_offset(cx_s
 def test_padding_matches_the_left_border_as_accurately() -> None:
     camera = DRIVINGSTEREO_HALF.resized(440, 200)
     sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
-    count = disparities_to_reach(camera, 3.0)                  # 96 columns OpenCV leaves unmatched
-    plain = sgbm_depth(sample.left, sample.right, camera, num_disparities=count, pad=False)
-    padded = sgbm_depth(sample.left, sample.right, camera, num_disparities=count)
+    window = search_window(camera, min_depth=3.0, max_depth=80.0)
+    count = window.min_disparity + window.num_disparities      # 1 + 96: the columns OpenCV leaves unmatched
+    plain = sgbm_depth(sample.left, sample.right, camera, min_depth=3.0, max_depth=80.0, pad=False)
+    padded = sgbm_depth(sample.left, sample.right, camera, min_depth=3.0, max_depth=80.0)
     assert not np.isfinite(plain[:, :count]).any()
     border = np.isfinite(padded[:, :count]) & np.isfinite(sample.depth[:, :count]) & (sample.depth[:, :count] < 40)
     assert border.mean() > 0.3
@@ -74,10 +70,10 @@ def test_smooth_disparity_averages_noise_and_keeps_edges_and_holes() -> None:
 def test_banded_sgbm_matches_far_at_full_size_and_near_at_half() -> None:
     camera = DRIVINGSTEREO_HALF.resized(440, 200)                 # fB 273 px m
     sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
-    count = disparities_to_reach(camera, 1.5)                    # 192
-    full = sgbm_disparity(sample.left, sample.right, camera, num_disparities=count)
-    banded, from_half = banded_sgbm_disparity(sample.left, sample.right, camera, num_disparities=count,
-                                              full_size_disparities=48)
+    window = search_window(camera, min_depth=1.5, max_depth=80.0)      # 1 .. 192
+    full = sgbm_disparity(sample.left, sample.right, window)
+    banded, from_half, raw = banded_sgbm_disparity(sample.left, sample.right, camera, min_depth=1.5, max_depth=80.0,
+                                                   full_size_disparities=48)
     truth = camera.depth_to_disparity(np.where(np.isfinite(sample.depth), sample.depth, np.nan))
     with np.errstate(invalid='ignore'):
         far, near = np.isfinite(truth) & (truth < 30), np.isfinite(truth) & (truth > 60)
@@ -91,7 +87,8 @@ def test_banded_sgbm_matches_far_at_full_size_and_near_at_half() -> None:
     assert matched.sum() > 0.5 * near.sum() and from_half[matched].mean() > 0.95
     assert np.median(np.abs(banded[matched] - truth[matched])) < 1.0
     with pytest.raises(ValueError, match='multiple of 16'):
-        banded_sgbm_disparity(sample.left, sample.right, camera, num_disparities=count, full_size_disparities=40)
+        banded_sgbm_disparity(sample.left, sample.right, camera, min_depth=1.5, max_depth=80.0,
+                              full_size_disparities=40)
 
 
 def test_shifted_right_resamples_columns_and_moves_matches_by_the_shift() -> None:
@@ -104,9 +101,9 @@ def test_shifted_right_resamples_columns_and_moves_matches_by_the_shift() -> Non
         shifted_right(ramp, 1.0)
     camera = DRIVINGSTEREO_HALF.resized(440, 200)
     sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
-    count = disparities_to_reach(camera, 3.0)
-    plain = sgbm_disparity(sample.left, sample.right, camera, num_disparities=count)
-    moved = sgbm_disparity(sample.left, shifted_right(sample.right, 0.5), camera, num_disparities=count)
+    window = search_window(camera, min_depth=3.0, max_depth=80.0)
+    plain = sgbm_disparity(sample.left, sample.right, window)
+    moved = sgbm_disparity(sample.left, shifted_right(sample.right, 0.5), window)
     both = np.isfinite(plain) & np.isfinite(moved)
     assert both.mean() > 0.5
     assert abs(float(np.median(moved[both] - plain[both])) - 0.5) < 0.1
@@ -118,8 +115,8 @@ def test_phases_cancel_sgbm_sub_pixel_bias() -> None:
     for seed in (5, 6):
         sample = render_pair(random_street_scene(seed), camera, noise_std=1.0, seed=seed)
         truth = camera.depth_to_disparity(np.where(np.isfinite(sample.depth), sample.depth, np.nan))
-        count = disparities_to_reach(camera, 3.0)
-        maps = {phases: sgbm_disparity(sample.left, sample.right, camera, num_disparities=count, phases=phases)
+        window = search_window(camera, min_depth=3.0, max_depth=80.0)
+        maps = {phases: sgbm_disparity(sample.left, sample.right, window, phases=phases)
                 for phases in (1, 2)}
         both = np.isfinite(truth) & np.isfinite(maps[1]) & np.isfinite(maps[2])
         assert both.sum() > 0.97 * (np.isfinite(truth) & np.isfinite(maps[1])).sum()   # few matches lost
@@ -131,18 +128,21 @@ def test_phases_cancel_sgbm_sub_pixel_bias() -> None:
     assert cancelled < 0.92 * plain, (plain, cancelled)      # 0.217 -> 0.188 px here
     for phases in (0, 1.5, True):
         with pytest.raises(ValueError, match='phases'):
-            sgbm_disparity(np.zeros((8, 32), np.uint8), np.zeros((8, 32), np.uint8), camera, phases=phases)
+            sgbm_disparity(np.zeros((8, 32), np.uint8), np.zeros((8, 32), np.uint8), SearchWindow(0, 16, 32),
+                           phases=phases)
 
 
 def test_banded_sgbm_cancels_the_bias_in_its_full_size_band() -> None:
     camera = DRIVINGSTEREO_HALF.resized(440, 200)
     sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
-    count = disparities_to_reach(camera, 1.5)                    # 192: banded at 48
-    banded, from_half = banded_sgbm_disparity(sample.left, sample.right, camera, num_disparities=count,
-                                              full_size_disparities=48, phases=2)
-    band = sgbm_disparity(sample.left, sample.right, camera, num_disparities=48, phases=2)
-    plain = sgbm_disparity(sample.left, sample.right, camera, num_disparities=48)
+    window = search_window(camera, min_depth=1.5, max_depth=80.0)      # 192: banded at 48
+    banded, from_half, raw = banded_sgbm_disparity(sample.left, sample.right, camera, min_depth=1.5,
+                                                   max_depth=80.0, full_size_disparities=48, phases=2)
+    band = sgbm_disparity(sample.left, sample.right, window.band(48), phases=2)
+    plain = sgbm_disparity(sample.left, sample.right, window.band(48))
     full = np.isfinite(banded) & ~from_half
     assert full.sum() > 1000
     np.testing.assert_array_equal(banded[full], band[full])              # the two-phase band's matches
+    np.testing.assert_array_equal(raw[full], plain[full])                # SGBM's own answers there: phase 0
+    assert np.isfinite(raw[np.isfinite(banded)]).all()                   # raw answers cover every kept match
     assert np.mean(banded[full] != plain[full]) > 0.5

@@ -18,6 +18,7 @@ from ddl_core.guidance import (
     points_to_hints,
     sgbm_hints,
 )
+from ddl_core.search_window import search_window
 
 CAMERA = DRIVINGSTEREO_HALF.resized(440, 200)
 
@@ -131,9 +132,9 @@ def test_merge_hints_prefers_the_primary_where_it_has_one() -> None:
 
 
 def test_sgbm_hints_just_beyond_the_far_end_are_clamped_to_it(sample) -> None:
-    from ddl_core.baselines import disparities_to_reach, sgbm_disparity
-    disparity = sgbm_disparity(sample.left, sample.right, CAMERA, num_disparities=disparities_to_reach(CAMERA, 2.0))
+    from ddl_core.baselines import sgbm_disparity
     max_depth = 30.0
+    disparity = sgbm_disparity(sample.left, sample.right, search_window(CAMERA, min_depth=2.0, max_depth=max_depth))
     far_end = float(CAMERA.depth_to_disparity(max_depth))
     hints = sgbm_hints(sample.left, sample.right, CAMERA, min_depth=2.0, max_depth=max_depth, smoothing=0.0,
                        full_size_disparities=0, phases=1)
