@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 
 from ddl_core.geometry import StereoCamera
-from ddl_core.guidance import Hints, merge_hints, sgbm_hints
+from ddl_core.guidance import Hints, depth_hints, merge_hints, sgbm_hints
 from ddl_core.model import DDLNet, DepthNetwork
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
@@ -54,6 +54,8 @@ class DepthResult:
     #: published (their SU is the hint's precision), or None without hints.
     hint_density: float = 0.0
     hinted: npt.NDArray[np.bool_] | None = None
+    #: With SGBM hints: where SGBM's own answer replaced the network's depth (``classical_check``).
+    classical: npt.NDArray[np.bool_] | None = None
 
 
 def _as_rgb_float(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
@@ -122,7 +124,10 @@ class DepthEstimator:
                  subpixel_radius: int | object = _KEEP, guidance: str | object = _KEEP,
                  hint_scale: float | object = _KEEP, hint_smoothing: float | object = _KEEP,
                  hint_full_size_disparities: int | object = _KEEP, hint_phases: int | object = _KEEP,
-                 hint_agreement: float | object = _KEEP, hint_trust: float | object = _KEEP):
+                 hint_agreement: float | object = _KEEP, hint_trust: float | object = _KEEP,
+                 classical_check: bool | object = _KEEP, classical_tolerance: float | object = _KEEP,
+                 hint_texture_margin: int | object = _KEEP, hint_texture_colour: float | object = _KEEP,
+                 hint_texture_share: float | object = _KEEP):
         config = model.config
         options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes,
                        occlusion_fill=occlusion_fill, min_texture=min_texture,
@@ -130,8 +135,10 @@ class DepthEstimator:
                        max_photometric_error=max_photometric_error, subpixel_radius=subpixel_radius,
                        guidance=guidance, hint_scale=hint_scale, hint_smoothing=hint_smoothing,
                        hint_full_size_disparities=hint_full_size_disparities, hint_phases=hint_phases,
-                       hint_agreement=hint_agreement,
-                       hint_trust=hint_trust)
+                       hint_agreement=hint_agreement, hint_trust=hint_trust,
+                       classical_check=classical_check, classical_tolerance=classical_tolerance,
+                       hint_texture_margin=hint_texture_margin, hint_texture_colour=hint_texture_colour,
+                       hint_texture_share=hint_texture_share)
         # None (the old "off") is 0 for the thresholds.
         changes = {name: (0.0 if value is None else value) for name, value in options.items() if value is not _KEEP}
         self.settings = DepthSettings(
@@ -239,16 +246,22 @@ class DepthEstimator:
                           phases=settings.post.hint_phases)
 
     def predict(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
-                camera: StereoCamera, hints: Hints | None = None) -> DepthResult:
+                camera: StereoCamera, hints: Hints | npt.ArrayLike | None = None) -> DepthResult:
         """Depth of the left image. left/right: (H, W, 3) RGB or (H, W) mono, same size as camera.
 
-        ``hints``: depth hints registered to the left image (e.g. ``ddl_core.guidance.depth_hints``
-        of a LiDAR); without them, ``guidance: sgbm`` makes its own; ``sgbm+topic`` makes its own
-        and takes the given ones where they have a hint.
+        ``hints``: depth hints registered to the left image, as ``Hints`` (e.g.
+        ``ddl_core.guidance.depth_hints`` of a LiDAR) or an (H, W) depth array in metres (NaN, inf or
+        <= 0 where there is none; taken as ``depth_hints`` would); without them, ``guidance: sgbm``
+        makes its own; ``sgbm+topic`` makes its own and takes the given ones where they have a hint.
         """
         settings = self.settings          # read once: a swap mid-frame takes effect from the next frame
         post = settings.post
         left_arr, right_arr = _checked_pair(left, right, camera)
+        if hints is not None and not isinstance(hints, Hints):
+            if not isinstance(hints, (np.ndarray, list, tuple)):
+                raise TypeError(f'hints must be Hints (ddl_core.guidance.depth_hints) or an (H, W) depth array, '
+                                f'got {type(hints).__name__}')
+            hints = depth_hints(hints)
         if hints is not None and hints.depth.shape != left_arr.shape[:2]:
             raise ValueError(f'hints are {hints.depth.shape[1]}x{hints.depth.shape[0]}, the images '
                              f'{left_arr.shape[1]}x{left_arr.shape[0]}')
@@ -286,7 +299,8 @@ class DepthEstimator:
                            coarse_depth=coarse.astype(np.float32), camera=out_camera, filled=filled,
                            min_depth=settings.min_depth, max_depth=settings.max_depth,
                            num_planes=settings.num_planes,
-                           hint_density=0.0 if hints is None else hints.density, hinted=hinted)
+                           hint_density=0.0 if hints is None else hints.density, hinted=hinted,
+                           classical=done.classical)
 
     def _run_network(self, images: list[torch.Tensor], camera: StereoCamera, settings: DepthSettings,
                      hints: Hints | None = None) -> tuple[list[npt.NDArray[Any]], npt.NDArray[Any] | None]:

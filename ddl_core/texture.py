@@ -20,6 +20,8 @@ from ddl_core.data.images import grey_levels
 
 __all__ = ['horizontal_texture', 'noise_sigma', 'textureless_mask']
 
+#: px: the square over which ``textureless_mask(min_share=...)`` counts plain pixels.
+SHARE_WINDOW = 9
 # Immerkaer's noise operator (difference of two Laplacians): zero on linear ramps, sum of squares 36.
 _NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 # The estimate below reads 0.80 x the true sigma on pure Gaussian noise (the flattest tenth of the
@@ -57,11 +59,54 @@ def horizontal_texture(image: npt.NDArray[np.generic], *, window: int = 15) -> n
     return np.sqrt(np.maximum(energy, 0.0)).astype(np.float32)
 
 
+def _colour_levels(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+    """(H, W, C) levels 0-255 of an RGB or mono image."""
+    levels = np.asarray(image, np.float32)
+    if image.dtype == np.uint16:
+        levels = levels * np.float32(255.0 / 65535.0)
+    elif np.issubdtype(image.dtype, np.floating):
+        levels = levels * np.float32(255.0)
+    return levels if levels.ndim == 3 else levels[:, :, None]
+
+
+def grow_by_colour(mask: npt.NDArray[np.bool_], image: npt.NDArray[np.generic], *, steps: int,
+                   tolerance: float) -> npt.NDArray[np.bool_]:
+    """``mask`` grown by up to ``steps`` px, one ring at a time, into pixels whose colour is within
+    ``tolerance`` levels (every channel) of the mean colour of their masked 3x3 neighbours.
+
+    A plain sky grows over the few pixels beside an edge that still have the sky's colour (where a
+    matcher spreads the foreground's depth into the sky), not into the foreground's own pixels.
+    """
+    levels = _colour_levels(image)
+    grown = mask.astype(np.float32)
+    for _ in range(steps):
+        weight = cv2.boxFilter(grown, -1, (3, 3), normalize=False)
+        candidates = (weight > 0) & (grown == 0)
+        if not candidates.any():
+            break
+        close = np.ones(mask.shape, bool)
+        for channel in range(levels.shape[2]):
+            mean = cv2.boxFilter(levels[:, :, channel] * grown, -1, (3, 3), normalize=False) / np.maximum(weight, 1e-6)
+            close &= np.abs(levels[:, :, channel] - mean) <= tolerance
+        added = candidates & close
+        if not added.any():
+            break
+        grown = np.maximum(grown, added.astype(np.float32))
+    return grown > 0
+
+
 def textureless_mask(image: npt.NDArray[np.generic], *, min_texture: float, window: int = 15,
-                     margin: int = 0, noise_ratio: float = 0.0) -> npt.NDArray[np.bool_]:
+                     margin: int = 0, noise_ratio: float = 0.0, colour_tolerance: float = 0.0,
+                     min_share: float = 0.0) -> npt.NDArray[np.bool_]:
     """True where the RMS horizontal gradient over the window is below the threshold, grown by
     ``margin`` pixels: a stereo network spreads a foreground's depth a few pixels into the plain
     background beside it (edge fattening), and the blur and gradient reach about 2 px.
+
+    ``min_share`` > 0: plain are the pixels of which at least that share of the ``SHARE_WINDOW``
+    square around is below the threshold: a plain sky (noise leaves about a third of it just above
+    the threshold) stays plain, a textured surface's scattered low pixels do not.
+    ``colour_tolerance`` > 0: the margin grows only into pixels of the plain region's colour
+    (``grow_by_colour``), over the sky beside an edge and not into the textured surface.
 
     The threshold is ``min_texture`` grey levels, or ``noise_ratio`` x the image's own noise sigma
     (``noise_sigma``) where that is higher: noise alone gives plain sky ~0.13 sigma of texture, so a
@@ -69,6 +114,11 @@ def textureless_mask(image: npt.NDArray[np.generic], *, min_texture: float, wind
     """
     threshold = max(min_texture, noise_ratio * noise_sigma(image)) if noise_ratio > 0 else min_texture
     mask = horizontal_texture(image, window=window) < threshold
+    if min_share > 0:
+        share = cv2.boxFilter(mask.astype(np.float32), -1, (SHARE_WINDOW, SHARE_WINDOW), borderType=cv2.BORDER_REFLECT)
+        mask = share >= min_share
+    if margin > 0 and colour_tolerance > 0:
+        return grow_by_colour(mask, image, steps=margin, tolerance=colour_tolerance)
     if margin > 0:
         disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
         mask = cv2.dilate(mask.astype(np.uint8), disc) > 0

@@ -7,11 +7,20 @@
 2. **hints** (``ddl_core.guidance``): a guided network's trust head decides per pixel whether
    the hint's own value is published (trust above ``hint_trust``; 0 keeps every hint); without
    one, a hint is kept where the network's disparity is within ``hint_agreement`` px of it;
+   then **the classical check** (``classical_check``, SGBM hints): where SGBM answered but its
+   further tests kept no hint, the network's depth stays only within its SU (+
+   ``classical_tolerance`` px) of SGBM's answer, else SGBM's answer is published;
 3. **the tests** that say "unknown": the texture test (``min_texture``, ``texture_margin``,
    ``texture_noise_ratio``; ``ddl_core.texture``) and the photometric consistency test
-   (``max_photometric_error``; ``ddl_core.consistency``); unknown pixels get an infinite SU;
+   (``max_photometric_error``; ``ddl_core.consistency``); unknown pixels get an infinite SU. For
+   SGBM's own values (kept hints, the check's answers) the plain regions are those with at least
+   ``hint_texture_share`` of their 9x9 square plain, grown by ``hint_texture_margin`` px only into
+   the plain region's colour (``hint_texture_colour`` levels): the sky beside an edge, where
+   matchers spread the foreground's depth, and not a low-textured far facade;
 4. **the no-estimate mask** (``no_estimate_mask``): not finite, a match outside the right image,
-   saturated at either end of the range, SU above ``max_scale_uncertainty``, or unknown;
+   saturated at either end of the range, SU above ``max_scale_uncertainty``, or unknown; for kept
+   hints only not finite, SU and unknown (a hint clamped to an end of the range is SGBM's match
+   there; hints left of the right image were 0.021 m off on the Motorcycle pair);
 5. **occlusion fill** (``occlusion_fill``, with hints; ``ddl_core.fill.occlusion_fill``): a run of
    the network's own depth between two published hints, as wide as the disparity jump between
    them with the farther on the left, is the strip the nearer object hides from the right camera;
@@ -38,7 +47,7 @@ from ddl_core.guidance import GUIDANCE_MODES, Hints, fuse_hints
 from ddl_core.subpixel import refine_depth
 from ddl_core.texture import textureless_mask
 
-__all__ = ['PostProcessed', 'PostProcessing', 'no_estimate_mask']
+__all__ = ['CLASSICAL_DISPARITY_SIGMA', 'PostProcessed', 'PostProcessing', 'check_against_classical', 'no_estimate_mask']
 
 FloatMap = npt.NDArray[np.float32]
 BoolMap = npt.NDArray[np.bool_]
@@ -49,6 +58,7 @@ class PostProcessed(NamedTuple):
     scale_uncertainty: FloatMap   # metres; inf where unknown or filled
     filled: BoolMap | None        # with fill_holes: where the depth was filled in
     hinted: BoolMap | None        # with hints: where the hint's own value was kept
+    classical: BoolMap | None = None   # with SGBM hints: where SGBM's raw answer replaced the network's depth
 
 
 @dataclass(frozen=True)
@@ -62,6 +72,11 @@ class PostProcessing:
     hint_phases: int = 2                    # sgbm hints: shifted matches averaged against SGBM's sub-pixel bias; 1 = off
     hint_agreement: float = 1.0             # px; unguided checkpoints keep a hint this close (0 = never)
     hint_trust: float = 0.0                 # guided checkpoints keep a hint whose trust exceeds this (1 = none)
+    classical_check: bool = True            # sgbm hints: the network's depth where SGBM answered agrees with it within SU
+    classical_tolerance: float = 1.0        # px of disparity beyond the network's SU within which it agrees with SGBM
+    hint_texture_margin: int = 5            # px around plain regions for SGBM's published values
+    hint_texture_colour: float = 4.0        # levels: SGBM's values' margin grows only into the plain region's colour
+    hint_texture_share: float = 0.4         # SGBM's values: plain where this share of the 9x9 around is (0 = per pixel)
     subpixel_radius: int = 0                # px; 0 = off
     min_texture: float = 0.15               # grey levels of RMS gradient; 0 = off
     texture_margin: int = 5                 # px around plain regions
@@ -78,8 +93,9 @@ class PostProcessing:
             raise ValueError(f'hint_scale must be in (0, 1], got {self.hint_scale}')
         if not 0 <= self.hint_trust <= 1:
             raise ValueError(f'hint_trust must be in [0, 1] (1: keep none), got {self.hint_trust}')
-        for name in ('hint_smoothing', 'hint_agreement', 'subpixel_radius', 'min_texture', 'texture_margin',
-                     'texture_noise_ratio', 'max_photometric_error', 'max_scale_uncertainty'):
+        for name in ('hint_texture_share', 'hint_texture_colour', 'classical_tolerance', 'hint_smoothing',
+                     'hint_agreement', 'subpixel_radius', 'min_texture', 'texture_margin', 'texture_noise_ratio',
+                     'max_photometric_error', 'max_scale_uncertainty'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool)) or not value >= 0:
                 raise ValueError(f'{name} must be a number >= 0 (0 = off), got {value!r}')
@@ -92,13 +108,16 @@ class PostProcessing:
         if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= 4:
             raise ValueError(f'hint_phases must be a whole number in [1, 4] (1 = off), got {phases!r}')
         object.__setattr__(self, 'hint_phases', int(phases))
-        if int(self.subpixel_radius) != self.subpixel_radius or int(self.texture_margin) != self.texture_margin:
-            raise ValueError('subpixel_radius and texture_margin must be whole pixels')
+        for name in ('subpixel_radius', 'texture_margin', 'hint_texture_margin'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer)) or int(value) != value \
+                    or value < 0:
+                raise ValueError(f'{name} must be a whole number of pixels >= 0, got {value!r}')
 
     @classmethod
     def bare(cls) -> PostProcessing:
         """The network's depth as it is: no hints, no tests, no refinement (only the no-estimate mask)."""
-        return cls(guidance='none', min_texture=0.0, texture_noise_ratio=0.0, occlusion_fill=False)
+        return cls(guidance='none', min_texture=0.0, texture_noise_ratio=0.0, occlusion_fill=False, classical_check=False)
 
     def replace(self, **changes: object) -> PostProcessing:
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
@@ -117,15 +136,43 @@ class PostProcessing:
             scale = np.where(hinted, hints.sigma, scale).astype(np.float32)
         elif hints is not None and self.hint_agreement > 0:
             depth, scale, hinted = fuse_hints(depth, scale, hints, camera, agreement=self.hint_agreement)
+        classical: BoolMap | None = None
+        if self.classical_check and hints is not None and hints.classical is not None:
+            depth, scale, classical = check_against_classical(depth, scale, hints.classical, camera, published=hinted,
+                                                              tolerance=self.classical_tolerance)
+        # SGBM's own values (kept hints, and SGBM's answers the network disagreed with) are
+        # measurements: the tests for the network's guesses (saturated at the range's ends, a match
+        # left of the right image) do not apply to hints (a hint clamped to an end is SGBM's match
+        # there), and the texture test's margin is their own.
+        measured = _either(hinted, classical)
         unknown: BoolMap | None = None
         if self.min_texture:
             unknown = textureless_mask(left, min_texture=self.min_texture, margin=int(self.texture_margin),
                                        noise_ratio=self.texture_noise_ratio)
+            if measured is not None and (self.hint_texture_margin != self.texture_margin or self.hint_texture_colour
+                                         or self.hint_texture_share):
+                near_plain = textureless_mask(left, min_texture=self.min_texture, margin=int(self.hint_texture_margin),
+                                              noise_ratio=self.texture_noise_ratio, colour_tolerance=self.hint_texture_colour,
+                                              min_share=self.hint_texture_share)
+                unknown = np.where(measured, near_plain, unknown)
         if self.max_photometric_error:
             inconsistent = photometric_error(left, right, depth, camera) > self.max_photometric_error
             unknown = inconsistent if unknown is None else unknown | inconsistent
         invalid = no_estimate_mask(depth, scale, camera, min_depth=min_depth, max_depth=max_depth,
                                    max_scale_uncertainty=self.max_scale_uncertainty or None, unknown=unknown)
+        if measured is not None:
+            columns = np.arange(depth.shape[1], dtype=np.float32)[None, :]
+            with np.errstate(invalid='ignore'):
+                rejected = ~np.isfinite(depth)
+                if classical is not None:
+                    # A raw answer left of the right image came from SGBM's padding alone (kept
+                    # hints there passed the further tests: 0.021 m off on the Motorcycle pair).
+                    rejected |= classical & (columns - camera.depth_to_disparity(depth) < 0)
+                if self.max_scale_uncertainty:
+                    rejected |= scale > self.max_scale_uncertainty
+            if unknown is not None:
+                rejected = rejected | unknown
+            invalid = np.where(measured, rejected, invalid)
         depth = np.where(invalid, np.float32(np.nan), depth).astype(np.float32)
         if unknown is not None:       # unknown: an infinite uncertainty, not the network's
             scale = np.where(unknown, np.float32(np.inf), scale)
@@ -142,7 +189,42 @@ class PostProcessing:
         if self.fill_holes:
             depth, filled = background_fill(depth)
             scale = np.where(filled, np.float32(np.inf), scale)
-        return PostProcessed(depth=depth, scale_uncertainty=scale.astype(np.float32), filled=filled, hinted=hinted)
+        if classical is not None:
+            classical = classical & np.isfinite(depth)
+        return PostProcessed(depth=depth, scale_uncertainty=scale.astype(np.float32), filled=filled, hinted=hinted,
+                             classical=classical)
+
+
+#: SGBM's precision (px of disparity, 1 sigma) on the answers its further tests rejected: about a pixel.
+CLASSICAL_DISPARITY_SIGMA = 1.0
+
+
+def _either(a: BoolMap | None, b: BoolMap | None) -> BoolMap | None:
+    if a is None or b is None:
+        return a if b is None else b
+    return a | b
+
+
+def check_against_classical(depth: FloatMap, scale_uncertainty: FloatMap, classical: FloatMap, camera: StereoCamera, *,
+                            published: BoolMap | None, tolerance: float = 0.0) -> tuple[FloatMap, FloatMap, BoolMap]:
+    """(depth, SU, replaced): where SGBM answered (``classical``, metres) and no hint is ``published``,
+    the network's depth stays where it agrees with SGBM's within the network's SU (plus ``tolerance``
+    px of disparity), and takes SGBM's
+    value (with SGBM's precision, ``CLASSICAL_DISPARITY_SIGMA``, as its SU) where it does not, or
+    where the network has none.
+
+    A confident network that moved far from a classical match it was shown has no way to say why;
+    SGBM's answer, left-right checked, is the safer of the two (a network guess on a fine periodic
+    texture was 37 m off where SGBM was 2.4 m off).
+    """
+    candidates = np.isfinite(classical) & (np.ones_like(classical, bool) if published is None else ~published)
+    per_pixel = classical * classical / camera.focal_baseline       # metres of depth per px of disparity
+    with np.errstate(invalid='ignore'):
+        agrees = np.isfinite(depth) & (np.abs(depth - classical) <= scale_uncertainty + tolerance * per_pixel)
+    replaced = candidates & ~agrees
+    sigma = per_pixel * CLASSICAL_DISPARITY_SIGMA
+    return (np.where(replaced, classical, depth).astype(np.float32),
+            np.where(replaced, sigma, scale_uncertainty).astype(np.float32), replaced)
 
 
 def no_estimate_mask(depth: FloatMap, scale_uncertainty: FloatMap, camera: StereoCamera, *,

@@ -242,6 +242,21 @@ def test_guidance_makes_hints_and_keeps_those_the_network_agrees_with(sample) ->
     assert never.hinted is None
 
 
+def test_predict_takes_a_depth_array_as_hints(sample) -> None:
+    from ddl_core.guidance import depth_hints
+    torch.manual_seed(0)
+    guided = DDLNet(TINY.replace(guidance='hints')).eval()
+    estimator = DepthEstimator(guided, guidance='topic', min_texture=0.0)
+    truth = np.where(np.isfinite(sample.depth), sample.depth, np.nan).astype(np.float32)
+    sparse = np.where(np.arange(truth.shape[0])[:, None] % 4 == 0, truth, np.nan)
+    from_array = estimator.predict(sample.left, sample.right, CAMERA, hints=sparse)
+    from_hints = estimator.predict(sample.left, sample.right, CAMERA, hints=depth_hints(sparse))
+    assert from_array.hint_density == pytest.approx(from_hints.hint_density) and from_array.hint_density > 0.1
+    np.testing.assert_array_equal(from_array.depth, from_hints.depth)
+    with pytest.raises(TypeError, match='depth_hints'):
+        estimator.predict(sample.left, sample.right, CAMERA, hints='lidar.png')  # type: ignore[arg-type]
+
+
 def test_guidance_options_and_hint_sizes_are_checked(model: DDLNet, sample) -> None:
     from ddl_core.guidance import depth_hints
     with pytest.raises(ValueError, match='guidance'):

@@ -64,7 +64,8 @@ def test_outputs_have_the_right_encoding_size_header_and_geometry(driver: Driver
     depth = np.frombuffer(bytes(depth_msg.data), np.float32).reshape(200, 440)
     finite = np.isfinite(depth)
     assert finite.mean() > 0.3
-    assert depth[finite].min() > 1.0 and depth[finite].max() < 80.0
+    # Within the range; SGBM's matches just beyond an end are published at that end.
+    assert depth[finite].min() >= 1.0 and depth[finite].max() <= 80.0
     info = driver.received['depth/camera_info'][stamp]
     assert (info.width, info.height) == (440, 200)
     assert info.p[0] == pytest.approx(CAMERA.fx) and info.p[3] == 0.0
