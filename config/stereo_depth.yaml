@@ -31,6 +31,7 @@
     hint_agreement: 1.0         # px; keep a hint's value where the network's disparity is this close; 0 = never
     hint_trust: 0.0             # a guided checkpoint keeps a hint's value where its trust exceeds this; 0 = every hint
     max_input_pixels: 4000000   # sets larger than this (after input_scale) are rejected before decoding
+    classical_check: true       # sgbm hints: the network's depth where SGBM answered stays within its SU, else SGBM's
     occlusion_fill: true        # with hints: occlusion strips (left of a nearer object) take the background hint's depth
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
     point_cloud.use_color: true # packed rgb from the left image
@@ -44,6 +45,7 @@
     adaptation.crop_width: 384
     adaptation.save_path: ""            # where adapted weights are saved (periodically, on shutdown); "" = not saved
     adaptation.save_period_sec: 60.0
+    adaptation.validate_every: 20       # steps between validations on held-out labels (new weights only if better)
     # Synchronisation and input QoS (read-only)
     image_transport: raw        # raw: Image on left|right/image_rect; compressed: CompressedImage on .../compressed
     approximate_sync: false     # false: exact stamps; true: nearest within sync_tolerance_sec

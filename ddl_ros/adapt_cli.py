@@ -5,7 +5,9 @@
 
 Losses (weights in --config YAML, keys of ddl_core.adaptation.AdaptConfig, or flags): SGBM proxy
 labels on confident pixels (default), photometric reconstruction, edge-aware smoothness. Every k-th
-pair is held out and scored before and after. The output checkpoint loads in the node
+pair is held out and scored before and after (with one pair, a quarter of it in tiles); the adapted
+weights are kept only if they lower the error against the held-out proxy labels, else the starting
+weights are written. The output checkpoint loads in the node
 (``checkpoint:``) and records where it came from.
 """
 from __future__ import annotations
@@ -25,6 +27,7 @@ from ddl_core.cli import run_command
 from ddl_core.data.datasets import StereoFrames
 from ddl_core.data.sources import open_frames
 from ddl_core.errors import DDLError
+from ddl_core.search_window import search_window
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['main']
@@ -89,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
         config = _config(args)
         frames = _frames(args)
         model, metadata = load_checkpoint(args.checkpoint)
+        unseen = search_window(frames.read(0)[3], min_depth=config.min_depth, max_depth=config.max_depth).unseen
+        if unseen:
+            print(f'note: {unseen}')
         label = f'adapting ({args.minutes:g} min budget)' if args.minutes > 0 else 'adapting'
         with tqdm(total=args.steps or None, desc=label, unit='step') as bar:
             def show(step: int, loss: float) -> None:
@@ -99,12 +105,15 @@ def main(argv: list[str] | None = None) -> int:
         source = str(args.bag) if args.bag is not None else f'{args.left_dir} + {args.right_dir}'
         provenance = {'adapted_from': str(args.checkpoint), 'base_metadata': metadata, 'source': source,
                       'pairs': len(frames), 'steps': report.steps, 'seconds': round(report.seconds, 1),
-                      'rollbacks': report.rollbacks, 'adaptation': config.to_dict()}
+                      'rollbacks': report.rollbacks, 'adaptation': config.to_dict(),
+                      'held_out': report.held_out, 'held_out_proxy_error': [report.held_out_before, report.held_out_after],
+                      'adapted_weights_kept': report.kept}
         save_checkpoint(args.out, model, metadata=provenance)
         print(f'{report.steps} steps in {report.seconds / 60:.1f} min on {len(frames)} pairs '
               f'({report.rollbacks} rolled back)')
         print(report.table())
-        print(f'wrote {args.out}')
+        print(report.verdict())
+        print(f'wrote {args.out}' + ('' if report.kept else ' (the starting weights)'))
     return run_command('ddl-adapt', body, expected=(DDLRosError,))
 
 

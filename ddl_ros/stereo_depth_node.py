@@ -38,6 +38,7 @@ from ddl_core.geometry import StereoCamera, range_problem
 from ddl_core.guidance import GUIDANCE_MODES, Hints, depth_hints, points_to_hints
 from ddl_core.inference import NODE_DEFAULTS, DepthEstimator, DepthSettings
 from ddl_core.postprocess import PostProcessing
+from ddl_core.search_window import search_window
 from ddl_ros.conversions import (
     camera_from_infos,
     camera_info_from_camera,
@@ -138,6 +139,10 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'hint_trust': (PostProcessing().hint_trust, "a guided checkpoint publishes a hint's own value where its trust "
                    'head trusts it more than this (0 = every hint, 1 = none)', False,
                    {'floating_point_range': _float_range(0.0, 1.0)}),
+    'classical_check': (PostProcessing().classical_check,
+                        "'sgbm' hints: where SGBM answered but its further tests (phases, band) kept no hint, the "
+                        "network's depth stays only within its uncertainty (+1 px) of SGBM's answer, else SGBM's "
+                        'answer is published (ddl_core.postprocess.check_against_classical)', False, {}),
     'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
                          'this many pixels, before decoding them (memory)', False,
                          {'integer_range': _int_range(1024, 100_000_000)}),
@@ -159,6 +164,9 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                              True, {}),
     'adaptation.save_period_sec': (60.0, 'seconds between saves of the adapted weights', True,
                                    {'floating_point_range': _float_range(1.0, 86400.0)}),
+    'adaptation.validate_every': (20, 'steps between validations on held-out proxy labels; inference takes '
+                                  'adapted weights only when they score better', True,
+                                  {'integer_range': _int_range(1, 10000)}),
     'image_transport': ('raw', "'raw' (sensor_msgs/Image on left|right/image_rect) or 'compressed' "
                         "(CompressedImage JPEG/PNG on left|right/image_rect/compressed)", True, {}),
     'approximate_sync': (False, 'pair topics by nearest stamp within sync_tolerance_sec (else exact stamps)', True, {}),
@@ -183,7 +191,7 @@ def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> Depth
         hint_smoothing=float(p['guidance_smoothing']),
         hint_full_size_disparities=int(p['guidance_full_size_disparities']), hint_phases=int(p['guidance_phases']),
         hint_agreement=float(p['hint_agreement']),
-        hint_trust=float(p['hint_trust']),
+        hint_trust=float(p['hint_trust']), classical_check=bool(p['classical_check']),
         subpixel_radius=int(p['subpixel_radius']), min_texture=float(p['min_texture']),
         texture_margin=int(p['texture_margin']), texture_noise_ratio=float(p['texture_noise_ratio']),
         max_photometric_error=float(p['max_photometric_error']),
@@ -294,7 +302,8 @@ class _StereoDepth:
                 trainable, config, on_weights=self.estimator.load_weights,
                 save_path=p['adaptation.save_path'] or None, save_period_sec=p['adaptation.save_period_sec'],
                 metadata={'adapted_from': str(checkpoint), 'base_metadata': metadata, 'source': 'live'},
-                on_error=lambda error: self._error_throttled(f'adaptation step failed: {error}', key='adaptation'))
+                on_error=lambda error: self._error_throttled(f'adaptation step failed: {error}', key='adaptation'),
+                on_verdict=self._adaptation_verdict, validate_every=p['adaptation.validate_every'])
 
         self.sync = StereoSynchronizer(queue_size=p['queue_size'], approximate=p['approximate_sync'],
                                        tolerance_sec=p['sync_tolerance_sec'])
@@ -310,6 +319,7 @@ class _StereoDepth:
 
         self.errors: Counter[str] = Counter()
         self._last_logged: dict[str, float] = {}
+        self._unseen_said: set[tuple[StereoCamera, float, float]] = set()
         self.stats = NodeStats(now=time.monotonic())
         self._latest = _Latest()
         self._worker_restarts = 0
@@ -467,6 +477,7 @@ class _StereoDepth:
         problem = range_problem(camera, min_depth=self.estimator.min_depth, max_depth=self.estimator.max_depth)
         if problem:
             raise CalibrationError(problem)
+        self._say_unseen(camera)
         hints = self._topic_hints(stereo_set.stamp, left_msg.header.frame_id, camera) \
             if self.estimator.guidance_mode() in ('topic', 'sgbm+topic') else None
         result = self.estimator.predict(left, right, camera, hints=hints)
@@ -488,6 +499,26 @@ class _StereoDepth:
             self.disparity_pub.publish(depth_to_disparity_image(
                 result.depth, result.camera, header, min_depth=result.min_depth, max_depth=result.max_depth))
         self.stats.count_published(time.perf_counter() - started)
+
+    def _adaptation_verdict(self, kept: bool, current: float, candidate: float) -> None:
+        """Log each validation of live adaptation: new weights taken, or kept out and why."""
+        if kept:
+            self.get_logger().info(f'adapted weights in use: held-out proxy error {current:.4f} -> {candidate:.4f} m')
+        else:
+            self.get_logger().info(f'adapted weights not used: held-out proxy error {candidate:.4f} m, not below '
+                                   f'the running weights\' {current:.4f} m; inference keeps its weights')
+
+    def _say_unseen(self, camera: StereoCamera) -> None:
+        """Say once per camera and range what part of the range SGBM's window cannot match."""
+        if self.estimator.guidance_mode() not in ('sgbm', 'sgbm+topic'):
+            return
+        key = (camera, self.estimator.min_depth, self.estimator.max_depth)
+        if key in self._unseen_said:
+            return
+        self._unseen_said.add(key)
+        unseen = search_window(camera, min_depth=self.estimator.min_depth, max_depth=self.estimator.max_depth).unseen
+        if unseen:
+            self.get_logger().warning(f'SGBM hints: {unseen}; raise min_depth or lower input_scale to see nearer')
 
     def _topic_hints(self, stamp: int, frame_id: str, camera: StereoCamera) -> Hints | None:
         """The hints published for this set (hints/depth first, then hints/points), or None.
@@ -550,9 +581,17 @@ class _StereoDepth:
             values += [KeyValue(key='adaptation_steps', value=str(self.adaptation.steps)),
                        KeyValue(key='adaptation_loss', value=f'{self.adaptation.last_loss:.4f}'),
                        KeyValue(key='adaptation_rollbacks', value=str(self.adaptation.rollbacks)),
-                       KeyValue(key='adaptation_saves', value=str(self.adaptation.saves))]
+                       KeyValue(key='adaptation_saves', value=str(self.adaptation.saves)),
+                       KeyValue(key='adaptation_kept', value=str(self.adaptation.kept)),
+                       KeyValue(key='adaptation_rejected', value=str(self.adaptation.rejected)),
+                       KeyValue(key='adaptation_held_out_error', value=f'{self.adaptation.held_out_error:.4f}'),
+                       KeyValue(key='adaptation_errors', value=str(self.adaptation.errors))]
         level, message = (DiagnosticStatus.WARN, 'frames skipped on bad input') if self.errors else \
             (DiagnosticStatus.OK, 'ok')
+        if self.adaptation is not None and self.adaptation.errors:
+            # A failing adaptation step is not "ok": say why (the last failure).
+            level = DiagnosticStatus.WARN
+            message = f'adaptation steps failing ({self.adaptation.errors}): {self.adaptation.last_error}'
         # Input on some topics but none for 5 s on others (a CameraInfo that never arrives): no set
         # can complete, so say which topic is missing.
         silent = self.silent_topics(now)

@@ -1,6 +1,7 @@
 """Offline adaptation over a source of unlabeled frames, with a before/after report on held-out ones."""
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -9,11 +10,13 @@ import numpy as np
 import torch
 
 from ddl_core.adaptation.adapter import AdaptConfig, Adapter
+from ddl_core.adaptation.holdout import HeldOutPair, held_out_proxy_error, held_out_tiles, split_proxy
 from ddl_core.adaptation.losses import photometric_loss
 from ddl_core.adaptation.proxy import sgbm_proxy
 from ddl_core.data.datasets import StereoFrames
 from ddl_core.errors import DDLError
 from ddl_core.fill import background_fill
+from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
 from ddl_core.model import DDLNet
 from ddl_core.postprocess import PostProcessing
@@ -30,6 +33,7 @@ class FrameScores:
     gt_dense: float             # m: MAE over all ground truth, holes background-filled
     gt_valid: float             # m: MAE over the estimates
     density: float              # share of the ground truth with an estimate
+    default_dense: float = float('nan')   # m: the node's default pipeline (hints, tests) with these weights, filled
 
 
 @dataclass
@@ -40,13 +44,29 @@ class AdaptationReport:
     before: FrameScores
     after: FrameScores
     losses: list[float] = field(default_factory=list)
+    #: The network's error against the held-out proxy labels (m) with the starting weights and with
+    #: the best weights seen; ``kept``: the adapted weights stayed (they lowered it), else the
+    #: starting weights are back in the model. ``held_out``: what was held out ('pairs' or 'tiles').
+    held_out_before: float = float('nan')
+    held_out_after: float = float('nan')
+    kept: bool = False
+    held_out: str = 'pairs'
+
+    def verdict(self) -> str:
+        """One line: whether the adapted weights stayed, and why."""
+        numbers = (f'held-out proxy error ({self.held_out}) {self.held_out_before:.4f} -> '
+                   f'{self.held_out_after:.4f} m')
+        if self.kept:
+            return f'{numbers}: adapted weights kept'
+        return f'{numbers}: adaptation did not lower it, the starting weights are kept'
 
     def table(self) -> str:
         rows = [('photometric error (SSIM+L1)', 'photometric', '{:.4f}'),
                 ('agreement with confident SGBM (m)', 'proxy_agreement', '{:.3f}'),
                 ('ground truth, dense MAE (m)', 'gt_dense', '{:.3f}'),
                 ('ground truth, MAE of estimates (m)', 'gt_valid', '{:.3f}'),
-                ('ground truth, density', 'density', '{:.3f}')]
+                ('ground truth, density', 'density', '{:.3f}'),
+                ("ground truth, the node's default output, dense MAE (m)", 'default_dense', '{:.3f}')]
         lines = ['| held-out frames | before | after |', '|---|---|---|']
         for label, key, fmt in rows:
             a, b = getattr(self.before, key), getattr(self.after, key)
@@ -77,7 +97,9 @@ def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config
     estimator = DepthEstimator(model, min_depth=config.min_depth, max_depth=config.max_depth,
                                num_planes=config.num_planes or None,
                                post=PostProcessing.bare().replace(guidance='auto', hint_trust=1.0))
-    sums = dict.fromkeys(('photometric', 'proxy', 'gt_dense', 'gt_valid'), 0.0)
+    default = DepthEstimator(model, min_depth=config.min_depth, max_depth=config.max_depth,
+                             num_planes=config.num_planes or None)
+    sums = dict.fromkeys(('photometric', 'proxy', 'gt_dense', 'gt_valid', 'default_dense'), 0.0)
     counts = dict.fromkeys(sums, 0)
     gt_pixels = valid_pixels = 0
     for index in indices:
@@ -92,7 +114,7 @@ def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config
         sums['photometric'] += float(photometric)
         counts['photometric'] += 1
         if index not in proxies:
-            proxies[index] = sgbm_proxy(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
+            proxies[index] = _proxy(left, right, camera, config)
         proxy, confidence = proxies[index]
         agree = (confidence > 0) & np.isfinite(depth)
         sums['proxy'] += float(np.abs(depth - proxy)[agree].sum())
@@ -103,6 +125,9 @@ def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config
             sums['gt_dense'] += float(np.abs(np.nan_to_num(filled) - gt)[has_gt].sum())
             counts['gt_dense'] += int(has_gt.sum())
             sums['gt_valid'] += float(np.abs(depth - gt)[valid].sum())
+            published = np.nan_to_num(background_fill(default.predict(left, right, camera).depth)[0])
+            sums['default_dense'] += float(np.abs(published - gt)[has_gt].sum())
+            counts['default_dense'] += int(has_gt.sum())
             counts['gt_valid'] += int(valid.sum())
             gt_pixels += int(has_gt.sum())
             valid_pixels += int(valid.sum())
@@ -110,36 +135,88 @@ def score_frames(model: DDLNet, frames: StereoFrames, indices: list[int], config
     def mean(key: str) -> float:
         return sums[key] / counts[key] if counts[key] else float('nan')
     return FrameScores(photometric=mean('photometric'), proxy_agreement=mean('proxy'), gt_dense=mean('gt_dense'),
-                       gt_valid=mean('gt_valid'), density=valid_pixels / gt_pixels if gt_pixels else float('nan'))
+                       gt_valid=mean('gt_valid'), density=valid_pixels / gt_pixels if gt_pixels else float('nan'),
+                       default_dense=mean('default_dense'))
 
 
 def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *, minutes: float = 0.0,
-                    steps: int = 0, held_out: int = 2, seed: int = 0,
+                    steps: int = 0, held_out: int = 2, seed: int = 0, validate_every: int = 50,
                     on_step: Callable[[int, float], None] | None = None) -> AdaptationReport:
-    """Adapt ``model`` in place on the frames not held out, for ``minutes`` and/or ``steps``."""
+    """Adapt ``model`` in place on the frames not held out, for ``minutes`` and/or ``steps``.
+
+    Every ``validate_every`` steps and at the end the network is scored on proxy labels it never
+    trains on (``ddl_core.adaptation.holdout``): the held-out pairs, or with a single pair (or
+    ``held_out`` 0) fixed tiles of every pair. The model ends with the weights that scored best,
+    and keeps its starting weights unless adapting lowered that error (``AdaptationReport.kept``).
+    """
     if minutes <= 0 and steps <= 0:
         raise DDLError('give a time budget (minutes) or a number of steps')
+    if validate_every < 1:
+        raise DDLError(f'validate_every must be >= 1 step, got {validate_every}')
     train, held = split_held_out(len(frames), held_out)
+    tiles = set(train) == set(held)            # nothing to hold out whole: hold out tiles of each pair
     proxies: dict[int, tuple[np.ndarray, np.ndarray]] = {}      # SGBM proxy per frame, computed once
+
+    def proxy_of(index: int) -> tuple[np.ndarray, np.ndarray]:
+        if index not in proxies:
+            left, right, _, camera = frames.read(index)
+            proxies[index] = _proxy(left, right, camera, config)
+        return proxies[index]
+
+    def pieces(index: int) -> tuple[tuple[np.ndarray, np.ndarray], HeldOutPair]:
+        left, right, _, camera = frames.read(index)
+        full = proxy_of(index)
+        if not tiles:
+            return full, HeldOutPair(left, right, camera, full)
+        training, scoring = split_proxy(full, held_out_tiles(camera.height, camera.width))
+        return training, HeldOutPair(left, right, camera, scoring)
+
+    scoring_pairs = [pieces(index)[1] for index in held]
     before = score_frames(model, frames, held, config, proxies=proxies)
+    started_error = held_out_proxy_error(model, scoring_pairs, config)
+    best_error, best_state = started_error, copy.deepcopy(model.state_dict())
     adapter = Adapter(model, config, seed=seed)
     started = time.perf_counter()
     deadline = started + minutes * 60 if minutes > 0 else float('inf')
     rng = np.random.default_rng(seed)
     losses: list[float] = []
     attempts = 0
+    validated_at = 0
+
+    def validate() -> None:
+        nonlocal best_error, best_state, validated_at
+        validated_at = adapter.steps
+        error = held_out_proxy_error(model, scoring_pairs, config)
+        if not np.isfinite(best_error) or error < best_error:
+            best_error, best_state = error, copy.deepcopy(model.state_dict())
     # Rolled-back steps do not count; a run that keeps diverging still ends (attempts).
     while (not steps or (adapter.steps < steps and attempts < 2 * steps + 10)) and time.perf_counter() < deadline:
         attempts += 1
         index = train[int(rng.integers(len(train)))]
         left, right, _, camera = frames.read(index)
-        if config.proxy_weight > 0 and index not in proxies:
-            proxies[index] = sgbm_proxy(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
-        result = adapter.step(left, right, camera, proxies.get(index))
+        training_proxy = pieces(index)[0] if config.proxy_weight > 0 else None
+        try:
+            result = adapter.step(left, right, camera, training_proxy)
+        except Exception as error:      # one line for the CLI: which pair, what failed
+            raise DDLError(f'adaptation step {adapter.steps + 1} failed on pair {index}: '
+                           f'{type(error).__name__}: {str(error).strip().splitlines()[-1] if str(error).strip() else ""}'
+                           ) from error
         losses.append(result.total)
         if on_step is not None:
             on_step(adapter.steps, result.total)
+        if adapter.steps - validated_at >= validate_every:
+            validate()
     seconds = time.perf_counter() - started
+    if adapter.steps != validated_at:
+        validate()
+    model.load_state_dict(best_state)
+    kept = bool(np.isfinite(started_error) and best_error < started_error)
     after = score_frames(model, frames, held, config, proxies=proxies)
     return AdaptationReport(steps=adapter.steps, seconds=seconds, rollbacks=adapter.rollbacks, before=before,
-                            after=after, losses=losses)
+                            after=after, losses=losses, held_out_before=started_error, held_out_after=best_error,
+                            kept=kept, held_out='tiles' if tiles else 'pairs')
+
+
+def _proxy(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
+           config: AdaptConfig) -> tuple[np.ndarray, np.ndarray]:
+    return sgbm_proxy(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)

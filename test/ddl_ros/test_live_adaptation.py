@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from test_node_graph import ROOT, Driver, good_set
 
 from ddl_core.adaptation import AdaptConfig
@@ -26,6 +27,9 @@ CAMERA = DRIVINGSTEREO_HALF.resized(320, 160)
 def test_steps_in_the_background_swap_weights_and_save(tmp_path: Path) -> None:
     sample = render_random_pair(9, CAMERA)
     model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    with torch.no_grad():              # a network that has something to learn on this camera
+        for parameter in model.refinement.parameters():
+            parameter.mul_(0.5)
     estimator = DepthEstimator(model)
     before = estimator.predict(sample.left, sample.right, CAMERA).depth
     swapped: list[int] = []
@@ -34,21 +38,24 @@ def test_steps_in_the_background_swap_weights_and_save(tmp_path: Path) -> None:
         estimator.load_weights(adapted)
         swapped.append(1)
     live = LiveAdaptation(model, AdaptConfig(lr=5e-4, crop=(128, 256)), on_weights=on_weights,
-                          save_path=tmp_path / 'live.pt', save_period_sec=3600, metadata={'source': 'test'})
+                          save_path=tmp_path / 'live.pt', save_period_sec=3600, metadata={'source': 'test'},
+                          validate_every=3)
     try:
-        deadline = time.monotonic() + 60
-        while len(swapped) < 3 and time.monotonic() < deadline:
+        deadline = time.monotonic() + 90
+        while not swapped and time.monotonic() < deadline:
             started = time.perf_counter()
             live.offer(sample.left, sample.right, CAMERA)
             assert time.perf_counter() - started < 0.05        # offering never waits on a step
             time.sleep(0.05)
-        assert live.steps >= 3 and len(swapped) >= 3 and live.errors == 0
+        assert live.steps >= 3 and swapped and live.kept == len(swapped) and live.errors == 0
+        assert np.isfinite(live.held_out_error)
     finally:
         live.stop()
     after = estimator.predict(sample.left, sample.right, CAMERA).depth
     assert not np.allclose(np.nan_to_num(after), np.nan_to_num(before))   # inference runs the new weights
     _, metadata = load_checkpoint(tmp_path / 'live.pt')
     assert metadata['adaptation_steps'] == live.steps and metadata['source'] == 'test'
+    assert metadata['validations_kept'] == live.kept
     # Nothing adapted, nothing written: a save never records unchanged weights as adapted.
     idle = LiveAdaptation(model, AdaptConfig(), on_weights=on_weights, save_path=tmp_path / 'idle.pt',
                           save_period_sec=3600.0)
@@ -57,10 +64,35 @@ def test_steps_in_the_background_swap_weights_and_save(tmp_path: Path) -> None:
     assert idle.saves == 0 and not (tmp_path / 'idle.pt').exists()
 
 
+def test_weights_that_do_worse_on_the_held_out_labels_never_reach_inference(tmp_path: Path) -> None:
+    sample = render_random_pair(9, CAMERA)
+    model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    swapped: list[int] = []
+    verdicts: list[tuple[bool, float, float]] = []
+    # A learning rate far too high: every step makes the network worse.
+    live = LiveAdaptation(model, AdaptConfig(lr=5e-2, crop=(128, 256), divergence_factor=1e9),
+                          on_weights=lambda adapted: swapped.append(1), save_path=tmp_path / 'worse.pt',
+                          validate_every=2, on_verdict=lambda *verdict: verdicts.append(verdict))
+    try:
+        for _ in range(12):                # the thread idles (nothing offered): step here, in order
+            live.step(sample.left, sample.right, CAMERA)
+            if live.rejected >= 2:
+                break
+    finally:
+        live.stop()
+    assert live.rejected == 2 and live.kept == 0 and not swapped
+    assert all(not kept and candidate > current for kept, current, candidate in verdicts)
+    assert live.held_out_error == pytest.approx(verdicts[-1][1])           # the running weights' error
+    assert not (tmp_path / 'worse.pt').exists()                            # nothing better to save
+    published = dict(live.published.state_dict())
+    original, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    assert all(torch.equal(value, original.state_dict()[key]) for key, value in published.items())
+
+
 def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(tmp_path: Path) -> None:
     weights = tmp_path / 'adapted.pt'
     command = node_command(['num_threads:=1', 'adaptation.enabled:=true', 'adaptation.every_n_sets:=1',
-                            'adaptation.crop_height:=128', 'adaptation.crop_width:=256',
+                            'adaptation.crop_height:=128', 'adaptation.crop_width:=256', 'adaptation.validate_every:=2',
                             f'adaptation.save_path:={weights}', 'adaptation.save_period_sec:=2.0'])
     log = tmp_path / 'node.log'
     with log.open('w') as sink:
@@ -80,17 +112,69 @@ def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(
                 if 'adaptation_steps' in values:
                     return int(values['adaptation_steps'])
             return 0
-        while time.monotonic() < deadline and (answered < 6 or steps() < 2 or not weights.is_file()):
+        def value(key: str) -> int:
+            for array in reversed(driver.diagnostics):
+                values = {kv.key: kv.value for kv in array.status[0].values}
+                if key in values:
+                    return int(values[key])
+            return 0
+
+        def validations() -> int:
+            return value('adaptation_kept') + value('adaptation_rejected')
+        while time.monotonic() < deadline and (answered < 6 or steps() < 2 or validations() < 1):
             driver.publish(*good_set(stamp))
             if driver.wait_for(lambda stamp=stamp: stamp in driver.received['depth/image'], timeout=5.0):
                 answered += 1
             stamp += 100_000_000
         assert answered >= 6, log.read_text()
-        assert steps() >= 2, log.read_text()
-        assert weights.is_file()
-        _, metadata = load_checkpoint(weights)
-        assert metadata['source'] == 'live' and metadata['adaptation_steps'] >= 1
+        assert steps() >= 2 and validations() >= 1, log.read_text()
+        assert 'adapted weights' in log.read_text()          # each validation's verdict is logged
+        if value('adaptation_kept'):
+            assert driver.wait_for(weights.is_file, timeout=10.0)
+            _, metadata = load_checkpoint(weights)
+            assert metadata['source'] == 'live' and metadata['adaptation_steps'] >= 1
     finally:
         driver.close()
         process.terminate()
         process.wait(timeout=30)
+
+
+def test_the_documented_live_adaptation_command_runs(tmp_path: Path) -> None:
+    """docs/node.md's live-adaptation command, as written (from a folder of its own: out/live.pt)."""
+    import re
+    import shlex
+    import shutil
+    import signal
+    import sys
+    text = re.sub(r'\\\n\s*', ' ', (ROOT / 'docs' / 'node.md').read_text())
+    found = [m.group(0) for m in re.finditer(r'\.venv/bin/python -m ddl_ros\.stereo_depth_node [^\n`]*', text)
+             if 'adaptation.enabled:=true' in m.group(0)]
+    assert len(found) == 1, found
+    argv = shlex.split(found[0])
+    assert argv[0] == '.venv/bin/python'
+    shutil.copytree(ROOT / 'config', tmp_path / 'config')
+    log = tmp_path / 'node.log'
+    with log.open('w') as sink:
+        process = subprocess.Popen([sys.executable, *argv[1:]], stdout=sink, stderr=subprocess.STDOUT, cwd=tmp_path,
+                                   env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    driver = Driver()
+    try:
+        assert driver.wait_for(lambda: all(p.get_subscription_count() for p in driver.pubs.values()), timeout=60), \
+            log.read_text()
+        stamp = 7_000_000_000_000
+        answered = 0
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and answered < 12:
+            driver.publish(*good_set(stamp))
+            if driver.wait_for(lambda stamp=stamp: stamp in driver.received['depth/image'], timeout=5.0):
+                answered += 1
+            stamp += 100_000_000
+        assert answered >= 12, log.read_text()
+        assert driver.wait_for(lambda: any(
+            kv.key == 'adaptation_steps' and int(kv.value) >= 1 for array in driver.diagnostics
+            for kv in array.status[0].values), timeout=30.0), log.read_text()
+    finally:
+        driver.close()
+        process.send_signal(signal.SIGINT)
+        code = process.wait(timeout=60)
+    assert code == 0, log.read_text()
