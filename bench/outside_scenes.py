@@ -8,6 +8,9 @@ far backdrop with OpenCV perspective warps, composited far to near (painter's al
 plain sky with no depth, rendered at twice the size and area-downsampled (anti-aliasing). Depth is
 exact: per pixel, from the plane equation of the nearest surface covering it.
 
+``--kind periodic``: building fronts of a fine repetitive grille; ``--kind indoor``: rooms (0.3-10 m)
+seen by a compact camera whose principal points differ (``INDOOR_CAMERA``).
+
     python -m bench.outside_scenes --out out/outside --count 3    # writes PNGs to look at
 """
 from __future__ import annotations
@@ -95,11 +98,34 @@ def _sky(height: int, width: int, rng: np.random.Generator) -> np.ndarray:
     return np.broadcast_to(top * (1 - t) + horizon * t, (height, width, 3)).astype(np.float32)
 
 
-def road_scene(seed: int, photos: list[np.ndarray]) -> list[Quad]:
-    """Quads of one random road scene (world: x right, y down, z forward; camera at the origin)."""
+def periodic_texture(rng: np.random.Generator, *, size: int = 512) -> np.ndarray:
+    """A fine repetitive facade (float RGB): a grille of bars every 16-24 texels, slightly noisy.
+
+    Stereo's hardest case: every candidate one period away matches almost as well. Mapped onto a
+    building front 12 m per texture, a period is 0.4-0.6 m, 5-12 px at 50 m on the DrivingStereo
+    half-size camera.
+    """
+    period = int(rng.integers(16, 25))
+    columns = np.arange(size)
+    bars = ((columns % period) < period * rng.uniform(0.3, 0.6)).astype(np.float32)
+    rows = np.arange(size)
+    ledges = ((rows % (period * 3)) < 3).astype(np.float32)
+    pattern = np.maximum(bars[None, :], ledges[:, None])
+    dark, light = rng.uniform(0.1, 0.35, 3), rng.uniform(0.55, 0.9, 3)
+    image = dark + pattern[..., None] * (light - dark)
+    image = image + rng.normal(0.0, 0.02, image.shape)
+    return np.clip(image, 0.0, 1.0).astype(np.float32)
+
+
+def road_scene(seed: int, photos: list[np.ndarray], *, periodic: bool = False) -> list[Quad]:
+    """Quads of one random road scene (world: x right, y down, z forward; camera at the origin).
+
+    ``periodic``: building fronts and half the billboards carry ``periodic_texture`` instead of photos.
+    """
     rng = np.random.default_rng(seed)
     h = _CAMERA_HEIGHT
     pick = lambda: photos[int(rng.integers(len(photos)))]  # noqa: E731
+    facade = (lambda: periodic_texture(rng)) if periodic else pick
     quads: list[Quad] = []
     # Ground: 160 m wide, to 300 m, the texture tiled every 4 m across and along.
     quads.append(Quad(np.array([[-80, h, 300], [80, h, 300], [80, h, 1.0], [-80, h, 1.0]], float),
@@ -120,7 +146,7 @@ def road_scene(seed: int, photos: list[np.ndarray]) -> list[Quad]:
             corners = [[x, h - tall, near_z], [x, h - tall, far_z], [x, h, far_z], [x, h, near_z]]
             if side > 0:
                 corners = [corners[1], corners[0], corners[3], corners[2]]
-            quads.append(Quad(np.array(corners, float), pick(), repeat=(length / 12.0, 1.0)))
+            quads.append(Quad(np.array(corners, float), facade(), repeat=(length / 12.0, 1.0)))
             z += length + (rng.uniform(3.0, 12.0) if rng.random() < 0.5 else 0.5)
     # Billboards across the road at many depths, sized so far ones still cover many pixels.
     boards = []
@@ -133,10 +159,47 @@ def road_scene(seed: int, photos: list[np.ndarray]) -> list[Quad]:
         yaw = rng.uniform(-0.35, 0.35)
         dx, dz = np.cos(yaw) * width / 2, np.sin(yaw) * width / 2
         boards.append(Quad(np.array([[x - dx, bottom - tall, z - dz], [x + dx, bottom - tall, z + dz],
-                                     [x + dx, bottom, z + dz], [x - dx, bottom, z - dz]], float), pick()))
+                                     [x + dx, bottom, z + dz], [x - dx, bottom, z - dz]], float),
+                           facade() if periodic and rng.random() < 0.5 else pick()))
     # Painter's order: far to near.
     boards.sort(key=lambda quad: -float(quad.corners[:, 2].mean()))
     return quads[:2] + sorted(quads[2:], key=lambda q: -float(q.corners[:, 2].max())) + boards
+
+
+def room_scene(seed: int, photos: list[np.ndarray], *, eye_height: float = 1.1) -> list[Quad]:
+    """Quads of one random room (an indoor range: 0.3-10 m): floor, ceiling, walls of photos, and
+    boxes and boards from 0.4 m to the back wall, no sky."""
+    rng = np.random.default_rng(seed)
+    pick = lambda: photos[int(rng.integers(len(photos)))]  # noqa: E731
+    back = rng.uniform(5.0, 9.0)
+    half_width = rng.uniform(2.0, 3.5)
+    floor, ceiling = eye_height, eye_height - rng.uniform(2.4, 3.0)
+    near = 0.15
+    quads = [
+        Quad(np.array([[-half_width, ceiling, back], [half_width, ceiling, back], [half_width, ceiling, near],
+                       [-half_width, ceiling, near]], float), pick(), repeat=(2.0, 3.0)),
+        Quad(np.array([[-half_width, floor, back], [half_width, floor, back], [half_width, floor, near],
+                       [-half_width, floor, near]], float), pick(), repeat=(2.0, 3.0)),
+        Quad(np.array([[-half_width, ceiling, near], [-half_width, ceiling, back], [-half_width, floor, back],
+                       [-half_width, floor, near]], float), pick(), repeat=(2.0, 1.0)),
+        Quad(np.array([[half_width, ceiling, back], [half_width, ceiling, near], [half_width, floor, near],
+                       [half_width, floor, back]], float), pick(), repeat=(2.0, 1.0)),
+        Quad(np.array([[-half_width, ceiling, back], [half_width, ceiling, back], [half_width, floor, back],
+                       [-half_width, floor, back]], float), pick()),
+    ]
+    things = []
+    for _ in range(int(rng.integers(4, 9))):
+        z = float(rng.uniform(0.4, back - 0.5))
+        width = float(rng.uniform(0.08, 0.25) * z + 0.1)
+        tall = float(rng.uniform(0.4, 1.5) * width)
+        x = float(rng.uniform(-half_width + width / 2, half_width - width / 2))
+        bottom = floor - float(rng.uniform(0.0, 1.2))
+        yaw = float(rng.uniform(-0.5, 0.5))
+        dx, dz = np.cos(yaw) * width / 2, np.sin(yaw) * width / 2
+        things.append(Quad(np.array([[x - dx, bottom - tall, z - dz], [x + dx, bottom - tall, z + dz],
+                                     [x + dx, bottom, z + dz], [x - dx, bottom, z - dz]], float), pick()))
+    things.sort(key=lambda quad: -float(quad.corners[:, 2].mean()))
+    return quads + things
 
 
 def render(quads: list[Quad], camera: StereoCamera, seed: int, *,
@@ -166,12 +229,30 @@ def render(quads: list[Quad], camera: StereoCamera, seed: int, *,
 
 
 def outside_road_frames(count: int, *, photos: Path = DEFAULT_PHOTOS, first_seed: int = 7_000_000, noise: float = 1.5,
-                        camera: StereoCamera = DRIVINGSTEREO_HALF
+                        camera: StereoCamera = DRIVINGSTEREO_HALF, periodic: bool = False
                         ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]]:
+    """``count`` road scenes from seed ``first_seed`` on (``periodic``: facades of ``periodic_texture``)."""
     textures = load_photos(photos)
     frames = []
     for seed in range(first_seed, first_seed + count):
-        left, right, depth = render(road_scene(seed, textures), camera, seed, noise=noise)
+        left, right, depth = render(road_scene(seed, textures, periodic=periodic), camera, seed, noise=noise)
+        frames.append((left, right, depth, camera))
+    return frames
+
+
+#: A compact indoor stereo camera (640x400, f 420 px, B 12 cm) whose principal points differ by
+#: 16 px (cx_left - cx_right, as a rig verged inwards or a crop gives): the indoor held-out camera.
+INDOOR_CAMERA = StereoCamera(fx=420.0, fy=420.0, cx_left=327.5, cx_right=311.5, cy=201.0, baseline=0.12,
+                             width=640, height=400)
+
+
+def indoor_frames(count: int, *, photos: Path = DEFAULT_PHOTOS, first_seed: int = 7_500_000, noise: float = 1.5,
+                  camera: StereoCamera = INDOOR_CAMERA) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, StereoCamera]]:
+    """``count`` rooms (``room_scene``) seen by ``camera``."""
+    textures = load_photos(photos)
+    frames = []
+    for seed in range(first_seed, first_seed + count):
+        left, right, depth = render(room_scene(seed, textures), camera, seed, noise=noise)
         frames.append((left, right, depth, camera))
     return frames
 
@@ -181,9 +262,13 @@ def main() -> None:
     parser.add_argument('--out', type=Path, default=Path('out/outside'))
     parser.add_argument('--count', type=int, default=3)
     parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS)
+    parser.add_argument('--first-seed', type=int, default=7_000_000)
+    parser.add_argument('--kind', choices=('road', 'periodic', 'indoor'), default='road')
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    for index, (left, right, depth, _) in enumerate(outside_road_frames(args.count, photos=args.photos)):
+    frames = indoor_frames(args.count, photos=args.photos, first_seed=args.first_seed) if args.kind == 'indoor' else \
+        outside_road_frames(args.count, photos=args.photos, first_seed=args.first_seed, periodic=args.kind == 'periodic')
+    for index, (left, right, depth, _) in enumerate(frames):
         cv2.imwrite(str(args.out / f'{index}_left.png'), cv2.cvtColor(left, cv2.COLOR_RGB2BGR))
         cv2.imwrite(str(args.out / f'{index}_right.png'), cv2.cvtColor(right, cv2.COLOR_RGB2BGR))
         shown = np.where(np.isfinite(depth), 255 * np.clip(depth / 100, 0, 1), 0).astype(np.uint8)
