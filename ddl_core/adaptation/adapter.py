@@ -14,7 +14,7 @@ from ddl_core.adaptation.losses import edge_aware_smoothness, photometric_loss, 
 from ddl_core.adaptation.proxy import sgbm_proxy
 from ddl_core.errors import ConfigError
 from ddl_core.geometry import StereoCamera
-from ddl_core.guidance import sgbm_hints
+from ddl_core.guidance import Hints, sgbm_hints
 from ddl_core.model import DDLNet
 from ddl_core.model.planes import make_depth_planes
 
@@ -105,8 +105,11 @@ class Adapter:
         return slice(top, top + crop_h), slice(left, left + crop_w)
 
     def step(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera,
-             proxy: tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]] | None = None) -> StepLosses:
-        """One gradient step on a random crop of the pair (uint8 RGB, the camera's size)."""
+             proxy: tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]] | None = None,
+             hints: Hints | None = None) -> StepLosses:
+        """One gradient step on a random crop of the pair (uint8 RGB, the camera's size); ``hints``:
+        a guided network's SGBM hints for the pair (made here when None; a caller adapting on the
+        same pair again passes them, they do not change)."""
         cfg = self.config
         if proxy is None and cfg.proxy_weight > 0:
             proxy = sgbm_proxy(left, right, camera, min_depth=cfg.min_depth, max_depth=cfg.max_depth)
@@ -124,7 +127,8 @@ class Adapter:
         hint_inputs: tuple[torch.Tensor, ...] = ()
         if self.model.guided:
             # A guided network adapts as it runs: with the SGBM hints the estimator would give it.
-            hints = sgbm_hints(left, right, camera, min_depth=cfg.min_depth, max_depth=cfg.max_depth)
+            if hints is None:
+                hints = sgbm_hints(left, right, camera, min_depth=cfg.min_depth, max_depth=cfg.max_depth)
             hint_inputs = tuple(torch.from_numpy(np.ascontiguousarray(m[rows, cols]))[None, None]
                                 for m in (hints.depth, hints.confidence))
         fb = torch.tensor([camera.focal_baseline], dtype=torch.float32)

@@ -17,6 +17,7 @@ from ddl_core.data.datasets import StereoFrames
 from ddl_core.errors import DDLError
 from ddl_core.fill import background_fill
 from ddl_core.geometry import StereoCamera
+from ddl_core.guidance import Hints, sgbm_hints
 from ddl_core.inference import DepthEstimator
 from ddl_core.model import DDLNet
 from ddl_core.postprocess import PostProcessing
@@ -156,6 +157,7 @@ def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *,
     train, held = split_held_out(len(frames), held_out)
     tiles = set(train) == set(held)            # nothing to hold out whole: hold out tiles of each pair
     proxies: dict[int, tuple[np.ndarray, np.ndarray]] = {}      # SGBM proxy per frame, computed once
+    hints: dict[int, Hints] = {}                                  # and a guided network's SGBM hints
 
     def proxy_of(index: int) -> tuple[np.ndarray, np.ndarray]:
         if index not in proxies:
@@ -195,8 +197,10 @@ def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *,
         index = train[int(rng.integers(len(train)))]
         left, right, _, camera = frames.read(index)
         training_proxy = pieces(index)[0] if config.proxy_weight > 0 else None
+        if model.guided and index not in hints:      # the pair's SGBM hints do not change: made once
+            hints[index] = sgbm_hints(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
         try:
-            result = adapter.step(left, right, camera, training_proxy)
+            result = adapter.step(left, right, camera, training_proxy, hints.get(index))
         except Exception as error:      # one line for the CLI: which pair, what failed
             raise DDLError(f'adaptation step {adapter.steps + 1} failed on pair {index}: '
                            f'{type(error).__name__}: {str(error).strip().splitlines()[-1] if str(error).strip() else ""}'

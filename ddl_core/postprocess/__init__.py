@@ -209,9 +209,8 @@ def check_against_classical(depth: FloatMap, scale_uncertainty: FloatMap, classi
                             published: BoolMap | None, tolerance: float = 0.0) -> tuple[FloatMap, FloatMap, BoolMap]:
     """(depth, SU, replaced): where SGBM answered (``classical``, metres) and no hint is ``published``,
     the network's depth stays where it agrees with SGBM's within the network's SU (plus ``tolerance``
-    px of disparity), and takes SGBM's
-    value (with SGBM's precision, ``CLASSICAL_DISPARITY_SIGMA``, as its SU) where it does not, or
-    where the network has none.
+    px of disparity), and takes SGBM's value (with SGBM's precision, ``CLASSICAL_DISPARITY_SIGMA``,
+    as its SU) where it does not, or where the network has none.
 
     A confident network that moved far from a classical match it was shown has no way to say why;
     SGBM's answer, left-right checked, is the safer of the two (a network guess on a fine periodic

@@ -310,3 +310,35 @@ def test_with_no_options_the_estimator_is_the_node_and_bare_is_explicit(model: D
     assert DepthEstimator(model, min_texture=None).post.min_texture == 0       # None: off, as before
     with pytest.raises(ValueError, match='min_texture'):
         PostProcessing(min_texture=-1.0)
+
+
+def test_sgbm_values_are_measurements_and_the_classical_check_keeps_the_network_honest() -> None:
+    from ddl_core.guidance import Hints
+    from ddl_core.postprocess import PostProcessing, check_against_classical
+    # fB = 100 px m: 1 px of disparity at 10 m is 1 m of depth.
+    camera = StereoCamera(fx=100, fy=100, cx_left=20, cx_right=20, cy=1, baseline=1.0, width=40, height=2)
+    network = np.full((2, 40), 10.0, np.float32)
+    scale = np.full((2, 40), 0.5, np.float32)
+    classical = np.full((2, 40), np.nan, np.float32)
+    classical[:, 30] = 10.9                  # within SU + 1 px: the network's depth stays
+    classical[:, 31] = 12.0                  # 2 m away, SU 0.5 m + 1 px (1.44 m): SGBM's answer
+    depth, su, replaced = check_against_classical(network, scale, classical, camera, published=None, tolerance=1.0)
+    assert depth[0, 30] == 10.0 and depth[0, 31] == 12.0 and replaced.sum() == 2
+    assert su[0, 31] == pytest.approx(12.0 ** 2 / 100 * 1.0)
+    assert not check_against_classical(network, scale, classical, camera, published=None, tolerance=5.0)[2].any()
+    # A kept hint clamped to the range's far end is published there (the network's own depth at an
+    # end is "saturated": no estimate); the classical check replaces the network's far guess.
+    hint_depth = np.full((2, 40), np.nan, np.float32)
+    hint_depth[:, 25] = 80.0
+    hints = Hints(depth=hint_depth, confidence=np.where(np.isfinite(hint_depth), 1.0, 0.0).astype(np.float32),
+                  sigma=np.where(np.isfinite(hint_depth), 0.5, np.inf).astype(np.float32), classical=classical)
+    network[:, 35] = 80.0                    # the network saturated at the far end
+    images = np.zeros((2, 40, 3), np.float32)
+    post = PostProcessing(guidance='topic', min_texture=0.0, texture_noise_ratio=0.0, occlusion_fill=False)
+    done = post.apply(network, scale, images, images, camera, min_depth=1.0, max_depth=80.0, hints=hints,
+                      trust=np.ones((2, 40), np.float32))
+    assert (done.depth[:, 25] == 80.0).all() and np.isnan(done.depth[:, 35]).all()
+    assert (done.depth[:, 31] == 12.0).all() and done.classical is not None and done.classical[:, 31].all()
+    off = post.replace(classical_check=False).apply(network, scale, images, images, camera, min_depth=1.0,
+                                                    max_depth=80.0, hints=hints, trust=np.ones((2, 40), np.float32))
+    assert (off.depth[:, 31] == 10.0).all() and off.classical is None

@@ -86,3 +86,28 @@ def test_noise_is_estimated_and_raises_the_threshold_for_a_noisier_camera() -> N
     # Shading is not noise: a smooth ramp does not raise the estimate.
     ramp = np.broadcast_to(np.linspace(40, 200, 300), (200, 300)).astype(np.uint8)
     assert noise_sigma(ramp) < 0.3
+
+
+def test_sgbm_values_plain_regions_need_a_share_and_grow_only_into_their_colour() -> None:
+    rng = np.random.default_rng(4)
+    image = np.clip(150 + rng.normal(0, 1.5, (60, 120, 3)), 0, 255)             # a plain sky ...
+    image[30:] = rng.integers(0, 120, (30, 120, 3))                            # ... over a darker textured board
+    image = image.astype(np.uint8)
+    # Noise leaves a quarter of the sky just above a 0.15 threshold; where 0.4 of the 9x9 square
+    # is plain, the pixel is too: more of the sky is plain, none of the board.
+    per_pixel, shared = (textureless_mask(image, min_texture=0.15, min_share=share) for share in (0.0, 0.4))
+    assert 0.6 < per_pixel[:24].mean() < shared[:24].mean() and not shared[34:].any()
+    disc = textureless_mask(image, min_texture=0.5, margin=5)
+    rule = textureless_mask(image, min_texture=0.5, margin=5, colour_tolerance=4.0, min_share=0.4)
+    assert disc[:30].all() and rule[:26].all()                                 # the sky is plain either way
+    # The disc eats the board's top rows beside the sky, the colour rule stays out of them.
+    assert disc[30:33].mean() > 0.9 and rule[31:35].mean() < 0.05
+    from ddl_core.texture import grow_by_colour
+    seed = np.zeros((10, 10), bool)
+    seed[:, :2] = True
+    colours = np.full((10, 10, 3), 150, np.uint8)
+    colours[:, 6:] = 60
+    grown = grow_by_colour(seed, colours, steps=8, tolerance=4.0)
+    assert grown[:, :6].all() and not grown[:, 6:].any()                      # grown up to the colour edge
+    assert grow_by_colour(seed, colours, steps=2, tolerance=4.0)[:, :4].all()
+    assert not grow_by_colour(seed, colours, steps=2, tolerance=4.0)[:, 4:].any()   # one ring per step

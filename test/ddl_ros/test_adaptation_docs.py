@@ -33,7 +33,8 @@ def write_bag(path: Path, camera, count: int = 2) -> list:  # type: ignore[no-un
 def documented_commands(text: str) -> list[str]:
     """The ddl-adapt command lines of a text (continuation lines joined, [optional] parts dropped)."""
     joined = re.sub(r'\\\n\s*', ' ', text)
-    commands = [match.group(0) for match in re.finditer(r'(?:\.venv/bin/)?ddl-adapt [^\n`]*', joined)]
+    # A command line: at a line's start (after indentation), the program then its first option.
+    commands = [match.group(1) for match in re.finditer(r'^\s*((?:\.venv/bin/)?ddl-adapt --[^\n`]*)', joined, re.M)]
     return [re.sub(r'\s*\[[^\]]*\]', '', command).strip() for command in commands]
 
 

@@ -2,7 +2,12 @@
 from __future__ import annotations
 
 import os
+import re
+import shlex
+import shutil
+import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -89,47 +94,52 @@ def test_weights_that_do_worse_on_the_held_out_labels_never_reach_inference(tmp_
     assert all(torch.equal(value, original.state_dict()[key]) for key, value in published.items())
 
 
+def start_node(command: list[str], *, cwd: Path, log: Path) -> tuple[subprocess.Popen, Driver]:  # type: ignore[type-arg]
+    """The node as its own process (output to ``log``) and a driver once the node listens."""
+    with log.open('w') as sink:
+        process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, cwd=cwd,
+                                   env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    driver = Driver()
+    if not driver.wait_for(lambda: all(p.get_subscription_count() for p in driver.pubs.values()), timeout=60):
+        driver.close()
+        process.terminate()
+        raise AssertionError(log.read_text())
+    return process, driver
+
+
+def diagnostic(driver: Driver, key: str) -> int:
+    """The newest value of an integer diagnostics key (0 before the node published it)."""
+    for array in reversed(driver.diagnostics):
+        values = {kv.key: kv.value for kv in array.status[0].values}
+        if key in values:
+            return int(values[key])
+    return 0
+
+
 def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(tmp_path: Path) -> None:
     weights = tmp_path / 'adapted.pt'
     command = node_command(['num_threads:=1', 'adaptation.enabled:=true', 'adaptation.every_n_sets:=1',
                             'adaptation.crop_height:=128', 'adaptation.crop_width:=256', 'adaptation.validate_every:=2',
                             f'adaptation.save_path:={weights}', 'adaptation.save_period_sec:=2.0'])
     log = tmp_path / 'node.log'
-    with log.open('w') as sink:
-        process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, cwd=ROOT,
-                                   env=dict(os.environ, PYTHONUNBUFFERED='1'))
-    driver = Driver()
+    process, driver = start_node(command, cwd=ROOT, log=log)
     try:
-        assert driver.wait_for(lambda: all(p.get_subscription_count() for p in driver.pubs.values()), timeout=60), \
-            log.read_text()
         stamp = 5_000_000_000_000
         answered = 0
         deadline = time.monotonic() + 120
 
-        def steps() -> int:
-            for array in reversed(driver.diagnostics):
-                values = {kv.key: kv.value for kv in array.status[0].values}
-                if 'adaptation_steps' in values:
-                    return int(values['adaptation_steps'])
-            return 0
-        def value(key: str) -> int:
-            for array in reversed(driver.diagnostics):
-                values = {kv.key: kv.value for kv in array.status[0].values}
-                if key in values:
-                    return int(values[key])
-            return 0
-
         def validations() -> int:
-            return value('adaptation_kept') + value('adaptation_rejected')
-        while time.monotonic() < deadline and (answered < 6 or steps() < 2 or validations() < 1):
+            return diagnostic(driver, 'adaptation_kept') + diagnostic(driver, 'adaptation_rejected')
+        while time.monotonic() < deadline and (answered < 6 or diagnostic(driver, 'adaptation_steps') < 2
+                                               or validations() < 1):
             driver.publish(*good_set(stamp))
             if driver.wait_for(lambda stamp=stamp: stamp in driver.received['depth/image'], timeout=5.0):
                 answered += 1
             stamp += 100_000_000
         assert answered >= 6, log.read_text()
-        assert steps() >= 2 and validations() >= 1, log.read_text()
+        assert diagnostic(driver, 'adaptation_steps') >= 2 and validations() >= 1, log.read_text()
         assert 'adapted weights' in log.read_text()          # each validation's verdict is logged
-        if value('adaptation_kept'):
+        if diagnostic(driver, 'adaptation_kept'):
             assert driver.wait_for(weights.is_file, timeout=10.0)
             _, metadata = load_checkpoint(weights)
             assert metadata['source'] == 'live' and metadata['adaptation_steps'] >= 1
@@ -141,11 +151,6 @@ def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(
 
 def test_the_documented_live_adaptation_command_runs(tmp_path: Path) -> None:
     """docs/node.md's live-adaptation command, as written (from a folder of its own: out/live.pt)."""
-    import re
-    import shlex
-    import shutil
-    import signal
-    import sys
     text = re.sub(r'\\\n\s*', ' ', (ROOT / 'docs' / 'node.md').read_text())
     found = [m.group(0) for m in re.finditer(r'\.venv/bin/python -m ddl_ros\.stereo_depth_node [^\n`]*', text)
              if 'adaptation.enabled:=true' in m.group(0)]
@@ -154,13 +159,8 @@ def test_the_documented_live_adaptation_command_runs(tmp_path: Path) -> None:
     assert argv[0] == '.venv/bin/python'
     shutil.copytree(ROOT / 'config', tmp_path / 'config')
     log = tmp_path / 'node.log'
-    with log.open('w') as sink:
-        process = subprocess.Popen([sys.executable, *argv[1:]], stdout=sink, stderr=subprocess.STDOUT, cwd=tmp_path,
-                                   env=dict(os.environ, PYTHONUNBUFFERED='1'))
-    driver = Driver()
+    process, driver = start_node([sys.executable, *argv[1:]], cwd=tmp_path, log=log)
     try:
-        assert driver.wait_for(lambda: all(p.get_subscription_count() for p in driver.pubs.values()), timeout=60), \
-            log.read_text()
         stamp = 7_000_000_000_000
         answered = 0
         deadline = time.monotonic() + 90
@@ -170,9 +170,7 @@ def test_the_documented_live_adaptation_command_runs(tmp_path: Path) -> None:
                 answered += 1
             stamp += 100_000_000
         assert answered >= 12, log.read_text()
-        assert driver.wait_for(lambda: any(
-            kv.key == 'adaptation_steps' and int(kv.value) >= 1 for array in driver.diagnostics
-            for kv in array.status[0].values), timeout=30.0), log.read_text()
+        assert driver.wait_for(lambda: diagnostic(driver, 'adaptation_steps') >= 1, timeout=30.0), log.read_text()
     finally:
         driver.close()
         process.send_signal(signal.SIGINT)

@@ -91,3 +91,23 @@ def test_config_and_split_validation() -> None:
     train, held = split_held_out(10, 2)
     assert held == [4, 9] and sorted(train + held) == list(range(10))
     assert split_held_out(1, 2) == ([0], [0])        # one pair: test-time adaptation on itself
+
+
+def test_weights_that_do_worse_on_held_out_labels_are_not_kept() -> None:
+    from ddl_core.adaptation.holdout import held_out_tiles
+    frames = Frames([23])
+    low, high = frames.items[0][4]
+    model, _ = load_checkpoint(UNGUIDED)
+    start = {key: value.clone() for key, value in model.state_dict().items()}
+    # A learning rate far too high (and no rollback): every step makes the network worse.
+    config = AdaptConfig(lr=5e-2, crop=(192, 320), min_depth=low, max_depth=high, divergence_factor=1e9)
+    report = adapt_on_frames(model, frames, config, steps=6, held_out=0, validate_every=3)
+    assert report.held_out == 'tiles' and not report.kept
+    assert report.held_out_after == report.held_out_before        # nothing beat the start
+    assert 'the starting weights are kept' in report.verdict()
+    for key, value in model.state_dict().items():                 # the model is back at its start
+        torch.testing.assert_close(value, start[key])
+    tiles = held_out_tiles(192, 320)
+    assert 0.1 < tiles.mean() < 0.15 and tiles[:, :48].any() and tiles[:, -48:].any()   # 1 in 8, everywhere
+    with pytest.raises(DDLError, match='validate_every'):
+        adapt_on_frames(model, frames, config, steps=1, validate_every=0)
