@@ -19,7 +19,10 @@ docs/benchmarks.md and a fresh held-out set is added):
 * ``indoor``: 4 rooms (``room_scene``) seen by a compact camera whose principal points differ by
   16 px (``INDOOR_CAMERA``), 0.3-10 m;
 * ``road-7300000``: 3 new road scenes, 1-80 m;
-* ``periodic-7400000``: 3 road scenes with fine repetitive facades, 1-80 m.
+* ``periodic-7400000``: 3 road scenes with fine repetitive facades, 1-80 m;
+* ``indoor-offset``: 4 new rooms (seeds 7700000+) seen by the compact camera with cx_right -
+  cx_left = 40 px, 0.3-10 m: the fresh held-out set added after a change checked on aloe and the
+  crop (SGBM's right border with a negative window start, docs/benchmarks.md).
 
 Methods, on the same frames in one run: ``SGBM`` (the strongest plain OpenCV SGBM: 3-way, colour,
 padded, over the range's window, ``ddl_core.baselines.sgbm_depth``), ``SGBM in range, smoothed``
@@ -46,6 +49,7 @@ Road sets report each scene's 10 m bins beyond 40 m too (the goals hold per scen
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -56,7 +60,7 @@ import cv2
 import numpy as np
 
 from bench.accuracy import Frame, motorcycle_frames
-from bench.outside_scenes import DEFAULT_PHOTOS, indoor_frames, outside_road_frames
+from bench.outside_scenes import DEFAULT_PHOTOS, INDOOR_CAMERA, indoor_frames, outside_road_frames
 from ddl_core.baselines import sgbm_depth
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.fill import background_fill
@@ -66,7 +70,7 @@ from ddl_core.inference import DepthEstimator
 
 FAR_BINS = ((40.0, 50.0), (50.0, 60.0), (60.0, 70.0), (70.0, 80.0))
 SELECTION = ('motorcycle', 'road-7100000', 'road-7200000')
-HELD_OUT = ('aloe', 'motorcycle-crop', 'indoor', 'road-7300000', 'periodic-7400000')
+HELD_OUT = ('aloe', 'motorcycle-crop', 'indoor', 'road-7300000', 'periodic-7400000', 'indoor-offset')
 #: f (px), B (m) and doffs (px) of Middlebury 2006 at full size (its site: f 3740 px, B 160 mm;
 #: Aloe's dmin 270 px); the half-size pair divides f and doffs by 2.
 ALOE_FULL = (3740.0, 0.160, 270.0)
@@ -130,6 +134,9 @@ def load_set(name: str, *, aloe: Path | None, photos: Path) -> SceneSet:
         return SceneSet(name, aloe_frames(aloe), (1.0, 2.4), False)
     if name == 'indoor':
         return SceneSet(name, indoor_frames(4, photos=photos), (0.3, 10.0), False)
+    if name == 'indoor-offset':       # added after the right-border fix was checked on aloe and the crop
+        camera = dataclasses.replace(INDOOR_CAMERA, cx_right=INDOOR_CAMERA.cx_left + 40.0)
+        return SceneSet(name, indoor_frames(4, photos=photos, first_seed=7_700_000, camera=camera), (0.3, 10.0), False)
     kind, _, seed = name.partition('-')
     if kind in ('road', 'periodic') and seed.isdigit():
         count = 8 if name in SELECTION else 3

@@ -7,6 +7,7 @@ flatters any method compared against it.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import cv2
@@ -100,9 +101,9 @@ def sgbm_matches(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], wind
 
 def _opencv_sgbm(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], window: SearchWindow, *,
                  block_size: int, pad: bool) -> npt.NDArray[np.float32]:
-    border = window.pad_columns(pad=pad)
-    if border:
-        left, right = (np.asarray(cv2.copyMakeBorder(image, 0, 0, border, 0, cv2.BORDER_REPLICATE), np.uint8)
+    border, right_border = window.pad_columns(pad=pad), window.right_pad_columns(pad=pad)
+    if border or right_border:
+        left, right = (np.asarray(cv2.copyMakeBorder(image, 0, 0, border, right_border, cv2.BORDER_REPLICATE), np.uint8)
                        for image in (left, right))
     channels = left.shape[2] if left.ndim == 3 else 1
     matcher = cv2.StereoSGBM.create(
@@ -113,7 +114,14 @@ def _opencv_sgbm(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], wind
     fixed_point = matcher.compute(np.ascontiguousarray(left), np.ascontiguousarray(right))  # disparity * 16
     valid = fixed_point > (matcher.getMinDisparity() - 1) * 16
     disparity = np.where(valid, fixed_point.astype(np.float32) / 16.0, np.float32(np.nan)).astype(np.float32)
-    return np.ascontiguousarray(disparity[:, border:])
+    disparity = disparity[:, border:border + window.width]
+    if right_border:
+        # The right padding is there for pixels whose match lies inside the right image; a match
+        # right of it is the padding's guess (it doubled SGBM's error on a pair with a 135 px offset).
+        columns = np.arange(window.width, dtype=np.float32)[None, :]
+        with np.errstate(invalid='ignore'):
+            disparity = np.where(columns - disparity > window.width - 1, np.float32(np.nan), disparity)
+    return np.ascontiguousarray(disparity, dtype=np.float32)
 
 
 class BandedMatches(NamedTuple):
@@ -124,7 +132,7 @@ class BandedMatches(NamedTuple):
 
 def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, *,
                           min_depth: float, max_depth: float, full_size_disparities: int = 128,
-                          margin: float = 8.0, phases: int = 1) -> BandedMatches:
+                          margin: float = 8.0, phases: int = 1, window: SearchWindow | None = None) -> BandedMatches:
     """(disparity px, from_half_size, raw) over the range's window for a fraction of ``sgbm_disparity``'s cost.
 
     SGBM's cost grows with the disparities searched; the near end of a range needs most of them
@@ -139,13 +147,14 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     band's phase 0 where it answers inside the band, the half-size match elsewhere. On the outside
     road scenes (1-80 m, 128 at full size) the hints cost 0.4 of the time, and the guided default
     is as accurate with them (docs/benchmarks.md). ``phases`` (``sgbm_disparity``) applies to the
-    full-size band, where the range is far and a disparity's precision matters most.
+    full-size band, where the range is far and a disparity's precision matters most. ``window``:
+    the full-size window (default: the range's; ``ddl_core.guidance.sgbm_hints`` passes a capped one).
     """
     if full_size_disparities % 16 or full_size_disparities <= 0:
         raise ValueError(f'full_size_disparities must be a positive multiple of 16, got {full_size_disparities}')
     if margin < 0:
         raise ValueError(f'margin must be >= 0 px, got {margin}')
-    window = search_window(camera, min_depth=min_depth, max_depth=max_depth)
+    window = window or search_window(camera, min_depth=min_depth, max_depth=max_depth)
     if full_size_disparities >= window.num_disparities:          # the band covers the range: plain SGBM
         whole = sgbm_matches(left, right, window, phases=phases)
         return BandedMatches(whole.disparity, np.zeros(whole.disparity.shape, bool), whole.raw)
@@ -153,7 +162,11 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     size = (max(16, int(round(width * 0.5))), max(16, int(round(height * 0.5))))
     small = camera.resized(*size)
     small_pair = [np.asarray(cv2.resize(image, size, interpolation=cv2.INTER_AREA), np.uint8) for image in (left, right)]
-    half = sgbm_disparity(small_pair[0], small_pair[1], search_window(small, min_depth=min_depth, max_depth=max_depth))
+    # The half-size pass covers the same window (and its cap, if any), in half-size pixels.
+    half_window = search_window(small, min_depth=min_depth, max_depth=max_depth)
+    reach = math.ceil((window.max_disparity + 1) / 2) + 1
+    half = sgbm_disparity(small_pair[0], small_pair[1],
+                          half_window.band(max(16, -(-(reach - half_window.min_disparity + 1) // 16) * 16)))
     band = window.band(full_size_disparities)
     full, full_raw = sgbm_matches(left, right, band, phases=phases)
     # Half-size disparities in full-size pixels (the offset scales with the image too).

@@ -131,13 +131,11 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     window = search_window(small, min_depth=min_depth, max_depth=max_depth)
     if max_disparities is not None:      # the cap, from the far end: nearer depths stay unmatched
         window = window.band(max(16, max_disparities // 16 * 16))
-    # The nearest depth the window reaches, for the banded search (the same window from the range).
-    reach = window.max_disparity - small.cx_offset
-    nearest = max(min_depth, small.focal_baseline / reach) if reach > 0 else min_depth
     coarse: npt.NDArray[np.bool_] | None = None
     if scale == 1.0 and 0 < full_size_disparities < window.num_disparities:
-        disparity, coarse, raw = banded_sgbm_disparity(left, right, small, min_depth=nearest, max_depth=max_depth,
-                                                       full_size_disparities=full_size_disparities, phases=phases)
+        disparity, coarse, raw = banded_sgbm_disparity(left, right, small, min_depth=min_depth, max_depth=max_depth,
+                                                       full_size_disparities=full_size_disparities, phases=phases,
+                                                       window=window)
     else:
         disparity, raw = sgbm_matches(left, right, window, phases=phases)
     if smoothing:

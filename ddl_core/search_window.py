@@ -59,10 +59,16 @@ class SearchWindow:
         too (it leaves x < min_disparity + num_disparities unmatched); 0 without ``pad``."""
         return max(0, self.min_disparity + self.num_disparities) if pad else 0
 
+    def right_pad_columns(self, *, pad: bool = True) -> int:
+        """Columns replicated on the right: with a negative ``min_disparity`` OpenCV leaves the last
+        -min_disparity columns unmatched (x >= width + min_disparity); 0 without ``pad``."""
+        return max(0, -self.min_disparity) if pad else 0
+
     def fits(self, *, pad: bool) -> bool:
-        """Whether OpenCV can run this window on the (padded) image without failing."""
-        width = self.width + self.pad_columns(pad=pad)
-        return self.num_disparities <= width and self.min_disparity + self.num_disparities <= width
+        """Whether OpenCV can run this window on the (padded) image without failing: it needs
+        num_disparities and min_disparity + num_disparities below the width (OpenCV 5.1, measured)."""
+        width = self.width + self.pad_columns(pad=pad) + self.right_pad_columns(pad=pad)
+        return self.num_disparities < width and self.min_disparity + self.num_disparities < width
 
     def band(self, count: int) -> SearchWindow:
         """The first ``count`` disparities of this window (from its far end)."""
@@ -89,15 +95,15 @@ def search_window(camera: StereoCamera, *, min_depth: float, max_depth: float, p
     width = camera.width
     far = float(camera.depth_to_disparity(max_depth))
     near = float(camera.depth_to_disparity(min_depth))
-    low = max(math.floor(far) - far_margin, -(width - 16))
-    high = min(math.ceil(near) + NEAR_MARGIN, width - 1)
-    if low > width - 16:
+    if far >= width:        # as ddl_core.geometry.range_problem: no pixel can match the far end
         raise ValueError(f'{max_depth:g} m is {far:.4g} px of disparity, beyond a {width}-px image')
+    low = min(max(math.floor(far) - far_margin, -(width - 16)), width - 17)
+    high = min(math.ceil(near) + NEAR_MARGIN, width - 1)
     count = _multiple_of_16(high - low + 1)
-    if not pad:       # OpenCV needs num_disparities <= width and min_disparity + num_disparities <= width
-        count = min(count, max(16, min(width, width - low) // 16 * 16))
-        if low + count > width:
-            low = width - count
+    if not pad:       # OpenCV needs num_disparities < width and min_disparity + num_disparities < width
+        count = min(count, max(16, (min(width, width - low) - 1) // 16 * 16))
+        if low + count >= width:
+            low = width - count - 1
     reach = min(low + count - 1, width - 1)          # no pixel matches a disparity beyond the width
     unseen = None
     if reach < near:

@@ -5,7 +5,7 @@
 
 Losses (weights in --config YAML, keys of ddl_core.adaptation.AdaptConfig, or flags): SGBM proxy
 labels on confident pixels (default), photometric reconstruction, edge-aware smoothness. Every k-th
-pair is held out and scored before and after (with one pair, a quarter of it in tiles); the adapted
+pair is held out and scored before and after (with one pair, one tile in eight of it); the adapted
 weights are kept only if they lower the error against the held-out proxy labels, else the starting
 weights are written. The output checkpoint loads in the node
 (``checkpoint:``) and records where it came from.

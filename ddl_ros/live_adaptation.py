@@ -1,8 +1,8 @@
 """Live adaptation for the node: a background thread takes a set now and then for one adaptation step.
 
 Inference never waits on it: sets are offered to a one-slot mailbox (a newer one replaces one not
-yet taken), the step runs on a trainable copy of the network. A quarter of every pair's proxy
-labels, in fixed tiles, is never trained on (``ddl_core.adaptation.holdout``): every
+yet taken), the step runs on a trainable copy of the network. One tile in eight of every pair's
+proxy labels is never trained on (``ddl_core.adaptation.holdout``): every
 ``validate_every`` steps the trainable weights and the weights inference runs are scored on the
 held-out labels of the last few pairs, and inference takes the new weights only if they score
 better (one attribute assignment); otherwise it keeps its weights, and that is counted and said.
@@ -66,6 +66,8 @@ class LiveAdaptation:
         self.saves = 0
         self.errors = 0
         self.last_error: str | None = None
+        self.last_error_at = -math.inf       # time.monotonic() of the last failed step
+        self._lock = threading.Lock()        # one step, validation or save at a time
         self._pending: Pair | None = None
         self._condition = threading.Condition()
         self._stop = threading.Event()
@@ -96,6 +98,10 @@ class LiveAdaptation:
 
     def step(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera) -> None:
         """One adaptation step on a pair (its held-out tiles kept out), then a validation when due."""
+        with self._lock:
+            self._step(left, right, camera)
+
+    def _step(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera) -> None:
         config = self.adapter.config
         proxy = sgbm_proxy(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
         training, scoring = split_proxy(proxy, held_out_tiles(camera.height, camera.width))
@@ -103,11 +109,15 @@ class LiveAdaptation:
         losses = self.adapter.step(left, right, camera, training)
         self.last_loss = losses.total
         if self.adapter.steps - self._validated_at >= self.validate_every:
-            self.validate()
+            self._validate()
 
     def validate(self) -> bool:
         """Score the trainable and the published weights on the held-out labels of the last pairs;
         hand the trainable ones to inference if they score better. True when they did."""
+        with self._lock:
+            return self._validate()
+
+    def _validate(self) -> bool:
         self._validated_at = self.adapter.steps
         pairs, config = list(self._pool), self.adapter.config
         candidate = held_out_proxy_error(self.adapter.model, pairs, config)
@@ -131,8 +141,9 @@ class LiveAdaptation:
                 try:
                     self.step(*pair)
                 except Exception as error:
-                    self.errors += 1
                     self.last_error = f'{type(error).__name__}: {error}'.strip().splitlines()[-1][:200]
+                    self.last_error_at = time.monotonic()
+                    self.errors += 1
                     if self.on_error is not None:
                         self.on_error(error)
             if self.save_path is not None and time.monotonic() - self._last_save >= self.save_period_sec:
@@ -140,6 +151,10 @@ class LiveAdaptation:
 
     def save(self) -> Path | None:
         """Write the weights inference runs, unless they did not change since the last write (None then)."""
+        with self._lock:
+            return self._save()
+
+    def _save(self) -> Path | None:
         if self.save_path is None or self.kept == self._saved_kept:
             return None
         self._last_save = time.monotonic()
@@ -154,4 +169,6 @@ class LiveAdaptation:
         """Finish the step in flight, then save (when a path is set)."""
         self._stop.set()
         self._thread.join(timeout=30.0)
+        if self._thread.is_alive():      # a step still running after 30 s: it saves nothing half-done
+            return
         self.save()

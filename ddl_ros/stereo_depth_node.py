@@ -62,6 +62,8 @@ from ddl_ros.sync import StereoSet, StereoSynchronizer
 __all__ = ['StereoDepthNode', 'main']
 
 _THROTTLE_SEC = 5.0
+#: s a failed adaptation step keeps the diagnostics at WARN (a later good step does not clear it sooner).
+_ADAPTATION_WARN_SEC = 60.0
 _MIN_SIDE = 16        # px: below this there is nothing to match
 
 
@@ -518,7 +520,7 @@ class _StereoDepth:
         self._unseen_said.add(key)
         unseen = search_window(camera, min_depth=self.estimator.min_depth, max_depth=self.estimator.max_depth).unseen
         if unseen:
-            self.get_logger().warning(f'SGBM hints: {unseen}; raise min_depth or lower input_scale to see nearer')
+            self.get_logger().warning(f'SGBM hints: {unseen}; raise min_depth to the nearest depth that can be matched')
 
     def _topic_hints(self, stamp: int, frame_id: str, camera: StereoCamera) -> Hints | None:
         """The hints published for this set (hints/depth first, then hints/points), or None.
@@ -588,10 +590,11 @@ class _StereoDepth:
                        KeyValue(key='adaptation_errors', value=str(self.adaptation.errors))]
         level, message = (DiagnosticStatus.WARN, 'frames skipped on bad input') if self.errors else \
             (DiagnosticStatus.OK, 'ok')
-        if self.adaptation is not None and self.adaptation.errors:
-            # A failing adaptation step is not "ok": say why (the last failure).
+        if self.adaptation is not None and now - self.adaptation.last_error_at < _ADAPTATION_WARN_SEC:
+            # A failing adaptation step is not "ok": say why (the last failure, for a minute).
             level = DiagnosticStatus.WARN
-            message = f'adaptation steps failing ({self.adaptation.errors}): {self.adaptation.last_error}'
+            message = (f'adaptation step failed ({self.adaptation.errors} so far): {self.adaptation.last_error}'
+                       + (f'; {message}' if message != 'ok' else ''))
         # Input on some topics but none for 5 s on others (a CameraInfo that never arrives): no set
         # can complete, so say which topic is missing.
         silent = self.silent_topics(now)

@@ -55,6 +55,8 @@ class AdaptationReport:
 
     def verdict(self) -> str:
         """One line: whether the adapted weights stayed, and why."""
+        if not np.isfinite(self.held_out_before):
+            return f'no held-out proxy labels ({self.held_out}) to validate on: the starting weights are kept'
         numbers = (f'held-out proxy error ({self.held_out}) {self.held_out_before:.4f} -> '
                    f'{self.held_out_after:.4f} m')
         if self.kept:
@@ -189,7 +191,8 @@ def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *,
         nonlocal best_error, best_state, validated_at
         validated_at = adapter.steps
         error = held_out_proxy_error(model, scoring_pairs, config)
-        if not np.isfinite(best_error) or error < best_error:
+        # Without held-out labels (NaN) nothing can show the new weights are better: none are kept.
+        if np.isfinite(error) and np.isfinite(best_error) and error < best_error:
             best_error, best_state = error, copy.deepcopy(model.state_dict())
     # Rolled-back steps do not count; a run that keeps diverging still ends (attempts).
     while (not steps or (adapter.steps < steps and attempts < 2 * steps + 10)) and time.perf_counter() < deadline:
@@ -202,6 +205,7 @@ def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *,
         try:
             result = adapter.step(left, right, camera, training_proxy, hints.get(index))
         except Exception as error:      # one line for the CLI: which pair, what failed
+            model.load_state_dict(best_state)          # never left half-adapted
             raise DDLError(f'adaptation step {adapter.steps + 1} failed on pair {index}: '
                            f'{type(error).__name__}: {str(error).strip().splitlines()[-1] if str(error).strip() else ""}'
                            ) from error

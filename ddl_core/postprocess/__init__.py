@@ -174,6 +174,8 @@ class PostProcessing:
                 rejected = rejected | unknown
             invalid = np.where(measured, rejected, invalid)
         depth = np.where(invalid, np.float32(np.nan), depth).astype(np.float32)
+        if classical is not None:
+            classical = classical & ~invalid
         if unknown is not None:       # unknown: an infinite uncertainty, not the network's
             scale = np.where(unknown, np.float32(np.inf), scale)
         if hinted is not None:
@@ -181,6 +183,8 @@ class PostProcessing:
             if self.occlusion_fill:
                 before = depth
                 depth, occluded = occlusion_fill(depth, hinted, camera.focal_baseline)
+                if classical is not None:
+                    classical = classical & ~occluded
                 scale = np.where(occluded, np.maximum(scale, np.abs(depth - before)), scale).astype(np.float32)
                 if self.max_scale_uncertainty:      # the mask's SU threshold holds for the new values too
                     dropped = occluded & (scale > self.max_scale_uncertainty)
@@ -189,8 +193,6 @@ class PostProcessing:
         if self.fill_holes:
             depth, filled = background_fill(depth)
             scale = np.where(filled, np.float32(np.inf), scale)
-        if classical is not None:
-            classical = classical & np.isfinite(depth)
         return PostProcessed(depth=depth, scale_uncertainty=scale.astype(np.float32), filled=filled, hinted=hinted,
                              classical=classical)
 
@@ -219,7 +221,8 @@ def check_against_classical(depth: FloatMap, scale_uncertainty: FloatMap, classi
     candidates = np.isfinite(classical) & (np.ones_like(classical, bool) if published is None else ~published)
     per_pixel = classical * classical / camera.focal_baseline       # metres of depth per px of disparity
     with np.errstate(invalid='ignore'):
-        agrees = np.isfinite(depth) & (np.abs(depth - classical) <= scale_uncertainty + tolerance * per_pixel)
+        agrees = (np.isfinite(depth) & np.isfinite(scale_uncertainty)
+                  & (np.abs(depth - classical) <= scale_uncertainty + tolerance * per_pixel))
     replaced = candidates & ~agrees
     sigma = per_pixel * CLASSICAL_DISPARITY_SIGMA
     return (np.where(replaced, classical, depth).astype(np.float32),

@@ -47,6 +47,9 @@ def test_the_window_covers_the_range_for_any_offset(cx_offset: float, width: int
         assert window.max_disparity <= width + 15 and window.unseen is not None and 'nearer than' in window.unseen
     unpadded = search_window(camera, min_depth=low, max_depth=high, pad=False)
     assert unpadded.fits(pad=False)
+    blank = np.zeros((24, camera.width, 3), np.uint8)
+    for each, pad in ((window, True), (unpadded, False)):      # OpenCV runs every one of them
+        assert sgbm_disparity(blank, blank, each, pad=pad).shape == (24, camera.width)
 
 
 def test_a_near_min_depth_on_a_wide_camera_is_clamped_not_a_crash() -> None:
@@ -126,12 +129,44 @@ def test_on_a_cropped_real_pair_the_window_keeps_the_right_border() -> None:
     window = search_window(camera, min_depth=2.0, max_depth=6.0)
     depth = camera.disparity_to_depth(sgbm_disparity(left, right, window))
     count = (window.max_disparity - math.floor(camera.cx_offset) + 16) // 16 * 16
-    old = camera.disparity_to_depth(sgbm_disparity(left, right, SearchWindow(math.floor(camera.cx_offset), count, width)))
+    # As before: from "infinity", and OpenCV alone on the right (x >= width + min_disparity unmatched;
+    # the left padding, which the old search had, does not reach the right third).
+    old = camera.disparity_to_depth(sgbm_disparity(left, right, SearchWindow(math.floor(camera.cx_offset), count, width),
+                                                   pad=False))
     third = slice(2 * width // 3, None)
     matched, matched_before = ((np.isfinite(d) & known)[:, third].sum() for d in (depth, old))
-    assert matched > 1.25 * matched_before              # 0.50 against 0.36 of the right third
+    # 0.65 against 0.36 of the right third (matches right of the right image are dropped), as accurate
+    assert matched > 1.6 * matched_before
+    right_third = (np.isfinite(depth) & known)[:, third]
+    assert np.abs(depth - truth)[:, third][right_third].mean() < 0.06                  # 0.048 m
     valid = np.isfinite(depth) & known
     hints = sgbm_hints(left, right, camera, min_depth=2.0, max_depth=6.0)
     hinted = hints.valid & valid
     assert hinted.sum() > 0.97 * valid.sum()
     assert np.abs(hints.depth - truth)[hinted].mean() < np.abs(depth - truth)[hinted].mean()     # 0.050 vs 0.058 m
+
+
+def test_a_negative_window_start_still_matches_the_right_border() -> None:
+    # OpenCV leaves x >= width + min_disparity unmatched; the padding on the right gives them back.
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 256, (48, 240, 3), dtype=np.uint8)
+    right = np.ascontiguousarray(np.roll(left, -5, axis=1))          # disparity +5 everywhere but the last 5 columns
+    window = SearchWindow(-40, 64, 240)
+    disparity = sgbm_disparity(left, right, window)
+    assert np.isfinite(disparity[:, 200:230]).mean() > 0.9
+    assert np.median(disparity[:, 200:230][np.isfinite(disparity[:, 200:230])]) == pytest.approx(5.0, abs=0.25)
+    unpadded = sgbm_disparity(left, right, window, pad=False)
+    assert not np.isfinite(unpadded[:, 200:]).any()                   # what OpenCV alone does
+
+
+def test_a_capped_window_holds_for_the_banded_search_too() -> None:
+    camera = DRIVINGSTEREO_HALF.resized(440, 200)
+    sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
+    capped = search_window(camera, min_depth=0.6, max_depth=80.0).band(96)
+    from ddl_core.baselines import banded_sgbm_disparity
+    banded = banded_sgbm_disparity(sample.left, sample.right, camera, min_depth=0.6, max_depth=80.0,
+                                   full_size_disparities=48, window=capped)
+    assert np.nanmax(banded.raw) <= capped.max_disparity + 2           # nothing nearer than the cap
+    hints = sgbm_hints(sample.left, sample.right, camera, min_depth=0.6, max_depth=80.0, max_disparities=96)
+    with np.errstate(invalid='ignore'):
+        assert np.nanmax(camera.depth_to_disparity(hints.depth)) <= capped.max_disparity + 2
