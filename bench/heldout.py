@@ -22,7 +22,9 @@ docs/benchmarks.md and a fresh held-out set is added):
 * ``periodic-7400000``: 3 road scenes with fine repetitive facades, 1-80 m;
 * ``indoor-offset``: 4 new rooms (seeds 7700000+) seen by the compact camera with cx_right -
   cx_left = 40 px, 0.3-10 m: the fresh held-out set added after a change checked on aloe and the
-  crop (SGBM's right border with a negative window start, docs/benchmarks.md).
+  crop (SGBM's right border with a negative window start, docs/benchmarks.md);
+* ``road-7500000``: 3 new road scenes, 1-80 m: the fresh held-out set added after a change checked
+  on road-7300000 (the network's depth that SGBM confirms keeps the network's texture test).
 
 Methods, on the same frames in one run: ``SGBM`` (the strongest plain OpenCV SGBM: 3-way, colour,
 padded, over the range's window, ``ddl_core.baselines.sgbm_depth``), ``SGBM in range, smoothed``
@@ -70,7 +72,7 @@ from ddl_core.inference import DepthEstimator
 
 FAR_BINS = ((40.0, 50.0), (50.0, 60.0), (60.0, 70.0), (70.0, 80.0))
 SELECTION = ('motorcycle', 'road-7100000', 'road-7200000')
-HELD_OUT = ('aloe', 'motorcycle-crop', 'indoor', 'road-7300000', 'periodic-7400000', 'indoor-offset')
+HELD_OUT = ('aloe', 'motorcycle-crop', 'indoor', 'road-7300000', 'periodic-7400000', 'indoor-offset', 'road-7500000')
 #: f (px), B (m) and doffs (px) of Middlebury 2006 at full size (its site: f 3740 px, B 160 mm;
 #: Aloe's dmin 270 px); the half-size pair divides f and doffs by 2.
 ALOE_FULL = (3740.0, 0.160, 270.0)

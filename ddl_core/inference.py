@@ -127,7 +127,7 @@ class DepthEstimator:
                  hint_agreement: float | object = _KEEP, hint_trust: float | object = _KEEP,
                  classical_check: bool | object = _KEEP, classical_tolerance: float | object = _KEEP,
                  hint_texture_margin: int | object = _KEEP, hint_texture_colour: float | object = _KEEP,
-                 hint_texture_share: float | object = _KEEP):
+                 hint_texture_share: float | object = _KEEP, hint_plain_patch: int | object = _KEEP):
         config = model.config
         options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes,
                        occlusion_fill=occlusion_fill, min_texture=min_texture,
@@ -138,7 +138,7 @@ class DepthEstimator:
                        hint_agreement=hint_agreement, hint_trust=hint_trust,
                        classical_check=classical_check, classical_tolerance=classical_tolerance,
                        hint_texture_margin=hint_texture_margin, hint_texture_colour=hint_texture_colour,
-                       hint_texture_share=hint_texture_share)
+                       hint_texture_share=hint_texture_share, hint_plain_patch=hint_plain_patch)
         # None (the old "off") is 0 for the thresholds.
         changes = {name: (0.0 if value is None else value) for name, value in options.items() if value is not _KEEP}
         self.settings = DepthSettings(

@@ -16,10 +16,14 @@
    SGBM's own values (kept hints, the check's answers) the plain regions are those with at least
    ``hint_texture_share`` of their 9x9 square plain, grown by ``hint_texture_margin`` px only into
    the plain region's colour (``hint_texture_colour`` levels): the sky beside an edge, where
-   matchers spread the foreground's depth, and not a low-textured far facade;
+   matchers spread the foreground's depth, and not a low-textured far facade; a plain patch open
+   to no image edge or within a ``hint_plain_patch`` px square is not plain for them (SGBM's
+   values there are the surface's interpolation: ``ddl_core.texture.enclosed_patches``). Where
+   the network's depth agreed with SGBM's answer, SGBM confirms it (step 4), and its own texture
+   test skips such patches too;
 4. **the no-estimate mask** (``no_estimate_mask``): not finite, a match outside the right image,
    saturated at either end of the range, SU above ``max_scale_uncertainty``, or unknown; for kept
-   hints only not finite, SU and unknown (a hint clamped to an end of the range is SGBM's match
+   hints and confirmed depths only not finite, SU and unknown (a hint clamped to an end of the range is SGBM's match
    there; hints left of the right image were 0.021 m off on the Motorcycle pair);
 5. **occlusion fill** (``occlusion_fill``, with hints; ``ddl_core.fill.occlusion_fill``): a run of
    the network's own depth between two published hints, as wide as the disparity jump between
@@ -45,7 +49,7 @@ from ddl_core.fill import background_fill, occlusion_fill
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import GUIDANCE_MODES, Hints, fuse_hints
 from ddl_core.subpixel import refine_depth
-from ddl_core.texture import textureless_mask
+from ddl_core.texture import enclosed_patches, textureless_mask
 
 __all__ = ['CLASSICAL_DISPARITY_SIGMA', 'PostProcessed', 'PostProcessing', 'check_against_classical', 'no_estimate_mask']
 
@@ -77,6 +81,7 @@ class PostProcessing:
     hint_texture_margin: int = 5            # px around plain regions for SGBM's published values
     hint_texture_colour: float = 4.0        # levels: SGBM's values' margin grows only into the plain region's colour
     hint_texture_share: float = 0.4         # SGBM's values: plain where this share of the 9x9 around is (0 = per pixel)
+    hint_plain_patch: int = 40              # px; SGBM's values stay in plain patches open to no edge or this small; 0 = never
     subpixel_radius: int = 0                # px; 0 = off
     min_texture: float = 0.15               # grey levels of RMS gradient; 0 = off
     texture_margin: int = 5                 # px around plain regions
@@ -108,7 +113,7 @@ class PostProcessing:
         if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= 4:
             raise ValueError(f'hint_phases must be a whole number in [1, 4] (1 = off), got {phases!r}')
         object.__setattr__(self, 'hint_phases', int(phases))
-        for name in ('subpixel_radius', 'texture_margin', 'hint_texture_margin'):
+        for name in ('subpixel_radius', 'texture_margin', 'hint_texture_margin', 'hint_plain_patch'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer)) or int(value) != value \
                     or value < 0:
@@ -145,16 +150,30 @@ class PostProcessing:
         # left of the right image) do not apply to hints (a hint clamped to an end is SGBM's match
         # there), and the texture test's margin is their own.
         measured = _either(hinted, classical)
+        confirmed: BoolMap | None = None
+        if classical is not None and hints is not None and hints.classical is not None:
+            # Where the network agreed with SGBM's answer, SGBM confirms its depth: it is a
+            # measurement for the saturation and left-of-the-right-image tests (both were 0.058 m
+            # off there on the Motorcycle pair, as elsewhere); the texture test stays the network's.
+            values = classical if hinted is None else hinted | classical
+            confirmed = np.isfinite(hints.classical) & ~values
+            measured = values | confirmed
         unknown: BoolMap | None = None
         if self.min_texture:
             unknown = textureless_mask(left, min_texture=self.min_texture, margin=int(self.texture_margin),
                                        noise_ratio=self.texture_noise_ratio)
+            patch = int(self.hint_plain_patch)
+            if confirmed is not None and patch:
+                unknown = np.where(confirmed, unknown & ~enclosed_patches(unknown, max_size=patch), unknown)
             if measured is not None and (self.hint_texture_margin != self.texture_margin or self.hint_texture_colour
                                          or self.hint_texture_share):
                 near_plain = textureless_mask(left, min_texture=self.min_texture, margin=int(self.hint_texture_margin),
                                               noise_ratio=self.texture_noise_ratio, colour_tolerance=self.hint_texture_colour,
                                               min_share=self.hint_texture_share)
-                unknown = np.where(measured, near_plain, unknown)
+                if patch:
+                    near_plain = near_plain & ~enclosed_patches(near_plain, max_size=patch)
+                own = measured if confirmed is None else measured & ~confirmed
+                unknown = np.where(own, near_plain, unknown)
         if self.max_photometric_error:
             inconsistent = photometric_error(left, right, depth, camera) > self.max_photometric_error
             unknown = inconsistent if unknown is None else unknown | inconsistent

@@ -342,3 +342,25 @@ def test_sgbm_values_are_measurements_and_the_classical_check_keeps_the_network_
     off = post.replace(classical_check=False).apply(network, scale, images, images, camera, min_depth=1.0,
                                                     max_depth=80.0, hints=hints, trust=np.ones((2, 40), np.float32))
     assert (off.depth[:, 31] == 10.0).all() and off.classical is None
+
+
+def test_the_networks_depth_that_sgbm_confirms_is_kept_left_of_the_right_image() -> None:
+    from ddl_core.guidance import Hints
+    from ddl_core.postprocess import PostProcessing
+    # fB = 100 px m: 10 m is 10 px of disparity, so columns 0-9 match left of the right image.
+    camera = StereoCamera(fx=100, fy=100, cx_left=20, cx_right=20, cy=1, baseline=1.0, width=40, height=2)
+    network = np.full((2, 40), 10.0, np.float32)
+    scale = np.full((2, 40), 0.5, np.float32)
+    classical = np.full((2, 40), 10.2, np.float32)       # SGBM (padded) agrees with the network ...
+    classical[:, 4] = 20.0                              # ... but here: its answer alone, left of the right image
+    none = np.full((2, 40), np.nan, np.float32)
+    hints = Hints(depth=none, confidence=np.zeros_like(none), sigma=np.full_like(none, np.inf), classical=classical)
+    post = PostProcessing(guidance='topic', min_texture=0.0, texture_noise_ratio=0.0, occlusion_fill=False)
+    done = post.apply(network, scale, np.zeros((2, 40, 3), np.float32), np.zeros((2, 40, 3), np.float32), camera,
+                      min_depth=1.0, max_depth=80.0, hints=hints, trust=np.zeros((2, 40), np.float32))
+    assert (done.depth[:, :4] == 10.0).all() and (done.depth[:, 5:] == 10.0).all()
+    assert np.isnan(done.depth[:, 4]).all()
+    alone = post.replace(classical_check=False).apply(network, scale, np.zeros((2, 40, 3), np.float32),
+                                                      np.zeros((2, 40, 3), np.float32), camera, min_depth=1.0,
+                                                      max_depth=80.0, hints=hints, trust=np.zeros((2, 40), np.float32))
+    assert np.isnan(alone.depth[:, :10]).all() and (alone.depth[:, 10:] == 10.0).all()

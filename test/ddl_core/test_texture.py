@@ -111,3 +111,43 @@ def test_sgbm_values_plain_regions_need_a_share_and_grow_only_into_their_colour(
     assert grown[:, :6].all() and not grown[:, 6:].any()                      # grown up to the colour edge
     assert grow_by_colour(seed, colours, steps=2, tolerance=4.0)[:, :4].all()
     assert not grow_by_colour(seed, colours, steps=2, tolerance=4.0)[:, 4:].any()   # one ring per step
+
+
+def test_enclosed_or_small_plain_patches_are_told_from_an_open_sky() -> None:
+    from ddl_core.texture import enclosed_patches
+    plain = np.zeros((80, 200), bool)
+    plain[:15, :] = True                     # a sky band: open to the top edge, 200 px wide
+    plain[40:70, 60:120] = True              # a white box on a shelf: larger than 40 px, but enclosed
+    plain[0:10, 150:170] = False
+    plain[70:80, 180:195] = True             # a small patch on the bottom edge
+    kept = enclosed_patches(plain, max_size=40)
+    assert not kept[:15].any()
+    assert kept[40:70, 60:120].all() and kept[70:80, 180:195].all()
+    assert kept.sum() == 30 * 60 + 10 * 15 and not (kept & ~plain).any()
+    assert not enclosed_patches(plain, max_size=0).any()
+    # Touching the edge and wider than the square: open.
+    assert not enclosed_patches(plain, max_size=10)[70:80, 180:195].any()
+
+
+def test_sgbm_values_stay_in_an_enclosed_plain_patch_not_in_an_open_sky() -> None:
+    from ddl_core.geometry import StereoCamera
+    from ddl_core.guidance import Hints
+    from ddl_core.postprocess import PostProcessing
+    rng = np.random.default_rng(2)
+    image = rng.uniform(0.0, 1.0, (80, 200, 3)).astype(np.float32)      # texture everywhere ...
+    image[:15] = 0.6                                                     # ... but a plain sky band
+    image[40:70, 60:120] = 0.95                                          # and a plain white box
+    camera = StereoCamera(fx=100, fy=100, cx_left=100, cx_right=100, cy=40, baseline=1.0, width=200, height=80)
+    depth = np.full((80, 200), 5.0, np.float32)                          # 20 px of disparity
+    hints = Hints(depth=depth.copy(), confidence=np.ones_like(depth), sigma=np.full_like(depth, 0.1),
+                  classical=depth.copy())
+    post = PostProcessing(guidance='topic', occlusion_fill=False)
+    done = post.apply(depth, np.full_like(depth, 0.1), image, image, camera, min_depth=1.0, max_depth=80.0,
+                      hints=hints, trust=np.ones_like(depth))
+    assert not np.isfinite(done.depth[:15, 40:]).any()                   # the sky: no phantom
+    assert np.isfinite(done.depth[40:70, 60:120]).all()                  # the box: SGBM's interpolation
+    assert np.isfinite(done.depth[25:80, 40:]).mean() > 0.99
+    before = post.replace(hint_plain_patch=0).apply(depth, np.full_like(depth, 0.1), image, image, camera,
+                                                     min_depth=1.0, max_depth=80.0, hints=hints,
+                                                     trust=np.ones_like(depth))
+    assert not np.isfinite(before.depth[45:65, 65:115]).any()            # without the rule, emptied

@@ -253,7 +253,7 @@ def test_lifecycle_node_loads_on_configure_subscribes_on_activate_and_releases_o
         broken.destroy_node()
 
 
-def test_out_of_the_box_no_depth_on_plain_sky_or_a_blank_wall(context: Context) -> None:
+def test_out_of_the_box_no_phantom_on_plain_sky_or_a_blank_wall(context: Context) -> None:
     import numpy as np
 
     from ddl_core.checkpoint import DEFAULT_CHECKPOINT
@@ -273,7 +273,10 @@ def test_out_of_the_box_no_depth_on_plain_sky_or_a_blank_wall(context: Context) 
         right[80:150, 180 - shift:280 - shift] = 120
         result = node.estimator.predict(left, right, camera)
         assert not np.isfinite(result.depth[:34]).any()                     # sky (but its bottom margin)
-        assert not np.isfinite(result.depth[95:135, 200:260]).any()          # inside the blank wall
+        # Inside the blank wall, enclosed by texture: nothing, or SGBM's interpolation of the wall's
+        # own edges (hint_plain_patch), which is the wall's depth (10.06-10.17 m for 10.11 m), not a phantom.
+        wall, truth = result.depth[95:135, 200:260], camera.focal_baseline / shift
+        assert np.all(np.abs(wall[np.isfinite(wall)] - truth) < 0.03 * truth)
         # Textured surfaces stay dense: 95 % of the clearly textured pixels outside the margins.
         near_plain = textureless_mask(left.astype(np.float32) / 255, min_texture=0.15, margin=5, noise_ratio=0.13)
         textured = (horizontal_texture(left) >= 2.0) & ~near_plain & np.isfinite(sample.depth)
