@@ -24,7 +24,10 @@ docs/benchmarks.md and a fresh held-out set is added):
   cx_left = 40 px, 0.3-10 m: the fresh held-out set added after a change checked on aloe and the
   crop (SGBM's right border with a negative window start, docs/benchmarks.md);
 * ``road-7500000``: 3 new road scenes, 1-80 m: the fresh held-out set added after a change checked
-  on road-7300000 (the network's depth that SGBM confirms keeps the network's texture test).
+  on road-7300000 (the network's depth that SGBM confirms keeps the network's texture test);
+* ``indoor-7800000``: 4 new rooms (seeds 7800000+) seen by the compact camera with cx_right -
+  cx_left = 24 px, 0.3-8 m (a window of 176 disparities): the fresh held-out set added after
+  the whole-window rule (``ddl_core.guidance.BAND_ABOVE``), which a look at aloe prompted.
 
 Methods, on the same frames in one run: ``SGBM`` (the strongest plain OpenCV SGBM: 3-way, colour,
 padded, over the range's window, ``ddl_core.baselines.sgbm_depth``), ``SGBM in range, smoothed``
@@ -47,6 +50,7 @@ Road sets report each scene's 10 m bins beyond 40 m too (the goals hold per scen
     python -m bench.heldout --sets aloe --aloe DIR --export out/aloe     # a folder for ddl-adapt
     python -m bench.heldout --aloe DIR --save-frames out/heldout_frames  # for bench/predict_frames.py
     python -m bench.heldout --aloe DIR --method-dir before:out/before    # its maps scored beside the default
+    python -m bench.heldout --sets motorcycle --range 1 6 --variant 'full:hint_full_size_disparities=0'
 """
 from __future__ import annotations
 
@@ -72,7 +76,8 @@ from ddl_core.inference import DepthEstimator
 
 FAR_BINS = ((40.0, 50.0), (50.0, 60.0), (60.0, 70.0), (70.0, 80.0))
 SELECTION = ('motorcycle', 'road-7100000', 'road-7200000')
-HELD_OUT = ('aloe', 'motorcycle-crop', 'indoor', 'road-7300000', 'periodic-7400000', 'indoor-offset', 'road-7500000')
+HELD_OUT = ('aloe', 'motorcycle-crop', 'indoor', 'road-7300000', 'periodic-7400000', 'indoor-offset', 'road-7500000',
+            'indoor-7800000')
 #: f (px), B (m) and doffs (px) of Middlebury 2006 at full size (its site: f 3740 px, B 160 mm;
 #: Aloe's dmin 270 px); the half-size pair divides f and doffs by 2.
 ALOE_FULL = (3740.0, 0.160, 270.0)
@@ -139,6 +144,9 @@ def load_set(name: str, *, aloe: Path | None, photos: Path) -> SceneSet:
     if name == 'indoor-offset':       # added after the right-border fix was checked on aloe and the crop
         camera = dataclasses.replace(INDOOR_CAMERA, cx_right=INDOOR_CAMERA.cx_left + 40.0)
         return SceneSet(name, indoor_frames(4, photos=photos, first_seed=7_700_000, camera=camera), (0.3, 10.0), False)
+    if name == 'indoor-7800000':      # added after the whole-window rule, prompted by a look at aloe
+        camera = dataclasses.replace(INDOOR_CAMERA, cx_right=INDOOR_CAMERA.cx_left + 24.0)
+        return SceneSet(name, indoor_frames(4, photos=photos, first_seed=7_800_000, camera=camera), (0.3, 8.0), False)
     kind, _, seed = name.partition('-')
     if kind in ('road', 'periodic') and seed.isdigit():
         count = 8 if name in SELECTION else 3
@@ -359,6 +367,8 @@ def main() -> int:
     parser.add_argument('--variant', action='append', default=[],
                         help="another estimator, NAME:key=value,... (DepthEstimator options)")
     parser.add_argument('--bins-of', default='default', help='the method whose per-scene bins are printed')
+    parser.add_argument('--range', nargs=2, type=float, default=None, metavar=('MIN', 'MAX'),
+                        help="every set's depth range instead of its own (m; probes, e.g. a wider window)")
     parser.add_argument('--threads', type=int, default=None)
     parser.add_argument('--out', type=Path, default=None, help='also write the report to this Markdown file')
     parser.add_argument('--save-frames', type=Path, default=None,
@@ -380,6 +390,8 @@ def main() -> int:
     reports, goals = [], ['| set | goal 1 | goal 2 (reported) | density | sky |', '|---|---|---|---|---|']
     for name in args.sets:
         scene_set = load_set(name, aloe=args.aloe, photos=args.photos)
+        if args.range is not None:
+            scene_set = dataclasses.replace(scene_set, depth_range=(args.range[0], args.range[1]))
         role = 'selection' if name in SELECTION else 'held out'
         methods = methods_for(args.checkpoint, scene_set.depth_range, threads=args.threads, variants=variants)
         for text in args.method_dir:

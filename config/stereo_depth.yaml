@@ -26,7 +26,7 @@
     guidance: auto              # auto: sgbm for a guided checkpoint, else none; none; sgbm: OpenCV SGBM on the pair; topic: hints/depth or hints/points; sgbm+topic: both
     guidance_scale: 1.0         # size at which sgbm hints are matched (0.5: half size, faster, less precise)
     guidance_smoothing: 3.0     # robust smoothing of sgbm hints (px; 0 = off)
-    guidance_full_size_disparities: 128  # sgbm hints: disparities matched at full size, the nearer range at half (0 = all)
+    guidance_full_size_disparities: 128  # sgbm hints: disparities at full size, the nearer range at half, for windows > 2x (0 = all)
     guidance_phases: 2          # sgbm hints: matches with the right image shifted by 1/n px averaged (sub-pixel bias); 1 = off
     hint_agreement: 1.0         # px; keep a hint's value where the network's disparity is this close; 0 = never
     hint_trust: 0.0             # a guided checkpoint keeps a hint's value where its trust exceeds this; 0 = every hint

@@ -124,9 +124,10 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                            'ddl_core.baselines.smooth_disparity); 0 = off', False,
                            {'floating_point_range': _float_range(0.0, 20.0)}),
     'guidance_full_size_disparities': (PostProcessing().hint_full_size_disparities,
-                                       "'sgbm' hints at full size: SGBM matches this many disparities at full size "
-                                       'and the nearer part of the range at half size (faster; a multiple of 16); '
-                                       '0 = the whole range at full size', False,
+                                       "'sgbm' hints at full size, when the range's window is wider than twice this: "
+                                       'SGBM matches this many disparities at full size and the nearer part of the '
+                                       'range at half size (faster; a multiple of 16); 0 = the whole range at full size',
+                                       False,
                                        {'integer_range': _int_range(0, 1024, 16)}),
     'guidance_phases': (PostProcessing().hint_phases,
                         "'sgbm' hints: SGBM also matches the pair with the right image shifted by 1/n px, n-1 "

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
+from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import (
+    BAND_ABOVE,
     RANGE_TOLERANCE,
     SGBM_DISPARITY_SIGMA,
     Hints,
@@ -158,3 +160,23 @@ def test_sgbm_hints_defaults_are_the_estimators() -> None:
     post = PostProcessing()
     assert (defaults['scale'], defaults['smoothing'], defaults['full_size_disparities'], defaults['phases']) == (
         post.hint_scale, post.hint_smoothing, post.hint_full_size_disparities, post.hint_phases)
+
+
+def test_a_window_within_twice_the_band_is_matched_whole_at_full_size() -> None:
+    rng = np.random.default_rng(5)
+    left = rng.integers(0, 256, (64, 320, 3), dtype=np.uint8)
+    right = np.ascontiguousarray(np.roll(left, -100, axis=1))           # disparity 100 px: 1 m
+    camera = StereoCamera(fx=100, fy=100, cx_left=160, cx_right=160, cy=32, baseline=1.0, width=320, height=64)
+    low, high = 100 / 150, 20.0
+    assert 128 < search_window(camera, min_depth=low, max_depth=high).num_disparities <= BAND_ABOVE * 128   # 160
+    whole, default = (sgbm_hints(left, right, camera, min_depth=low, max_depth=high, full_size_disparities=n)
+                      for n in (0, 128))
+    assert np.array_equal(whole.depth, default.depth, equal_nan=True)
+    inside = default.valid[:, 120:300]
+    assert inside.mean() > 0.9 and np.abs(default.depth[:, 120:300][inside] - 1.0).max() < 0.01
+    full_size_sigma = 1.0 / camera.focal_baseline * SGBM_DISPARITY_SIGMA
+    assert np.allclose(default.sigma[:, 120:300][inside], full_size_sigma, rtol=0.05)
+    # 160 > 2 x 64: banded, and 100 px lies beyond the 64-disparity band: matched at half size.
+    banded = sgbm_hints(left, right, camera, min_depth=low, max_depth=high, full_size_disparities=64)
+    both = banded.valid[:, 120:300] & inside
+    assert both.mean() > 0.8 and np.allclose(banded.sigma[:, 120:300][both], 2 * full_size_sigma, rtol=0.05)
