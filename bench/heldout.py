@@ -27,7 +27,7 @@ docs/benchmarks.md and a fresh held-out set is added):
   on road-7300000 (the network's depth that SGBM confirms keeps the network's texture test);
 * ``indoor-7800000``: 4 new rooms (seeds 7800000+) seen by the compact camera with cx_right -
   cx_left = 24 px, 0.3-8 m (a window of 176 disparities): the fresh held-out set added after
-  the whole-window rule (``ddl_core.guidance.BAND_ABOVE``), which a look at aloe prompted.
+  the whole-window rule (``ddl_core.baselines.BAND_ABOVE``), which a look at aloe prompted.
 
 Methods, on the same frames in one run: ``SGBM`` (the strongest plain OpenCV SGBM: 3-way, colour,
 padded, over the range's window, ``ddl_core.baselines.sgbm_depth``), ``SGBM in range, smoothed``
@@ -81,6 +81,10 @@ HELD_OUT = ('aloe', 'motorcycle-crop', 'indoor', 'road-7300000', 'periodic-74000
 #: f (px), B (m) and doffs (px) of Middlebury 2006 at full size (its site: f 3740 px, B 160 mm;
 #: Aloe's dmin 270 px); the half-size pair divides f and doffs by 2.
 ALOE_FULL = (3740.0, 0.160, 270.0)
+#: The fresh indoor held-out sets: cx_right - cx_left (px), first seed, depth range (m). indoor-offset
+#: came after the right-border fix was checked on aloe and the crop; indoor-7800000 after the
+#: whole-window rule, which a look at aloe prompted.
+FRESH_INDOOR = {'indoor-offset': (40.0, 7_700_000, (0.3, 10.0)), 'indoor-7800000': (24.0, 7_800_000, (0.3, 8.0))}
 #: Columns cut from the Motorcycle pair for ``motorcycle-crop`` (cx_right - cx_left: 31 -> 135 px).
 MOTORCYCLE_CROP = 104
 
@@ -141,12 +145,10 @@ def load_set(name: str, *, aloe: Path | None, photos: Path) -> SceneSet:
         return SceneSet(name, aloe_frames(aloe), (1.0, 2.4), False)
     if name == 'indoor':
         return SceneSet(name, indoor_frames(4, photos=photos), (0.3, 10.0), False)
-    if name == 'indoor-offset':       # added after the right-border fix was checked on aloe and the crop
-        camera = dataclasses.replace(INDOOR_CAMERA, cx_right=INDOOR_CAMERA.cx_left + 40.0)
-        return SceneSet(name, indoor_frames(4, photos=photos, first_seed=7_700_000, camera=camera), (0.3, 10.0), False)
-    if name == 'indoor-7800000':      # added after the whole-window rule, prompted by a look at aloe
-        camera = dataclasses.replace(INDOOR_CAMERA, cx_right=INDOOR_CAMERA.cx_left + 24.0)
-        return SceneSet(name, indoor_frames(4, photos=photos, first_seed=7_800_000, camera=camera), (0.3, 8.0), False)
+    if name in FRESH_INDOOR:
+        offset, first_seed, depth_range = FRESH_INDOOR[name]
+        camera = dataclasses.replace(INDOOR_CAMERA, cx_right=INDOOR_CAMERA.cx_left + offset)
+        return SceneSet(name, indoor_frames(4, photos=photos, first_seed=first_seed, camera=camera), depth_range, False)
     kind, _, seed = name.partition('-')
     if kind in ('road', 'periodic') and seed.isdigit():
         count = 8 if name in SELECTION else 3

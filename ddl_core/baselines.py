@@ -15,10 +15,17 @@ import numpy as np
 import numpy.typing as npt
 
 from ddl_core.geometry import StereoCamera
-from ddl_core.search_window import SearchWindow, search_window
+from ddl_core.search_window import SearchWindow, multiple_of_16, search_window
 
-__all__ = ['PHASE_AGREEMENT', 'BandedMatches', 'Matches', 'banded_sgbm_disparity', 'sgbm_depth', 'sgbm_disparity',
+__all__ = ['BAND_ABOVE', 'PHASE_AGREEMENT', 'BandedMatches', 'Matches', 'banded_sgbm_disparity', 'sgbm_depth', 'sgbm_disparity',
            'sgbm_matches', 'shifted_right', 'smooth_disparity']
+
+#: ``banded_sgbm_disparity`` bands only a window wider than this many bands (a narrower one is
+#: matched whole at full size): on the Motorcycle pair at 1-6 m (176 disparities) and 0.8-6 m (224)
+#: the whole window was more accurate in the default on SGBM's pixels (0.93 vs 0.96 x SGBM) and
+#: faster or about as fast (1227 vs 1533 ms a frame at 176, 1499 vs 1427 at 224): the band pays
+#: off on wide windows (the road's 560).
+BAND_ABOVE = 2
 
 #: Phases (``sgbm_disparity(phases=n)``) further apart than this (px) at a pixel leave it without a match.
 PHASE_AGREEMENT = 1.0
@@ -138,7 +145,8 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     SGBM's cost grows with the disparities searched; the near end of a range needs most of them
     (1-80 m on an 881-wide image: 544), yet its depth needs the least disparity precision (dZ =
     Z^2 / fB * dd). So SGBM matches the pair at half size over the whole window, and at full size
-    over its first ``full_size_disparities`` only, from the range's far end. A pixel whose half-size
+    over its first ``full_size_disparities`` only, from the range's far end (a window of at most
+    ``BAND_ABOVE`` bands is matched whole at full size instead). A pixel whose half-size
     disparity lies within ``margin`` px of the band's end or beyond takes the half-size match (x2);
     any other takes the full-size match, if it has one inside the band within the range of the
     half-size matches around it (5x5, +-3 px: a plain per-pixel agreement, or +-1.5 px, lost good
@@ -155,7 +163,7 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     if margin < 0:
         raise ValueError(f'margin must be >= 0 px, got {margin}')
     window = window or search_window(camera, min_depth=min_depth, max_depth=max_depth)
-    if full_size_disparities >= window.num_disparities:          # the band covers the range: plain SGBM
+    if window.num_disparities <= BAND_ABOVE * full_size_disparities:     # a narrow window: plain SGBM
         whole = sgbm_matches(left, right, window, phases=phases)
         return BandedMatches(whole.disparity, np.zeros(whole.disparity.shape, bool), whole.raw)
     height, width = left.shape[:2]
@@ -165,8 +173,7 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     # The half-size pass covers the same window (and its cap, if any), in half-size pixels.
     half_window = search_window(small, min_depth=min_depth, max_depth=max_depth)
     reach = math.ceil((window.max_disparity + 1) / 2) + 1
-    half = sgbm_disparity(small_pair[0], small_pair[1],
-                          half_window.band(max(16, -(-(reach - half_window.min_disparity + 1) // 16) * 16)))
+    half = sgbm_disparity(small_pair[0], small_pair[1], half_window.band(multiple_of_16(reach - half_window.min_disparity + 1)))
     band = window.band(full_size_disparities)
     full, full_raw = sgbm_matches(left, right, band, phases=phases)
     # Half-size disparities in full-size pixels (the offset scales with the image too).

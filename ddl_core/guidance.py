@@ -25,14 +25,8 @@ from ddl_core.baselines import banded_sgbm_disparity, sgbm_matches, smooth_dispa
 from ddl_core.geometry import StereoCamera
 from ddl_core.search_window import search_window
 
-__all__ = ['BAND_ABOVE', 'GUIDANCE_MODES', 'RANGE_TOLERANCE', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints',
+__all__ = ['GUIDANCE_MODES', 'RANGE_TOLERANCE', 'SGBM_DISPARITY_SIGMA', 'Hints', 'depth_hints',
            'fuse_hints', 'lidar_like_hints', 'merge_hints', 'points_to_hints', 'sgbm_hints']
-
-#: The banded search (``full_size_disparities``) only for windows wider than this many bands: on
-#: the Motorcycle pair at 1-6 m (176 disparities) and 0.8-6 m (224) the whole window at full size
-#: was more accurate on SGBM's pixels (0.93 vs 0.96 x SGBM) and faster or about as fast (1227 vs
-#: 1533 ms a frame at 176, 1499 vs 1427 at 224): the band pays off on wide windows (the road's 560).
-BAND_ABOVE = 2
 
 FloatMap = npt.NDArray[np.float32]
 
@@ -110,8 +104,8 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     matching resolution) of a rejected pixel get confidence 0.5: SGBM's errors cluster there
     (occlusion edges, texture edges). ``smoothing`` > 0: SGBM's disparities pass through
     ``ddl_core.baselines.smooth_disparity`` with this sigma (px at the matching resolution; 0 = off).
-    ``full_size_disparities`` > 0 (at full size, where the range needs more than ``BAND_ABOVE``
-    times as many): SGBM matches only that many disparities at full size and the nearer part of
+    ``full_size_disparities`` > 0 (at full size, where the range needs more than
+    ``ddl_core.baselines.BAND_ABOVE`` times as many): SGBM matches only that many disparities at full size and the nearer part of
     the range at half size
     (``banded_sgbm_disparity``; those hints get twice the sigma); 0 = the whole range at full size.
     ``phases`` > 1: SGBM's sub-pixel bias cancelled over that many shifted matches
@@ -139,7 +133,7 @@ def sgbm_hints(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera
     if max_disparities is not None:      # the cap, from the far end: nearer depths stay unmatched
         window = window.band(max(16, max_disparities // 16 * 16))
     coarse: npt.NDArray[np.bool_] | None = None
-    if scale == 1.0 and 0 < full_size_disparities and window.num_disparities > BAND_ABOVE * full_size_disparities:
+    if scale == 1.0 and full_size_disparities > 0:       # banded where the window is wide (BAND_ABOVE)
         disparity, coarse, raw = banded_sgbm_disparity(left, right, small, min_depth=min_depth, max_depth=max_depth,
                                                        full_size_disparities=full_size_disparities, phases=phases,
                                                        window=window)

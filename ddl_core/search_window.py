@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['FAR_MARGIN', 'NEAR_MARGIN', 'SearchWindow', 'search_window']
+__all__ = ['FAR_MARGIN', 'NEAR_MARGIN', 'SearchWindow', 'multiple_of_16', 'search_window']
 
 #: px searched beyond the far end of the range: SGBM fits no sub-pixel parabola at a window's
 #: first disparity, the sub-pixel phases shift matches by up to 1 px, and the hints clamp a match
@@ -75,7 +75,8 @@ class SearchWindow:
         return SearchWindow(self.min_disparity, min(count, self.num_disparities), self.width)
 
 
-def _multiple_of_16(count: int) -> int:
+def multiple_of_16(count: int) -> int:
+    """The smallest multiple of 16 (OpenCV's unit of numDisparities), at least 16, that holds ``count``."""
     return max(16, int(math.ceil(count / 16.0)) * 16)
 
 
@@ -99,7 +100,7 @@ def search_window(camera: StereoCamera, *, min_depth: float, max_depth: float, p
         raise ValueError(f'{max_depth:g} m is {far:.4g} px of disparity, beyond a {width}-px image')
     low = min(max(math.floor(far) - far_margin, -(width - 16)), width - 17)
     high = min(math.ceil(near) + NEAR_MARGIN, width - 1)
-    count = _multiple_of_16(high - low + 1)
+    count = multiple_of_16(high - low + 1)
     if not pad:       # OpenCV needs num_disparities < width and min_disparity + num_disparities < width
         count = min(count, max(16, (min(width, width - low) - 1) // 16 * 16))
         if low + count >= width:

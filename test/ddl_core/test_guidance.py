@@ -6,10 +6,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ddl_core.baselines import BAND_ABOVE
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import (
-    BAND_ABOVE,
     RANGE_TOLERANCE,
     SGBM_DISPARITY_SIGMA,
     Hints,
