@@ -38,7 +38,11 @@ class StereoSynchronizer:
 
     Time jumps: a stamp more than ``jump_tolerance_sec`` older than the last emitted set (a bag
     replayed again or looped, a restarted camera, a reset sim clock) is not stale but a new
-    timeline: the queues are cleared, ``time_jumps`` counts it, and pairing starts afresh.
+    timeline: the queues are cleared, ``time_jumps`` counts it, and pairing starts afresh. A
+    message of the old timeline that arrives after the jump (a looped bag's last right image, late
+    behind the next pass's first left one) is dropped as ``before_time_jump``: its stamp lies more
+    than the jump tolerance ahead of everything the new timeline has sent, and no later than where
+    the old one ended. Queued, it would pair with the new pass's message of the same stamp.
     """
 
     def __init__(self, *, queue_size: int = 5, approximate: bool = False, tolerance_sec: float = 0.01,
@@ -56,6 +60,9 @@ class StereoSynchronizer:
         self.time_jumps = 0
         self._queues: dict[str, dict[int, Any]] = {slot: {} for slot in SLOTS}
         self._last_emitted: int | None = None
+        # After a jump: (where the old timeline ended, the newest stamp of the new one) until the
+        # new timeline catches up with the old.
+        self._jumped: tuple[int, int] | None = None
         self._lock = threading.Lock()
         self.dropped: Counter[str] = Counter()
         self.emitted = 0
@@ -64,15 +71,25 @@ class StereoSynchronizer:
         if slot not in self._queues:
             raise ValueError(f'unknown slot {slot!r}; expected one of {SLOTS}')
         with self._lock:
+            if self._jumped is not None:
+                old_end, newest = self._jumped
+                if newest + self.jump_tolerance_ns < stamp_ns <= old_end + self.jump_tolerance_ns:
+                    self.dropped['before_time_jump'] += 1
+                    return None
+                newest = max(newest, stamp_ns)
+                self._jumped = None if newest >= old_end else (old_end, newest)
             if self._last_emitted is not None and stamp_ns <= self._last_emitted:
                 if self._last_emitted - stamp_ns <= self.jump_tolerance_ns:
                     self.dropped['stale'] += 1
                     return None
                 self.time_jumps += 1
                 self.dropped['time_jump_reset'] += sum(len(queue) for queue in self._queues.values())
+                # Where the old timeline ended: its newest stamp, emitted or queued.
+                old_end = max([self._last_emitted] + [max(queue) for queue in self._queues.values() if queue])
                 for queue in self._queues.values():
                     queue.clear()
                 self._last_emitted = None
+                self._jumped = (old_end, stamp_ns)
             queue = self._queues[slot]
             if stamp_ns in queue:
                 self.dropped['duplicate_stamp'] += 1

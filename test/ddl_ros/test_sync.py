@@ -105,3 +105,46 @@ def test_time_going_back_restarts_pairing_instead_of_dropping_forever() -> None:
     assert sync.emitted == 4
     with pytest.raises(ValueError):
         StereoSynchronizer(jump_tolerance_sec=0.0)
+
+
+def test_a_looped_replay_never_pairs_across_the_loop() -> None:
+    """Issue 30: the next pass's first left image arrives before the last pass's right image and
+    CameraInfos; those late ones must not pair with the next pass's messages of the same stamp."""
+    sync = StereoSynchronizer(queue_size=5, jump_tolerance_sec=1.0)
+    stamps = [i * 100 * MS for i in range(30)]            # 0.0 .. 2.9 s at 10 Hz
+    emitted = []
+
+    def add(slot: str, stamp: int, loop: int) -> None:
+        got = sync.add(slot, stamp, (loop, slot))
+        if got is not None:
+            emitted.append((loop, got))
+
+    for stamp in stamps[:-1]:
+        for slot in SLOTS:
+            add(slot, stamp, 1)
+    add('left', stamps[-1], 1)                            # pass 1's last set, left only, then
+    add('left', stamps[0], 2)                             # the loop restarts
+    for slot in SLOTS[1:]:
+        add(slot, stamps[-1], 1)                          # pass 1's late right and infos
+    for slot in SLOTS[1:]:
+        add(slot, stamps[0], 2)
+    for stamp in stamps[1:]:
+        for slot in SLOTS:
+            add(slot, stamp, 2)
+    second = [got for loop, got in emitted if loop == 2]
+    assert [got.stamp for got in second] == stamps        # every set of the second pass, its own
+    for got in second:
+        assert {got.left[0], got.right[0], got.left_info[0], got.right_info[0]} == {2}
+    assert sync.time_jumps == 1 and sync.dropped['before_time_jump'] == 3
+    assert sync.dropped['stale'] == 0
+
+
+def test_after_a_jump_the_new_timeline_may_reach_the_old_stamps() -> None:
+    """A loop longer than the jump tolerance: once the new pass has caught up, its own stamps near
+    where the old pass ended pair normally."""
+    sync = StereoSynchronizer(jump_tolerance_sec=1.0)
+    assert feed(sync, 5_000 * MS) is not None
+    assert feed(sync, 0) is not None and sync.time_jumps == 1
+    for stamp in range(100, 5_100, 100):
+        assert feed(sync, stamp * MS) is not None, stamp
+    assert sync.dropped['before_time_jump'] == 0
