@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import threading
 from pathlib import Path
 from typing import TypeVar
@@ -60,16 +61,21 @@ def replay_command(args: argparse.Namespace) -> int:
 
 def record_command(args: argparse.Namespace) -> int:
     from ddl_ros.graph import Recorder
-    recorder = Recorder(args.topics)
+    # SIGTERM (timeout, systemd, docker stop) ends a recording as Ctrl-C does: the bag is finished.
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
-        recorder.spin(duration=args.duration)
-    except KeyboardInterrupt:
-        pass
+        recorder = Recorder(args.topics, out=args.out, storage=args.storage)
+        try:
+            recorder.spin(duration=args.duration, stop=stop)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            recorder.close()
     finally:
-        count = recorder.save(args.out, storage=args.storage)
-        silent = recorder.silent_topics()
-        recorder.close()
-    print(f'recorded {count} messages to {args.out}')
+        signal.signal(signal.SIGTERM, previous)
+    print(f'recorded {recorder.received} messages to {args.out}')
+    silent = recorder.silent_topics()
     if silent:
         print(f'no messages on: {", ".join(silent)}')
     return 0

@@ -35,7 +35,7 @@ from ddl_ros.conversions import (
 )
 from ddl_ros.errors import DDLRosError
 
-__all__ = ['ROS_DISTRO', 'STEREO_TOPICS', 'BagMessage', 'StereoFrame', 'bag_qos', 'decode_image', 'header_stamp',
+__all__ = ['ROS_DISTRO', 'STEREO_TOPICS', 'BagMessage', 'BagWriter', 'StereoFrame', 'bag_qos', 'decode_image', 'header_stamp',
            'message_class', 'profile_from_bag', 'profile_to_bag', 'read_messages', 'topic_qos', 'write_raw_bag',
            'write_stereo_bag', 'write_synthetic_bag']
 
@@ -100,6 +100,47 @@ def _set_distro(path: Path, storage: str) -> None:
         for database in path.glob('*.db3'):
             with sqlite3.connect(database) as connection:
                 connection.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
+
+
+class BagWriter:
+    """A new rosbag2 written message by message: nothing is kept in memory, and ``close`` (also on
+    leaving a ``with``) writes the metadata that makes it readable. Topics are added on first use."""
+
+    def __init__(self, path: str | Path, *, storage: str = 'sqlite3'):
+        self.path = Path(path)
+        if self.path.exists():
+            raise DDLRosError(f'{self.path} already exists; rosbag2 output must be a new folder')
+        if storage not in _STORAGE:
+            raise DDLRosError(f'storage must be sqlite3 or mcap, got {storage!r}')
+        self.storage = storage
+        self._writer = Writer(self.path, version=9, storage_plugin=_STORAGE[storage])
+        self._writer.open()
+        self._connections: dict[str, Any] = {}
+        self.count = 0
+        self._closed = False
+
+    def add_topic(self, topic: str, msgtype: str, offered: Iterable[QoSProfile] = ()) -> None:
+        """Register ``topic`` with its publishers' offered profiles (replay offers the same)."""
+        if topic not in self._connections:
+            self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=_TYPESTORE,
+                                                                   offered_qos_profiles=bag_qos(offered))
+
+    def write(self, topic: str, msgtype: str, timestamp: int, rawdata: bytes) -> None:
+        self.add_topic(topic, msgtype)
+        self._writer.write(self._connections[topic], timestamp, rawdata)
+        self.count += 1
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._writer.close()
+            _set_distro(self.path, self.storage)
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
 
 
 #: What the stereo bags this package writes say their publishers offered (a camera driver's usual
@@ -171,22 +212,13 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage
     ``compressed`` ('png' or 'jpeg'): images as ``sensor_msgs/CompressedImage`` on
     ``<topic>/compressed`` (image_transport's naming), as most recorded camera bags carry them.
     """
-    path = Path(path)
-    if path.exists():
-        raise DDLRosError(f'{path} already exists; rosbag2 output must be a new folder')
-    if storage not in _STORAGE:
-        raise DDLRosError(f'storage must be sqlite3 or mcap, got {storage!r}')
     count = 0
-    with Writer(path, version=9, storage_plugin=_STORAGE[storage]) as writer:
-        connections: dict[str, Any] = {}
+    with BagWriter(path, storage=storage) as writer:
         for frame in frames:
             for topic, message in _stereo_messages(frame, compressed):
-                if topic not in connections:   # only topics that have messages
-                    connections[topic] = writer.add_connection(topic, STEREO_TOPICS[topic], typestore=_TYPESTORE,
-                                                               offered_qos_profiles=bag_qos([_WRITTEN_QOS]))
-                writer.write(connections[topic], frame.stamp_ns, serialize_message(message))
+                writer.add_topic(topic, STEREO_TOPICS[topic], [_WRITTEN_QOS])   # only topics that have messages
+                writer.write(topic, STEREO_TOPICS[topic], frame.stamp_ns, serialize_message(message))
             count += 1
-    _set_distro(Path(path), storage)
     return count
 
 
@@ -210,21 +242,11 @@ def write_raw_bag(path: str | Path, messages: Iterable[BagMessage], *, storage: 
                   qos: dict[str, list[QoSProfile]] | None = None) -> int:
     """Write already-serialised messages (record, copies) into a new rosbag2; ``qos``: each topic's
     offered profiles (what its publishers offered; replay offers the same)."""
-    path = Path(path)
-    if path.exists():
-        raise DDLRosError(f'{path} already exists; rosbag2 output must be a new folder')
-    count = 0
-    with Writer(path, version=9, storage_plugin=_STORAGE[storage]) as writer:
-        connections: dict[str, Any] = {}
+    with BagWriter(path, storage=storage) as writer:
         for message in messages:
-            if message.topic not in connections:
-                offered = bag_qos((qos or {}).get(message.topic, []))
-                connections[message.topic] = writer.add_connection(message.topic, message.msgtype,
-                                                                   typestore=_TYPESTORE, offered_qos_profiles=offered)
-            writer.write(connections[message.topic], message.timestamp, message.rawdata)
-            count += 1
-    _set_distro(path, storage)
-    return count
+            writer.add_topic(message.topic, message.msgtype, (qos or {}).get(message.topic, []))
+            writer.write(message.topic, message.msgtype, message.timestamp, message.rawdata)
+        return writer.count
 
 
 def topic_qos(path: str | Path) -> dict[str, QoSProfile]:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 
-from ddl_ros.bagtools import BagMessage, message_class, read_messages, topic_qos, write_raw_bag
+from ddl_ros.bagtools import BagMessage, BagWriter, message_class, read_messages, topic_qos, write_raw_bag
 from ddl_ros.conversions import stamp_msg
 from ddl_ros.errors import DDLRosError
 
@@ -106,17 +107,23 @@ def replay(path: str | Path, *, rate: float = 1.0, loop: bool = False, topics: I
 
 
 class Recorder:
-    """Subscribes (raw) to topics and keeps every message, then writes them as a rosbag2."""
+    """Subscribes (raw) to topics. With ``out``, writes each message into a new rosbag2 there as it
+    arrives (as ``ros2 bag record`` does: memory stays flat, and ``close`` finishes the bag);
+    without, keeps them in ``messages`` for ``save``."""
 
-    def __init__(self, topics: Iterable[str], *, context: Context | None = None,
-                 type_timeout: float = 30.0, types: dict[str, str] | None = None):
+    def __init__(self, topics: Iterable[str], *, out: str | Path | None = None, storage: str = 'sqlite3',
+                 context: Context | None = None, type_timeout: float = 30.0, types: dict[str, str] | None = None):
         self.topics = list(topics)
+        # First, so that an output folder that exists fails before anything starts.
+        self._writer = None if out is None else BagWriter(out, storage=storage)
         self._own_context = context is None
         self.context = context or Context()
         if self._own_context:
             rclpy.init(context=self.context)
         self.node = rclpy.create_node('ddl_bag_record', context=self.context)
         self.messages: list[BagMessage] = []
+        #: Messages received per topic (kept or written).
+        self.counts: Counter[str] = Counter()
         self._lock = threading.Lock()
         self._types = dict(types or {})
         self._type_deadline = time.monotonic() + type_timeout
@@ -147,6 +154,8 @@ class Recorder:
                              reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             self.offered[topic] = profiles
+            if self._writer is not None:
+                self._writer.add_topic(topic, msgtype, profiles)
             self._subscriptions[topic] = self.node.create_subscription(
                 message_class(msgtype), topic, self._store(topic, msgtype), qos, raw=True)
             self._subscribed.add(topic)
@@ -154,7 +163,11 @@ class Recorder:
     def _store(self, topic: str, msgtype: str) -> Callable[[bytes], None]:
         def store(raw: bytes) -> None:
             with self._lock:
-                self.messages.append(BagMessage(topic, msgtype, time.time_ns(), bytes(raw)))
+                self.counts[topic] += 1
+                if self._writer is not None:
+                    self._writer.write(topic, msgtype, time.time_ns(), bytes(raw))
+                else:
+                    self.messages.append(BagMessage(topic, msgtype, time.time_ns(), bytes(raw)))
         return store
 
     def spin(self, *, duration: float | None = None, stop: threading.Event | None = None) -> None:
@@ -177,16 +190,29 @@ class Recorder:
     def silent_topics(self) -> list[str]:
         """Requested topics that got no message (never published, or nothing matched)."""
         with self._lock:
-            heard = {message.topic for message in self.messages}
-        return [topic for topic in self.topics if topic not in heard]
+            return [topic for topic in self.topics if not self.counts[topic]]
+
+    @property
+    def received(self) -> int:
+        with self._lock:
+            return sum(self.counts.values())
 
     def save(self, path: str | Path, *, storage: str = 'sqlite3') -> int:
+        """Write the kept messages as a new rosbag2 (a recorder without ``out``)."""
+        if self._writer is not None:
+            raise DDLRosError(f'this recorder writes {self._writer.path} as it goes; close() finishes it')
         with self._lock:
             messages = sorted(self.messages, key=lambda m: m.timestamp)
         return write_raw_bag(path, messages, storage=storage, qos=self.offered)
 
     def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        if self._own_context:
-            rclpy.try_shutdown(context=self.context)
+        """Stop listening; with ``out``, finish the bag (its metadata: then it is readable)."""
+        try:
+            self.executor.shutdown()
+            self.node.destroy_node()
+            if self._own_context:
+                rclpy.try_shutdown(context=self.context)
+        finally:
+            if self._writer is not None:
+                with self._lock:
+                    self._writer.close()

@@ -225,3 +225,45 @@ def test_bags_keep_the_offered_qos_and_the_distro_and_replay_offers_it(tmp_path:
         listener.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
+def test_record_survives_sigterm_with_every_message_before_it(tmp_path: Path, storage: str) -> None:
+    """Issue 30: `timeout`, systemd and `docker stop` send SIGTERM; the recording must survive it,
+    holding every message written up to a second before the signal."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from std_msgs.msg import String
+    out = tmp_path / 'rec'
+    process = subprocess.Popen([sys.executable, '-m', 'ddl_ros.bag_cli', 'record', str(out), '--topics', '/chatter',
+                                '--storage', storage], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        talker = rclpy.create_node('talker', context=context)
+        publisher = talker.create_publisher(String, '/chatter', 10)
+        deadline = time.monotonic() + 60
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert publisher.get_subscription_count() == 1, 'the recorder never subscribed'
+        sent: list[tuple[float, int]] = []
+        for index in range(60):                    # 3 s at 20 Hz
+            publisher.publish(String(data=str(index)))
+            sent.append((time.monotonic(), index))
+            time.sleep(0.05)
+        signalled = time.monotonic()
+        process.send_signal(signal.SIGTERM)
+        stdout, stderr = process.communicate(timeout=30)
+        talker.destroy_node()
+    finally:
+        if process.poll() is None:
+            process.kill()
+        rclpy.try_shutdown(context=context)
+    assert process.returncode == 0, stderr
+    recorded = sorted(int(decode(m).data) for m in read_messages(out))
+    before = [index for at, index in sent if at <= signalled - 1.0]
+    assert len(before) >= 30 and set(before) <= set(recorded)
+    assert f'recorded {len(recorded)} messages' in stdout
