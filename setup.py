@@ -39,6 +39,7 @@ setup(
             'stereo_depth_lifecycle_node = ddl_ros.node_main:main_lifecycle',
             'ddl-bag = ddl_ros.bag_cli:main',
             'ddl-adapt = ddl_ros.adapt_cli:main',
+            'ddl-ros = ddl_ros.ros_cli:main',
             'ddl-demo-bag = ddl_ros.demo:main',
         ],
     },

@@ -21,6 +21,7 @@ from ddl_core.geometry import StereoCamera, depth_to_disparity
 from ddl_ros.errors import CalibrationError, ConversionError
 
 __all__ = [
+    'MAX_16UC1_DEPTH',
     'SUPPORTED_ENCODINGS',
     'array_to_image',
     'cloud_colours',
@@ -49,6 +50,8 @@ _ENCODINGS: dict[str, tuple[int, type[np.generic], tuple[int, ...] | None]] = {
     'bgra8': (4, np.uint8, (2, 1, 0)),
 }
 SUPPORTED_ENCODINGS = tuple(_ENCODINGS)
+#: m: the farthest depth a 16UC1 (uint16 millimetres) depth image holds.
+MAX_16UC1_DEPTH = 65.535
 _NATIVE_BIG_ENDIAN = sys.byteorder == 'big'
 
 
@@ -157,7 +160,10 @@ def depth_to_image(depth: npt.NDArray[np.float32], header: Header, *, encoding: 
     if encoding == '16UC1':
         with np.errstate(invalid='ignore'):
             millimetres = np.round(depth * 1000.0)
-            valid = np.isfinite(millimetres) & (millimetres > 0) & (millimetres <= 65535)
+            if np.any(np.isfinite(millimetres) & (millimetres > 65535)):   # would read as 0, "none"
+                raise ConversionError(f'16UC1 holds depth up to {MAX_16UC1_DEPTH} m; this depth reaches '
+                                      f'{float(np.max(depth[np.isfinite(depth)])):.3f} m (use 32FC1)')
+            valid = np.isfinite(millimetres) & (millimetres > 0)
         return array_to_image(np.where(valid, millimetres, 0).astype(np.uint16), '16UC1', header)
     raise ConversionError(f"depth encoding must be '32FC1' or '16UC1', got {encoding!r}")
 

@@ -40,6 +40,7 @@ from ddl_core.inference import NODE_DEFAULTS, DepthEstimator, DepthSettings
 from ddl_core.postprocess import PostProcessing
 from ddl_core.search_window import search_window
 from ddl_ros.conversions import (
+    MAX_16UC1_DEPTH,
     camera_from_infos,
     camera_info_from_camera,
     cloud_colours,
@@ -89,7 +90,8 @@ _PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'num_planes': (0, "depth planes of the cost volume (0 = the checkpoint's)", False, {'integer_range': _int_range(0, 512)}),
     'output_resolution': ('input', "'input' (the camera's; post-processing and hints at that size too) or "
                           "'network' (after input_scale)", False, {}),
-    'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres (0 = none)", False, {}),
+    'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres "
+                       "(0 = none; max_depth <= 65.535 m)", False, {}),
     'uncertainty_threshold': (0.0, 'mask depth whose scale uncertainty (m) exceeds this; 0 = off', False,
                               {'floating_point_range': _float_range(0.0, 1000.0)}),
     'min_texture': (NODE_DEFAULTS['min_texture'],
@@ -245,6 +247,7 @@ class _StereoDepth:
     destroy_timer: Any
     add_on_set_parameters_callback: Any
     add_post_set_parameters_callback: Any
+    has_parameter: Any
     resolve_topic_name: Any
     get_clock: Any
     get_fully_qualified_name: Any
@@ -272,10 +275,12 @@ class _StereoDepth:
 
     def _configure(self) -> None:
         p = {name: self.get_parameter(name).value for name in _PARAMETERS}
-        # A typo in a params file (max_dpeth) would otherwise be ignored without a word.
+        # A typo in a params file (max_dpeth) would otherwise be ignored without a word. What
+        # rclpy declares on every node (use_sim_time, start_type_description_service: in every
+        # `ros2 param dump`) and the QoS overrides are not typos.
         self.unknown_parameters = sorted(
             name for name in getattr(self, '_parameter_overrides', {})
-            if name not in _PARAMETERS and name != 'use_sim_time' and not name.startswith('qos_overrides.'))
+            if name not in _PARAMETERS and not self.has_parameter(name) and not name.startswith('qos_overrides.'))
         if self.unknown_parameters:
             self.get_logger().warning(f'unknown parameters ignored: {", ".join(self.unknown_parameters)} '
                                       f'(known: see config/stereo_depth.yaml)')
@@ -400,6 +405,10 @@ class _StereoDepth:
             return f'min_depth ({p["min_depth"]}) must be < max_depth ({p["max_depth"]})'
         if p['num_planes'] == 1:
             return 'num_planes must be 0 (checkpoint default) or >= 2'
+        if p['depth_encoding'] == '16UC1' and p['max_depth'] > MAX_16UC1_DEPTH:
+            # Refused, not clipped: 0 means "no estimate" in 16UC1, so far depth would vanish.
+            return (f'depth_encoding 16UC1 (uint16 millimetres) holds depth up to {MAX_16UC1_DEPTH} m, '
+                    f'but max_depth is {p["max_depth"]:g}: set max_depth <= {MAX_16UC1_DEPTH} or use 32FC1')
         return None
 
     def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
@@ -413,6 +422,18 @@ class _StereoDepth:
     def _apply_parameters(self, changes: list[Parameter]) -> None:
         """Post-set: the accepted values take effect from the next set on, all at once (one
         assignment: the worker reads the estimator's settings once per frame)."""
+        # One line per change, for whoever reads the log after a field test.
+        before = getattr(self, '_params', None) if self.estimator is not None else None
+        for change in changes:
+            if change.name not in _PARAMETERS:       # rclpy's own, and the QoS overrides declared later
+                continue
+            if before is not None and change.name in before:
+                if before[change.name] == change.value:
+                    continue
+                text = f'{before[change.name]!r} -> {change.value!r}'
+            else:
+                text = repr(change.value)
+            self.get_logger().info(f'parameter {change.name}: {text}')
         estimator = self.estimator
         if estimator is None:
             return

@@ -82,10 +82,13 @@ def test_depth_images() -> None:
     msg = depth_to_image(depth, Header())
     assert msg.encoding == '32FC1' and msg.step == 8
     np.testing.assert_array_equal(np.frombuffer(bytes(msg.data), np.float32).reshape(2, 2), depth)
-    mm = depth_to_image(depth, Header(), encoding='16UC1')
-    np.testing.assert_array_equal(np.frombuffer(bytes(mm.data), np.uint16).reshape(2, 2), [[1500, 0], [0, 0]])
+    with pytest.raises(ConversionError, match='16UC1 holds depth up to 65.535 m; this depth reaches 70.000 m'):
+        depth_to_image(depth, Header(), encoding='16UC1')       # 70 m would be written as 0, "none"
+    near = np.where(depth == 70.0, 65.535, depth).astype(np.float32)
+    mm = depth_to_image(near, Header(), encoding='16UC1')
+    np.testing.assert_array_equal(np.frombuffer(bytes(mm.data), np.uint16).reshape(2, 2), [[1500, 0], [65535, 0]])
     np.testing.assert_array_equal(depth_image_to_array(msg), depth)
-    np.testing.assert_array_equal(depth_image_to_array(mm), [[1.5, np.nan], [np.nan, np.nan]])
+    np.testing.assert_allclose(depth_image_to_array(mm), [[1.5, np.nan], [65.535, np.nan]])
     padded = padded_image(depth, '32FC1', big_endian=True)
     np.testing.assert_array_equal(depth_image_to_array(padded), depth)
     with pytest.raises(ConversionError, match='not 32FC1 or 16UC1'):

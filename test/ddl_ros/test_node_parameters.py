@@ -43,6 +43,20 @@ def test_invalid_start_up_values_name_the_parameter(context: Context, checkpoint
         make_node(context, checkpoint, min_depth=50.0, max_depth=10.0)
 
 
+def test_16uc1_is_refused_where_it_would_turn_far_depth_into_none(context: Context, checkpoint: Path) -> None:
+    """Issue 30: millimetres above 65535 would be written as 0, which means "no estimate"."""
+    with pytest.raises(ValueError, match=r'16UC1 .* up to 65.535 m, but max_depth is 80'):
+        make_node(context, checkpoint, depth_encoding='16UC1')                # the default range: 1-80 m
+    node = make_node(context, checkpoint, depth_encoding='16UC1', max_depth=60.0)
+    try:
+        refused = node.set_parameters([Parameter('max_depth', value=70.0)])[0]
+        assert not refused.successful and '16UC1' in refused.reason
+        assert node.set_parameters([Parameter('max_depth', value=65.535)])[0].successful
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
 def test_runtime_changes_are_validated_and_applied(context: Context, checkpoint: Path) -> None:
     node = make_node(context, checkpoint)
     try:
@@ -420,3 +434,51 @@ def test_docs_list_every_parameter_with_its_default() -> None:
     from ddl_ros.parameter_docs import parameter_table
     text = (Path(__file__).resolve().parents[2] / 'docs' / 'node.md').read_text()
     assert parameter_table() in text, 'docs/node.md: paste the output of python -m ddl_ros.parameter_docs'
+
+
+def test_accepted_changes_are_logged_old_to_new(context: Context, checkpoint: Path) -> None:
+    """Issue 30: one INFO line per accepted run-time change, none for a rejected or unchanged one."""
+    node = make_node(context, checkpoint)
+    lines: list[str] = []
+
+    class Logger:
+        def info(self, text: str) -> None:
+            lines.append(text)
+
+        def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+            return lambda *args, **kwargs: None
+    try:
+        node.get_logger = lambda: Logger()  # type: ignore[method-assign]
+        assert node.set_parameters([Parameter('max_depth', value=40.0)])[0].successful
+        assert not node.set_parameters([Parameter('min_depth', value=100.0)])[0].successful
+        assert node.set_parameters([Parameter('max_depth', value=40.0)])[0].successful     # unchanged
+        assert all(r.successful for r in node.set_parameters([Parameter('num_planes', value=16),
+                                                              Parameter('guidance', value='none')]))
+        assert lines == ['parameter max_depth: 80.0 -> 40.0', 'parameter num_planes: 0 -> 16',
+                         "parameter guidance: 'auto' -> 'none'"]
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_a_dump_of_the_node_loads_back_without_warnings(context: Context, checkpoint: Path, tmp_path: Path) -> None:
+    """Issue 30: every Jazzy node has start_type_description_service and use_sim_time, and every
+    `ros2 param dump` writes them; a dump fed back with --params-file is not 'unknown'."""
+    from ddl_ros.ros_cli import dump_parameters
+    node = make_node(context, checkpoint, max_depth=42.0)
+    try:
+        path = tmp_path / 'p.yaml'
+        path.write_text(dump_parameters(node.get_fully_qualified_name(),
+                                        {name: node.get_parameter(name).value for name in node._parameters}))
+    finally:
+        node.shutdown()
+        node.destroy_node()
+    text = path.read_text()
+    assert 'start_type_description_service: true' in text and 'use_sim_time: false' in text
+    again = StereoDepthNode(context=context, cli_args=['--ros-args', '--params-file', str(path)])
+    try:
+        assert again.unknown_parameters == []
+        assert again.get_parameter('max_depth').value == 42.0 and again.estimator.max_depth == 42.0
+    finally:
+        again.shutdown()
+        again.destroy_node()
