@@ -63,9 +63,9 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
 
 
 def _describe(path: Path, error: Exception) -> str:
-    """What a file that torch.load cannot read is, in words."""
+    """What a file that torch.load cannot read is, in words (never its bytes)."""
     with path.open('rb') as stream:
-        head = stream.read(16)
+        head = stream.read(512)
     size = path.stat().st_size
     if not head:
         return 'an empty file'
@@ -75,7 +75,19 @@ def _describe(path: Path, error: Exception) -> str:
     if head[:1] == b'\x80':
         return (f'a bare pickle of {size} bytes (an old torch.save or a pickled module; save a state_dict '
                 'with ddl_core.checkpoint.save_checkpoint instead)')
-    return f'{size} bytes of something else, starting {head!r}'
+    if head.startswith(b'version https://git-lfs'):
+        return f'a Git LFS pointer of {size} bytes, not the file itself (run git lfs pull)'
+    # ONNX: a protobuf ModelProto, ir_version (field 1) first, a producer name such as "pytorch".
+    if head[:1] == b'\x08' and (b'pytorch' in head or b'onnx' in head.lower()):
+        return f'an ONNX model of {size} bytes (give it as onnx_model, or DepthEstimator.from_onnx)'
+    if len(head) > 8 and head[8:9] == b'{' and int.from_bytes(head[:8], 'little') < size:
+        return f'a safetensors file of {size} bytes (this reader takes ddl_core checkpoints)'
+    printable = sum(32 <= byte < 127 or byte in (9, 10, 13) or byte >= 128 for byte in head)
+    if b'\x00' in head or printable < 0.95 * len(head):
+        return f'{size} bytes of binary data that is not a torch checkpoint'
+    if head.lstrip().startswith(b'<'):
+        return f'an HTML or XML page of {size} bytes (a failed download?)'
+    return f'a text file of {size} bytes, not a torch checkpoint'
 
 
 def load_checkpoint(path: str | Path, *, device: str | torch.device = 'cpu') -> tuple[DDLNet, dict[str, Any]]:

@@ -37,9 +37,19 @@ def test_corrupt_file_gives_clear_error(tmp_path: Path) -> None:
     path = tmp_path / 'broken.pt'
     path.write_bytes(b'this is not a checkpoint')
     with pytest.raises(CheckpointError, match="not a readable checkpoint: expected a PyTorch zip file of tensors "
-                                             r"\(ddl-train writes them\), found 24 bytes of something else, "
-                                             "starting b'this is not a ch'"):
+                                             r"\(ddl-train writes them\), found a text file of 24 bytes, "
+                                             "not a torch checkpoint$"):
         load_checkpoint(path)
+    # Issue 30: what the file looks like, in words, never a dump of its bytes.
+    for content, words in ((b'\x08\x08\x12\x07pytorch\x1a\x052.13' + bytes(range(256)), 'an ONNX model of 273 bytes'),
+                           (b'version https://git-lfs.github.com/spec/v1\noid sha256:ab\n', 'a Git LFS pointer'),
+                           (b'<!DOCTYPE html><html>404</html>', 'an HTML or XML page of 31 bytes'),
+                           (bytes([7, 0, 0, 0, 0, 0, 0, 0]) + b'{"a":1}' + b'\x00' * 8, 'a safetensors file'),
+                           (bytes(range(1, 256)) * 3, '765 bytes of binary data that is not a torch checkpoint')):
+        path.write_bytes(content)
+        with pytest.raises(CheckpointError, match=words) as raised:
+            load_checkpoint(path)
+        assert "b'" not in str(raised.value) and '\\x' not in str(raised.value)
     path.write_bytes(b'')
     with pytest.raises(CheckpointError, match='found an empty file'):
         load_checkpoint(path)
