@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+from bench.memory import rss_mib, rss_trend
 from ddl_ros.launching import loopback_environment, node_command
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,7 +82,7 @@ def main() -> int:
         while time.monotonic() - start < args.seconds:
             now = time.monotonic()
             if now >= next_rss:
-                rss.append((now - start, _rss_mib(node_process.pid)))
+                rss.append((now - start, rss_mib(node_process.pid)))
                 next_rss += min(args.window, 10.0)
             if now >= next_send:
                 sample = samples[sent % len(samples)]
@@ -126,14 +127,8 @@ def main() -> int:
             print(f'| {w * window:g}-{w * (window + 1):g} s | {len(lat)} | {statistics.median(lat) * 1000:.0f} | '
                   f'{lat[int(0.95 * (len(lat) - 1))] * 1000:.0f} | {lat[-1] * 1000:.0f} | '
                   f'{max(memory) if memory else float("nan"):.0f} |')
-    if len(rss) >= 3:
-        # Least-squares slope of RSS after the first window (warm-up: allocator, first frames).
-        steady = [(t, m) for t, m in rss if t >= min(w, args.seconds / 3)] or rss
-        times = [t for t, _ in steady]
-        mean_t, mean_m = statistics.fmean(times), statistics.fmean(m for _, m in steady)
-        spread = sum((t - mean_t) ** 2 for t in times) or 1.0
-        slope = sum((t - mean_t) * (m - mean_m) for t, m in steady) / spread
-        print(f'node RSS slope after warm-up: {slope * 3600:+.1f} MiB/hour ({len(steady)} samples)')
+    # After the first window (warm-up: allocator, first frames).
+    print('node ' + rss_trend(rss, warm_up=min(w, args.seconds / 3)))
     if diagnostics:
         values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
         print('node diagnostics: ' + ', '.join(f'{k} {v}' for k, v in values.items()))
@@ -147,12 +142,6 @@ def main() -> int:
     print(f'node peak RSS: {peak_kib / 1024:.0f} MiB')
     return 0
 
-
-def _rss_mib(pid: int) -> float:
-    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
-        if line.startswith('VmRSS:'):
-            return int(line.split()[1]) / 1024
-    return float('nan')
 
 
 if __name__ == '__main__':

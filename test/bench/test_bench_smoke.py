@@ -118,3 +118,15 @@ def test_soak_runs_the_node_under_a_stream() -> None:
     assert 'depth images' in done.stdout and 'accounting:' in done.stdout and 'node peak RSS:' in done.stdout
     received = int(done.stdout.split('received ')[1].split()[0])
     assert received > 0, done.stdout
+    # 15 s hold too few samples for a slope (issue 30: once "+11527 MiB/hour (2 samples)").
+    assert 'no slope' in done.stdout and 'MiB/hour' not in done.stdout, done.stdout
+
+
+def test_rss_trend_reports_a_slope_only_from_enough_samples() -> None:
+    from bench.memory import rss_trend
+    assert 'no slope' in rss_trend([(0.0, 500.0), (10.0, 532.0)])
+    assert '500-532 MiB' in rss_trend([(0.0, 500.0), (10.0, 532.0)])
+    growing = [(t, 500.0 + t / 36.0) for t in range(0, 120, 10)]        # +100 MiB/hour
+    assert 'slope +100.0 MiB/hour' in rss_trend(growing)
+    assert 'slope +0.0 MiB/hour' in rss_trend([(t, 700.0) for t in range(0, 120, 10)])
+    assert 'no slope' in rss_trend(growing, warm_up=80)          # 4 samples after the warm-up
