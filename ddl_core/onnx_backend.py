@@ -77,10 +77,19 @@ class OnnxDDLNet:
 
 
 def compare(model: DDLNet, path: str | Path, *, height: int, width: int) -> dict[str, Any]:
-    """Max abs difference per output between onnxruntime and the PyTorch model, on random input."""
+    """Max abs difference per output between onnxruntime and the PyTorch model, on random input;
+    for the outputs in metres also relative to the value (``<name> relative``), and the depth's
+    99th percentile (``depth p99``)."""
     optimised = optimise_for_inference(model)
     inputs = _example(optimised, height, width)
     with torch.no_grad():
         reference = optimised(*inputs)
     exported = OnnxDDLNet(path)(*inputs)
-    return {name: float((a - b).abs().max()) for name, a, b in zip(OUTPUT_NAMES, reference, exported, strict=True)}
+    report: dict[str, Any] = {}
+    for name, a, b in zip(OUTPUT_NAMES, reference, exported, strict=True):
+        report[name] = float((a - b).abs().max())
+        if name != 'confidence':
+            report[f'{name} relative'] = float(((a - b).abs() / a.abs().clamp(min=1e-6)).max())
+        if name == 'depth':     # the refinement's few outliers aside (a candidate chosen otherwise)
+            report['depth p99'] = float(torch.quantile((a - b).abs().flatten().double(), 0.99))
+    return report

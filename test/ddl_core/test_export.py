@@ -48,3 +48,14 @@ def test_convex_upsampling_exports(tmp_path: Path) -> None:
     path = export_onnx(model, tmp_path / 'convex.onnx', height=64, width=128)
     differences = compare(model, path, height=64, width=128)
     assert max(differences.values()) < 1e-3, differences
+
+
+@pytest.mark.parametrize('name', ['ddlnet_fast_unguided.pt', 'ddlnet_fast.pt'])
+def test_the_shipped_checkpoints_export_within_the_documented_figures(tmp_path: Path, name: str) -> None:
+    """docs/library.md's figures (issue 30: once "< 1e-3 m", while the shipped network gave 9e-3 m)."""
+    from ddl_core.checkpoint import load_checkpoint
+    model, _ = load_checkpoint(Path(__file__).resolve().parents[2] / 'ddl_core' / 'weights' / name)
+    path = export_onnx(model, tmp_path / 'shipped.onnx', height=128, width=256)
+    differences = compare(model, path, height=128, width=256)
+    assert differences['depth p99'] < 1e-3 and differences['depth relative'] < 5e-3, differences
+    assert differences['coarse_depth relative'] < 1e-4 and differences['confidence'] < 1e-4, differences

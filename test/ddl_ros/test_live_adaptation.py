@@ -152,7 +152,7 @@ def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(
 def test_the_documented_live_adaptation_command_runs(tmp_path: Path) -> None:
     """docs/node.md's live-adaptation command, as written (from a folder of its own: out/live.pt)."""
     text = re.sub(r'\\\n\s*', ' ', (ROOT / 'docs' / 'node.md').read_text())
-    found = [m.group(0) for m in re.finditer(r'\.venv/bin/python -m ddl_ros\.stereo_depth_node [^\n`]*', text)
+    found = [m.group(0) for m in re.finditer(r'\.venv/bin/python -m ddl_ros\.node_main [^\n`]*', text)
              if 'adaptation.enabled:=true' in m.group(0)]
     assert len(found) == 1, found
     argv = shlex.split(found[0])
