@@ -1,10 +1,10 @@
-"""The node's parameter table for docs/node.md, made from its declarations.
+"""The node's parameter table for docs/node.md, made from ``ddl_ros.parameters`` (what it declares).
 
     python -m ddl_ros.parameter_docs      # prints the Markdown table (paste it into docs/node.md)
 """
 from __future__ import annotations
 
-from ddl_ros.stereo_depth_node import _PARAMETERS
+from ddl_ros.parameters import PARAMETERS
 
 __all__ = ['parameter_table']
 
@@ -18,16 +18,13 @@ def _shown(value: object) -> str:
 def parameter_table() -> str:
     """| parameter | type | default | range | changes at run time | what it does |, one row per parameter."""
     rows = ['| parameter | type | default | range | changes at run time | what it does |', '|---|---|---|---|---|---|']
-    for name, (default, description, read_only, extra) in _PARAMETERS.items():
+    for name, spec in PARAMETERS.items():
         span = ''
-        if 'floating_point_range' in extra:
-            bounds = extra['floating_point_range'][0]
-            span = f'{bounds.from_value:g} – {bounds.to_value:g}'
-        elif 'integer_range' in extra:
-            bounds = extra['integer_range'][0]
-            span = f'{bounds.from_value} – {bounds.to_value}'
-        rows.append(f'| `{name}` | {_TYPES[type(default).__name__]} | `{_shown(default)}` | {span} | '
-                    f'{"no" if read_only else "yes"} | {description.replace("|", "/")} |')
+        if spec.range is not None:
+            span = (f'{spec.range.low:g} – {spec.range.high:g}' if isinstance(spec.default, float)
+                    else f'{int(spec.range.low)} – {int(spec.range.high)}')
+        rows.append(f'| `{name}` | {_TYPES[type(spec.default).__name__]} | `{_shown(spec.default)}` | {span} | '
+                    f'{"no" if spec.read_only else "yes"} | {spec.description.replace("|", "/")} |')
     return '\n'.join(rows)
 
 

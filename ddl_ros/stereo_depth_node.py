@@ -35,12 +35,10 @@ from stereo_msgs.msg import DisparityImage
 from ddl_core.adaptation import AdaptConfig
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.geometry import StereoCamera, range_problem
-from ddl_core.guidance import GUIDANCE_MODES, Hints, depth_hints, points_to_hints
-from ddl_core.inference import NODE_DEFAULTS, DepthEstimator, DepthSettings
-from ddl_core.postprocess import PostProcessing
+from ddl_core.guidance import Hints, depth_hints, points_to_hints
+from ddl_core.inference import DepthEstimator
 from ddl_core.search_window import search_window
 from ddl_ros.conversions import (
-    MAX_16UC1_DEPTH,
     camera_from_infos,
     camera_info_from_camera,
     cloud_colours,
@@ -58,6 +56,7 @@ from ddl_ros.errors import CalibrationError, ConversionError, DDLRosError
 from ddl_ros.hint_buffer import HintBuffer
 from ddl_ros.live_adaptation import LiveAdaptation
 from ddl_ros.node_stats import NodeStats
+from ddl_ros.parameters import PARAMETERS, ParameterSpec, check_parameters, settings_from_parameters
 from ddl_ros.sync import StereoSet, StereoSynchronizer
 
 __all__ = ['StereoDepthNode', 'main']
@@ -68,144 +67,16 @@ _ADAPTATION_WARN_SEC = 60.0
 _MIN_SIDE = 16        # px: below this there is nothing to match
 
 
-def _float_range(low: float, high: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-
-
-def _int_range(low: int, high: int, step: int = 1) -> list[IntegerRange]:
-    return [IntegerRange(from_value=low, to_value=high, step=step)]
-
-
-# name -> (default, description, read_only, extra descriptor fields)
-_PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
-    'checkpoint': ('', "DDL-Net checkpoint; '' = the shipped one", True, {}),
-    'onnx_model': ('', "exported ONNX model (ddl-export) run with onnxruntime instead of checkpoint; '' = off",
-                   True, {}),
-    'device': ('cpu', "torch device, e.g. 'cpu' or 'cuda'", True, {}),
-    'num_threads': (0, 'torch CPU threads (0 = torch default)', True, {'integer_range': _int_range(0, 256)}),
-    'input_scale': (1.0, 'resize factor of both images before the network (aspect ratio kept, camera scaled exactly)',
-                    True, {'floating_point_range': _float_range(0.1, 2.0)}),
-    'min_depth': (1.0, 'nearest depth of the cost volume (m)', False, {'floating_point_range': _float_range(0.05, 1000.0)}),
-    'max_depth': (80.0, 'farthest depth of the cost volume (m)', False, {'floating_point_range': _float_range(0.1, 5000.0)}),
-    'num_planes': (0, "depth planes of the cost volume (0 = the checkpoint's)", False, {'integer_range': _int_range(0, 512)}),
-    'output_resolution': ('input', "'input' (the camera's; post-processing and hints at that size too) or "
-                          "'network' (after input_scale)", False, {}),
-    'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres "
-                       "(0 = none; max_depth <= 65.535 m)", False, {}),
-    'uncertainty_threshold': (0.0, 'mask depth whose scale uncertainty (m) exceeds this; 0 = off', False,
-                              {'floating_point_range': _float_range(0.0, 1000.0)}),
-    'min_texture': (NODE_DEFAULTS['min_texture'],
-                    'no depth where the left image has less horizontal detail than this (RMS gradient, '
-                    'grey levels; plain sky, blank walls); 0 = off', False,
-                    {'floating_point_range': _float_range(0.0, 50.0)}),
-    'texture_margin': (int(NODE_DEFAULTS['texture_margin']),
-                       'pixels around a plain region that get no depth either (a network spreads a '
-                       "foreground's depth into the plain background beside it)", False,
-                       {'integer_range': _int_range(0, 32)}),
-    'texture_noise_ratio': (NODE_DEFAULTS['texture_noise_ratio'],
-                            'raise min_texture to this multiple of the image noise sigma (estimated per frame) '
-                            'where that is higher; 0 = off', False, {'floating_point_range': _float_range(0.0, 10.0)}),
-    'max_photometric_error': (0.0, 'no depth where the right image warped by the depth differs from the left by '
-                              'more than this (mean grey levels over 5x5; bad matches, occlusions); 0 = off',
-                              False, {'floating_point_range': _float_range(0.0, 255.0)}),
-    'subpixel_radius': (0, 'refine depth by matching at full resolution within this many pixels of the '
-                        "network's disparity (3: more accurate, most at range, for about one SGBM's time more; "
-                        'ddl_core.subpixel); 0 = off', False,
-                        {'integer_range': _int_range(0, 16)}),
-    'guidance': (PostProcessing().guidance,
-                 "depth hints for the network: 'auto' (sgbm for a guided checkpoint, else none); 'none'; "
-                 "'sgbm' (OpenCV SGBM on the same pair, each set); "
-                 "'topic' (hints/depth 32FC1 metres registered to the left image, or hints/points in the left "
-                 "optical frame, paired by stamp like the images); 'sgbm+topic' (the topic's hints, SGBM's "
-                 'where it has none: a LiDAR and the cameras together)', False, {}),
-    'guidance_scale': (PostProcessing().hint_scale,
-                       "size at which 'sgbm' hints are matched (1 = full size: more precise, slower)", False,
-                       {'floating_point_range': _float_range(0.1, 1.0)}),
-    'guidance_smoothing': (PostProcessing().hint_smoothing,
-                           "robust smoothing of 'sgbm' hints (Gaussian sigma in px; edges kept; "
-                           'ddl_core.baselines.smooth_disparity); 0 = off', False,
-                           {'floating_point_range': _float_range(0.0, 20.0)}),
-    'guidance_full_size_disparities': (PostProcessing().hint_full_size_disparities,
-                                       "'sgbm' hints at full size, when the range's window is wider than twice this: "
-                                       'SGBM matches this many disparities at full size and the nearer part of the '
-                                       'range at half size (faster; a multiple of 16); 0 = the whole range at full size',
-                                       False,
-                                       {'integer_range': _int_range(0, 1024, 16)}),
-    'guidance_phases': (PostProcessing().hint_phases,
-                        "'sgbm' hints: SGBM also matches the pair with the right image shifted by 1/n px, n-1 "
-                        "times, and takes the mean, which cancels most of its sub-pixel bias (on the outside road "
-                        "scenes 16 % less error on SGBM's pixels; one more SGBM per phase; "
-                        'ddl_core.baselines.sgbm_disparity); 1 = off',
-                        False, {'integer_range': _int_range(1, 4)}),
-    'hint_agreement': (PostProcessing().hint_agreement,
-                       "an unguided checkpoint keeps a hint's own value where its disparity is within this many px "
-                       '(its uncertainty is then the hint\'s precision); 0 = never', False,
-                       {'floating_point_range': _float_range(0.0, 64.0)}),
-    'hint_trust': (PostProcessing().hint_trust, "a guided checkpoint publishes a hint's own value where its trust "
-                   'head trusts it more than this (0 = every hint, 1 = none)', False,
-                   {'floating_point_range': _float_range(0.0, 1.0)}),
-    'classical_check': (PostProcessing().classical_check,
-                        "'sgbm' hints: where SGBM answered but its further tests (phases, band) kept no hint, the "
-                        "network's depth stays only within its uncertainty (+1 px) of SGBM's answer, else SGBM's "
-                        'answer is published (ddl_core.postprocess.check_against_classical)', False, {}),
-    'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
-                         'this many pixels, before decoding them (memory)', False,
-                         {'integer_range': _int_range(1024, 100_000_000)}),
-    'occlusion_fill': (PostProcessing().occlusion_fill,
-                       "with hints: a run of the network's depth between two published hints, farther on the left "
-                       'and as wide as the disparity jump between them (the strip the nearer object hides from the '
-                       "right camera), takes the farther hint's depth (ddl_core.fill.occlusion_fill)", False, {}),
-    'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
-                   'their uncertainty is +inf', False, {}),
-    'adaptation.enabled': (False, 'adapt the network to this camera while running (SGBM proxy labels); '
-                           'not with onnx_model', True, {}),
-    'adaptation.every_n_sets': (10, 'offer every n-th set to the adaptation thread', True,
-                                {'integer_range': _int_range(1, 10000)}),
-    'adaptation.learning_rate': (1e-4, 'Adam learning rate of live adaptation', True,
-                                 {'floating_point_range': _float_range(1e-7, 1e-2)}),
-    'adaptation.crop_height': (192, 'crop of each adaptation step (px)', True, {'integer_range': _int_range(32, 4096)}),
-    'adaptation.crop_width': (384, 'crop of each adaptation step (px)', True, {'integer_range': _int_range(32, 8192)}),
-    'adaptation.save_path': ('', "where adapted weights are saved (periodically and on shutdown); '' = not saved",
-                             True, {}),
-    'adaptation.save_period_sec': (60.0, 'seconds between saves of the adapted weights', True,
-                                   {'floating_point_range': _float_range(1.0, 86400.0)}),
-    'adaptation.validate_every': (20, 'steps between validations on held-out proxy labels; inference takes '
-                                  'adapted weights only when they score better', True,
-                                  {'integer_range': _int_range(1, 10000)}),
-    'image_transport': ('raw', "'raw' (sensor_msgs/Image on left|right/image_rect) or 'compressed' "
-                        "(CompressedImage JPEG/PNG on left|right/image_rect/compressed)", True, {}),
-    'approximate_sync': (False, 'pair topics by nearest stamp within sync_tolerance_sec (else exact stamps)', True, {}),
-    'sync_tolerance_sec': (0.01, 'largest stamp difference paired by approximate_sync (s)', True,
-                           {'floating_point_range': _float_range(0.0, 1.0)}),
-    'queue_size': (5, 'messages kept per input topic while waiting for a match', True, {'integer_range': _int_range(1, 100)}),
-    'point_cloud.use_color': (True, 'add packed rgb from the left image to the point cloud', False, {}),
-    'point_cloud.stride': (1, 'keep every stride-th row and column of the point cloud', False,
-                           {'integer_range': _int_range(1, 64)}),
-    'point_cloud.max_depth': (0.0, 'drop points farther than this (m); 0 = max_depth', False,
-                              {'floating_point_range': _float_range(0.0, 5000.0)}),
-}
-_CHOICES = {'output_resolution': ('input', 'network'), 'depth_encoding': ('32FC1', '16UC1'),
-            'image_transport': ('raw', 'compressed'), 'guidance': GUIDANCE_MODES,
-            }
-
-
-def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> DepthSettings:
-    """The estimator's settings from the node's parameters (the one place the two are mapped)."""
-    post = PostProcessing(
-        guidance=p['guidance'], hint_scale=float(p['guidance_scale']),
-        hint_smoothing=float(p['guidance_smoothing']),
-        hint_full_size_disparities=int(p['guidance_full_size_disparities']), hint_phases=int(p['guidance_phases']),
-        hint_agreement=float(p['hint_agreement']),
-        hint_trust=float(p['hint_trust']), classical_check=bool(p['classical_check']),
-        subpixel_radius=int(p['subpixel_radius']), min_texture=float(p['min_texture']),
-        texture_margin=int(p['texture_margin']), texture_noise_ratio=float(p['texture_noise_ratio']),
-        max_photometric_error=float(p['max_photometric_error']),
-        max_scale_uncertainty=float(p['uncertainty_threshold']), occlusion_fill=bool(p['occlusion_fill']),
-        fill_holes=bool(p['fill_holes']))
-    # num_planes 0 = the checkpoint's.
-    return DepthSettings(min_depth=float(p['min_depth']), max_depth=float(p['max_depth']),
-                         num_planes=int(p['num_planes']) or default_planes,
-                         output_resolution=p['output_resolution'], post=post)
+def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """The ROS descriptor of a table entry (its range as rcl_interfaces wants it)."""
+    extra: dict[str, Any] = {}
+    if spec.range is not None and isinstance(spec.default, float):
+        extra['floating_point_range'] = [FloatingPointRange(from_value=float(spec.range.low),
+                                                            to_value=float(spec.range.high), step=0.0)]
+    elif spec.range is not None:
+        extra['integer_range'] = [IntegerRange(from_value=int(spec.range.low), to_value=int(spec.range.high),
+                                               step=int(spec.range.step))]
+    return ParameterDescriptor(description=spec.description, read_only=spec.read_only, **extra)
 
 
 class _Latest:
@@ -255,9 +126,8 @@ class _StereoDepth:
     estimator: DepthEstimator          # None while unconfigured (lifecycle)
 
     def _declare(self) -> None:
-        for name, (default, description, read_only, extra) in _PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=read_only, **extra))
+        for name, spec in PARAMETERS.items():
+            self.declare_parameter(name, spec.default, _descriptor(spec))
         self.estimator = None      # type: ignore[assignment]
         self.adaptation: LiveAdaptation | None = None
         self._own_subscriptions: list[Any] = []
@@ -274,13 +144,13 @@ class _StereoDepth:
         return publisher
 
     def _configure(self) -> None:
-        p = {name: self.get_parameter(name).value for name in _PARAMETERS}
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
         # A typo in a params file (max_dpeth) would otherwise be ignored without a word. What
         # rclpy declares on every node (use_sim_time, start_type_description_service: in every
         # `ros2 param dump`) and the QoS overrides are not typos.
         self.unknown_parameters = sorted(
             name for name in getattr(self, '_parameter_overrides', {})
-            if name not in _PARAMETERS and not self.has_parameter(name) and not name.startswith('qos_overrides.'))
+            if name not in PARAMETERS and not self.has_parameter(name) and not name.startswith('qos_overrides.'))
         if self.unknown_parameters:
             self.get_logger().warning(f'unknown parameters ignored: {", ".join(self.unknown_parameters)} '
                                       f'(known: see config/stereo_depth.yaml)')
@@ -398,24 +268,13 @@ class _StereoDepth:
     # --- parameters ------------------------------------------------------------------------------
     @staticmethod
     def _check(p: dict[str, Any]) -> str | None:
-        for name, allowed in _CHOICES.items():
-            if p[name] not in allowed:
-                return f'{name} must be one of {allowed}, got {p[name]!r}'
-        if not p['min_depth'] < p['max_depth']:
-            return f'min_depth ({p["min_depth"]}) must be < max_depth ({p["max_depth"]})'
-        if p['num_planes'] == 1:
-            return 'num_planes must be 0 (checkpoint default) or >= 2'
-        if p['depth_encoding'] == '16UC1' and p['max_depth'] > MAX_16UC1_DEPTH:
-            # Refused, not clipped: 0 means "no estimate" in 16UC1, so far depth would vanish.
-            return (f'depth_encoding 16UC1 (uint16 millimetres) holds depth up to {MAX_16UC1_DEPTH} m, '
-                    f'but max_depth is {p["max_depth"]:g}: set max_depth <= {MAX_16UC1_DEPTH} or use 32FC1')
-        return None
+        return check_parameters(p)
 
     def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
         """On-set: accept or reject the whole change set; nothing is applied here. Also while a
         lifecycle node is unconfigured: a value configure would reject is rejected now."""
         current = self._params if self.estimator is not None else \
-            {name: self.get_parameter(name).value for name in _PARAMETERS}
+            {name: self.get_parameter(name).value for name in PARAMETERS}
         problem = self._check({**current, **{change.name: change.value for change in changes}})
         return SetParametersResult(successful=problem is None, reason=problem or '')
 
@@ -425,7 +284,7 @@ class _StereoDepth:
         # One line per change, for whoever reads the log after a field test.
         before = getattr(self, '_params', None) if self.estimator is not None else None
         for change in changes:
-            if change.name not in _PARAMETERS:       # rclpy's own, and the QoS overrides declared later
+            if change.name not in PARAMETERS:       # rclpy's own, and the QoS overrides declared later
                 continue
             if before is not None and change.name in before:
                 if before[change.name] == change.value:

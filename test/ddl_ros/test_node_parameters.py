@@ -304,12 +304,12 @@ def test_out_of_the_box_no_phantom_on_plain_sky_or_a_blank_wall(context: Context
 def test_the_shipped_yaml_lists_every_parameter_with_its_default() -> None:
     import yaml
 
-    from ddl_ros.stereo_depth_node import _PARAMETERS
+    from ddl_ros.parameters import PARAMETERS
     root = Path(__file__).resolve().parents[2]
     listed = yaml.safe_load((root / 'config' / 'stereo_depth.yaml').read_text())['/**']['ros__parameters']
-    assert sorted(listed) == sorted(_PARAMETERS)
-    wrong = {name: (listed[name], default) for name, (default, *_rest) in _PARAMETERS.items()
-             if listed[name] != default or type(listed[name]) is not type(default)}
+    assert sorted(listed) == sorted(PARAMETERS)
+    wrong = {name: (listed[name], spec.default) for name, spec in PARAMETERS.items()
+             if listed[name] != spec.default or type(listed[name]) is not type(spec.default)}
     assert wrong == {}
 
 
@@ -482,3 +482,19 @@ def test_a_dump_of_the_node_loads_back_without_warnings(context: Context, checkp
     finally:
         again.shutdown()
         again.destroy_node()
+
+
+def test_the_parameter_table_is_read_without_a_node() -> None:
+    """Issue 27: the docs' table and the node read one declarative table (ddl_ros.parameters),
+    which neither imports the node module nor creates a node."""
+    import subprocess
+    import sys
+    code = ('import sys, ddl_ros.parameter_docs as d; d.parameter_table(); '
+            "print('ddl_ros.stereo_depth_node' in sys.modules, 'rclpy.node' in sys.modules)")
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
+    assert done.stdout.split() == ['False', 'False']
+    from ddl_ros.parameters import PARAMETERS, check_parameters
+    values = {name: spec.default for name, spec in PARAMETERS.items()}
+    assert check_parameters(values) is None
+    assert 'min_depth' in (check_parameters({**values, 'min_depth': 90.0}) or '')
+    assert PARAMETERS['num_planes'].range is not None and PARAMETERS['num_planes'].range.high == 512
