@@ -9,3 +9,5 @@ min_depth: 1.0             # the cost volume's range: set it to your scene's
 max_depth: 80.0
 num_planes: 0              # 0 = the checkpoint's
 divergence_factor: 5.0     # a step with loss > this x the running mean is undone (last good weights)
+hint_dropout: 0.5          # a guided network's hints withheld on this share of each crop (32 px squares)
+anchor_weight: 1.0          # L1 to the starting network's depth where SGBM gives no label (keeps what adaptation cannot check)

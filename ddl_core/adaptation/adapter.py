@@ -18,7 +18,10 @@ from ddl_core.guidance import Hints, sgbm_hints
 from ddl_core.model import DDLNet
 from ddl_core.model.planes import make_depth_planes
 
-__all__ = ['AdaptConfig', 'Adapter', 'StepLosses']
+__all__ = ['HINT_DROPOUT_TILE', 'AdaptConfig', 'Adapter', 'StepLosses']
+
+#: px: the side of the squares in which a step withholds a guided network's hints.
+HINT_DROPOUT_TILE = 32
 
 
 @dataclass(frozen=True)
@@ -34,12 +37,24 @@ class AdaptConfig:
     max_depth: float = 80.0
     num_planes: int = 0                # 0: the checkpoint's
     divergence_factor: float = 5.0     # a step whose loss exceeds this x the running mean is rolled back
+    #: A guided network's hints withheld on this share of each crop (in HINT_DROPOUT_TILE squares):
+    #: the proxy labels there teach it to match where it has no hint, instead of only to copy its
+    #: hints, which are SGBM's like the labels (``ddl_core.adaptation.holdout``).
+    hint_dropout: float = 0.5
+    #: L1 (as the proxy term's) to the starting network's own depth where the proxy has no label:
+    #: there nothing tells adaptation what is right, so the depth should stay as it was. Without
+    #: it, the pixels no SGBM answer reaches (a border whose matches lie outside the right image,
+    #: plain walls) drifted as the rest adapted: a crop of Motorcycle, 0.112 -> 0.123 m dense error
+    #: of the node's default output in 3 steps.
+    anchor_weight: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'crop', tuple(self.crop))
         weights = (self.proxy_weight, self.photometric_weight, self.smoothness_weight)
         if min(weights) < 0 or sum(weights) == 0:
             raise ConfigError('adaptation loss weights must be >= 0 and not all 0')
+        if self.anchor_weight < 0:
+            raise ConfigError(f'anchor_weight must be >= 0, got {self.anchor_weight}')
         if not self.lr > 0:
             raise ConfigError(f'lr must be > 0, got {self.lr}')
         if len(self.crop) != 2 or min(self.crop) <= 0:
@@ -48,6 +63,8 @@ class AdaptConfig:
             raise ConfigError(f'need 0 < min_depth < max_depth, got {self.min_depth}, {self.max_depth}')
         if self.divergence_factor <= 1:
             raise ConfigError('divergence_factor must be > 1')
+        if not 0 <= self.hint_dropout <= 1:
+            raise ConfigError(f'hint_dropout must be in [0, 1], got {self.hint_dropout}')
 
     def to_dict(self) -> dict[str, Any]:
         """Plain values (lists, not tuples) for checkpoint metadata."""
@@ -73,6 +90,7 @@ class StepLosses:
     proxy: float = 0.0
     photometric: float = 0.0
     smoothness: float = 0.0
+    anchor: float = 0.0
     rolled_back: bool = False
 
 
@@ -92,6 +110,10 @@ class Adapter:
         self.rng = np.random.default_rng(self.seed)
         self._running: float | None = None
         self._good_state = copy.deepcopy(self.model.state_dict())
+        self._reference: DDLNet | None = None        # the starting weights, frozen (anchor term)
+        if self.config.anchor_weight > 0:
+            self._reference = copy.deepcopy(self.model).eval()
+            self._reference.requires_grad_(False)
 
     def _crop(self, height: int, width: int, first_column: int = 0) -> tuple[slice, slice]:
         crop_h, crop_w = min(self.config.crop[0], height), min(self.config.crop[1], width)
@@ -103,6 +125,12 @@ class Adapter:
         lowest = min(max(first_column - crop_w // 2, 0), max(width - crop_w, 0))
         left = int(self.rng.integers(lowest, max(width - crop_w, 0) + 1))
         return slice(top, top + crop_h), slice(left, left + crop_w)
+
+    def _withheld(self, height: int, width: int) -> npt.NDArray[np.bool_]:
+        """(H, W) True on a random ``hint_dropout`` share of HINT_DROPOUT_TILE squares."""
+        tiles = self.rng.random((-(-height // HINT_DROPOUT_TILE), -(-width // HINT_DROPOUT_TILE)))
+        squares = np.kron(tiles < self.config.hint_dropout, np.ones((HINT_DROPOUT_TILE, HINT_DROPOUT_TILE), bool))
+        return squares[:height, :width]
 
     def step(self, left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera,
              proxy: tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]] | None = None,
@@ -125,12 +153,20 @@ class Adapter:
                     / 255.0).contiguous()
         left_t, right_t = tensor(left), tensor(right)
         hint_inputs: tuple[torch.Tensor, ...] = ()
+        reference_hints: tuple[torch.Tensor, ...] = ()
         if self.model.guided:
             # A guided network adapts as it runs: with the SGBM hints the estimator would give it.
             if hints is None:
                 hints = sgbm_hints(left, right, camera, min_depth=cfg.min_depth, max_depth=cfg.max_depth)
-            hint_inputs = tuple(torch.from_numpy(np.ascontiguousarray(m[rows, cols]))[None, None]
-                                for m in (hints.depth, hints.confidence))
+            hint_depth, hint_confidence = hints.depth[rows, cols], hints.confidence[rows, cols]
+            reference_hints = tuple(torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32))[None, None]
+                                    for m in (hint_depth, hint_confidence))
+            if cfg.hint_dropout > 0:
+                withheld = self._withheld(*hint_depth.shape)
+                hint_depth = np.where(withheld, np.nan, hint_depth)
+                hint_confidence = np.where(withheld, 0.0, hint_confidence)
+            hint_inputs = tuple(torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32))[None, None]
+                                for m in (hint_depth, hint_confidence))
         fb = torch.tensor([camera.focal_baseline], dtype=torch.float32)
         offset = torch.tensor([camera.cx_offset], dtype=torch.float32)
         planes = make_depth_planes(cfg.min_depth, cfg.max_depth, cfg.num_planes or self.model.config.num_planes,
@@ -148,6 +184,14 @@ class Adapter:
             term = term / (cfg.max_depth - cfg.min_depth) * 100.0
             losses.proxy = float(term.detach())
             total = total + cfg.proxy_weight * term
+        if self._reference is not None and proxy is not None:
+            with torch.no_grad():     # the starting network as it runs: with all its hints
+                reference = self._reference(left_t, right_t, fb, offset, planes, *reference_hints).depth
+            unlabelled = ~(torch.from_numpy(np.ascontiguousarray(proxy[1][rows, cols]))[None] > 0)
+            term = proxy_label_loss(out.depth, reference, unlabelled.float())
+            term = term / (cfg.max_depth - cfg.min_depth) * 100.0
+            losses.anchor = float(term.detach())
+            total = total + cfg.anchor_weight * term
         if cfg.photometric_weight > 0:
             term, _ = photometric_loss(left_t, right_t, out.depth, fb, offset)
             losses.photometric = float(term.detach())

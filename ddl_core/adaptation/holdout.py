@@ -7,6 +7,14 @@ the proxy labels is never trained on. With several pairs, whole pairs are held o
 new), fixed tiles of every pair are (``held_out_tiles``): their labels are masked out of the
 proxy loss and score the weights instead. New weights are kept only where their error on the
 held-out labels is lower than the weights they would replace.
+
+A guided network is scored with its hints withheld on the held-out tiles. With them, its depth
+there is the hint, and the hint is SGBM's, like the label: the score rewards copying. Adapting
+with the hints present taught exactly that. On three real pairs (Motorcycle, a crop of it with a
+135 px principal-point offset, Aloe) the held-out error with hints fell 3-7x, while the node's
+default output got worse where SGBM has no answer (the crop's dense error 0.112 -> 0.128 m) and
+the network's error with the hints withheld doubled (0.063 -> 0.126 m of the proxy on the crop).
+Withheld, the score is what the network brings to the pixels with no hint.
 """
 from __future__ import annotations
 
@@ -17,11 +25,13 @@ import numpy.typing as npt
 
 from ddl_core.adaptation.adapter import AdaptConfig
 from ddl_core.geometry import StereoCamera
+from ddl_core.guidance import Hints
 from ddl_core.inference import DepthEstimator
 from ddl_core.model import DDLNet
 from ddl_core.postprocess import PostProcessing
 
-__all__ = ['HELD_OUT_EVERY', 'HELD_OUT_TILE', 'HeldOutPair', 'held_out_proxy_error', 'held_out_tiles', 'split_proxy']
+__all__ = ['HELD_OUT_EVERY', 'HELD_OUT_TILE', 'HeldOutPair', 'held_out_proxy_error', 'held_out_tiles', 'split_proxy',
+           'withhold_hints']
 
 #: px: the side of a held-out tile; one tile in ``HELD_OUT_EVERY`` is held out, spread over the
 #: image. One in four cost most of the gain on a small object scene (test seed 23: ground-truth
@@ -48,6 +58,15 @@ def split_proxy(proxy: Proxy, held_out: npt.NDArray[np.bool_]) -> tuple[Proxy, P
             (depth, np.where(held_out, confidence, 0.0).astype(np.float32)))
 
 
+def withhold_hints(hints: Hints, withheld: npt.NDArray[np.bool_]) -> Hints:
+    """``hints`` with none left where ``withheld`` is True (SGBM's own answers there too)."""
+    def without(values: npt.NDArray[np.float32], none: float) -> npt.NDArray[np.float32]:
+        return np.where(withheld, none, values).astype(np.float32)
+    return Hints(depth=without(hints.depth, np.nan), confidence=without(hints.confidence, 0.0),
+                 sigma=without(hints.sigma, np.inf),
+                 classical=None if hints.classical is None else without(hints.classical, np.nan))
+
+
 @dataclass(frozen=True)
 class HeldOutPair:
     """A pair and the proxy labels that score weights on it (their confidence 0 where not held out)."""
@@ -59,17 +78,22 @@ class HeldOutPair:
 
 
 def held_out_proxy_error(model: DDLNet, pairs: list[HeldOutPair], config: AdaptConfig) -> float:
-    """The network's own depth against the held-out proxy labels: their confidence-weighted mean
-    absolute error in metres (NaN where no pair has a held-out label). A guided network sees its
-    SGBM hints but publishes none of them (hint_trust 1): the score is the network's."""
+    """The network's own depth against the held-out proxy labels on the held-out tiles, with a
+    guided network's hints withheld there: their confidence-weighted mean absolute error in metres
+    (NaN where no pair has a held-out label). The network publishes none of its hints (hint_trust
+    1): the score is the network's."""
     estimator = DepthEstimator(model, min_depth=config.min_depth, max_depth=config.max_depth,
                                num_planes=config.num_planes or None,
                                post=PostProcessing.bare().replace(guidance='auto', hint_trust=1.0))
     total = weight = 0.0
     for pair in pairs:
-        depth = estimator.predict(pair.left, pair.right, pair.camera).depth
+        tiles = held_out_tiles(pair.camera.height, pair.camera.width)
+        hints = None
+        if estimator.guidance_mode() != 'none':
+            hints = withhold_hints(estimator.make_hints(pair.left, pair.right, pair.camera), tiles)
+        depth = estimator.predict(pair.left, pair.right, pair.camera, hints=hints).depth
         labels, confidence = pair.proxy
-        scored = (confidence > 0) & np.isfinite(labels)
+        scored = tiles & (confidence > 0) & np.isfinite(labels)
         # A label the network leaves without an estimate costs the label itself (a miss).
         error = np.where(np.isfinite(depth), np.abs(depth - labels), labels)
         total += float((error * confidence)[scored].sum())

@@ -69,7 +69,7 @@ class AdaptationReport:
                 ('ground truth, dense MAE (m)', 'gt_dense', '{:.3f}'),
                 ('ground truth, MAE of estimates (m)', 'gt_valid', '{:.3f}'),
                 ('ground truth, density', 'density', '{:.3f}'),
-                ("ground truth, the node's default output, dense MAE (m)", 'default_dense', '{:.3f}')]
+                ("ground truth, the node's default output, dense MAE (m)", 'default_dense', '{:.4f}')]
         lines = ['| held-out frames | before | after |', '|---|---|---|']
         for label, key, fmt in rows:
             a, b = getattr(self.before, key), getattr(self.after, key)

@@ -30,8 +30,11 @@ CAMERA = DRIVINGSTEREO_HALF.resized(320, 160)
 
 
 def test_steps_in_the_background_swap_weights_and_save(tmp_path: Path) -> None:
+    # The unguided network: its held-out score improves within a few steps here. A guided one is
+    # scored with its hints withheld on the held-out tiles (ddl_core.adaptation.holdout), which
+    # on this one synthetic pair takes 30-120 s of steps to beat: the mechanics are the same.
     sample = render_random_pair(9, CAMERA)
-    model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    model, _ = load_checkpoint(DEFAULT_CHECKPOINT.with_name('ddlnet_fast_unguided.pt'))
     with torch.no_grad():              # a network that has something to learn on this camera
         for parameter in model.refinement.parameters():
             parameter.mul_(0.5)

@@ -11,6 +11,8 @@ from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.data.objects import random_object_scene
 from ddl_core.data.synthetic import render_pair
 from ddl_core.errors import ConfigError, DDLError
+from ddl_core.inference import DepthEstimator
+from ddl_core.postprocess import PostProcessing
 
 
 class Frames:
@@ -111,3 +113,42 @@ def test_weights_that_do_worse_on_held_out_labels_are_not_kept() -> None:
     assert 0.1 < tiles.mean() < 0.15 and tiles[:, :48].any() and tiles[:, -48:].any()   # 1 in 8, everywhere
     with pytest.raises(DDLError, match='validate_every'):
         adapt_on_frames(model, frames, config, steps=1, validate_every=0)
+
+
+def test_the_anchor_keeps_the_depth_where_no_label_can_check_it() -> None:
+    """Where SGBM gives no label (here: the right half), adaptation has nothing to learn from; the
+    anchor term holds the network's depth there to the starting network's (issue 26: without it,
+    a cropped real pair's unlabelled border drifted and the default's dense error rose 14 %)."""
+    frames = Frames([23])
+    left, right, depth, camera, (low, high) = frames.items[0]
+    labels = np.where(np.isfinite(depth), depth * 1.1, np.nan).astype(np.float32)   # a biased proxy
+    confidence = np.ones_like(depth)
+    confidence[:, depth.shape[1] // 2:] = 0.0
+    drift = {}
+    for anchor in (0.0, 1.0):
+        torch.manual_seed(0)
+        model, _ = load_checkpoint(UNGUIDED)
+        estimator_before = DepthEstimator(model, min_depth=low, max_depth=high, post=PostProcessing.bare())
+        before = estimator_before.predict(left, right, camera).depth
+        adapter = Adapter(model, AdaptConfig(lr=5e-4, crop=(192, 320), min_depth=low, max_depth=high,
+                                             anchor_weight=anchor))
+        for _ in range(8):
+            adapter.step(left, right, camera, (labels, confidence))
+        after = DepthEstimator(model, min_depth=low, max_depth=high, post=PostProcessing.bare()).predict(
+            left, right, camera).depth
+        both = np.isfinite(before) & np.isfinite(after)
+        both[:, : depth.shape[1] // 2 + 16] = False          # the unlabelled half, off the boundary
+        drift[anchor] = float(np.abs(after - before)[both].mean())
+    assert drift[1.0] < 0.5 * drift[0.0], drift
+
+
+def test_hints_are_withheld_in_squares_on_the_configured_share() -> None:
+    model, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    adapter = Adapter(model, AdaptConfig(hint_dropout=0.5), seed=3)
+    withheld = adapter._withheld(256, 512)
+    assert withheld.shape == (256, 512) and 0.35 < withheld.mean() < 0.65
+    squares = withheld.reshape(8, 32, 16, 32)                      # whole 32-px squares, each all or none
+    assert np.all(squares.all(axis=(1, 3)) | ~squares.any(axis=(1, 3)))
+    assert not Adapter(model, AdaptConfig(hint_dropout=0.0))._withheld(64, 64).any()
+    with pytest.raises(ConfigError, match='hint_dropout'):
+        AdaptConfig(hint_dropout=1.5)
