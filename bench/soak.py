@@ -20,10 +20,11 @@ def main() -> int:
     parser.add_argument('--window-minutes', type=float, default=10.0)
     parser.add_argument('--param', action='append', default=[])
     args, node_options = parser.parse_known_args()       # the rest (e.g. --width 224) go to bench_node
-    command = [sys.executable, str(Path(__file__).with_name('bench_node.py')), '--seconds', str(args.minutes * 60),
+    command = [sys.executable, '-m', 'bench.bench_node', '--seconds', str(args.minutes * 60),
                '--rate', str(args.rate), '--window', str(args.window_minutes * 60),
                *[a for p in args.param for a in ('--param', p)], *node_options]
-    return subprocess.call(command)
+    # From the repository root, where the bench package is (as `python -m bench.soak` runs).
+    return subprocess.call(command, cwd=Path(__file__).resolve().parents[1])
 
 
 if __name__ == '__main__':
