@@ -7,6 +7,7 @@
     onnx_model: ""              # exported model (ddl-export) to run with onnxruntime instead; "" = PyTorch
     device: cpu                 # torch device: cpu, cuda, cuda:1 ...
     num_threads: 0              # torch CPU threads; 0 = torch default (all cores)
+    memory_format: auto         # channels_last, contiguous (NCHW) or auto: measured on the first 6 sets
     input_scale: 1.0            # resize both images by this before the network; camera scaled exactly
     # Cost volume (changeable at run time; accuracy is best near the trained range)
     min_depth: 1.0              # metres, nearest plane

@@ -1,7 +1,9 @@
 """DepthEstimator: numpy stereo pair + StereoCamera in, metric depth out."""
 from __future__ import annotations
 
+import copy
 import dataclasses
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -14,6 +16,7 @@ import torch.nn.functional as F
 
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import Hints, depth_hints, merge_hints, sgbm_hints
+from ddl_core.memory_format import FormatChooser
 from ddl_core.model import DDLNet, DepthNetwork
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
@@ -103,6 +106,8 @@ class DepthEstimator:
     across edges, and then post-processed with the images and hints at that resolution) or at the
     network's (post-processed there). ``min_depth``/``max_depth``/``num_planes`` override the
     checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
+    ``memory_format``: ``channels_last`` (default), ``contiguous`` (NCHW) or ``auto`` (the first
+    frames alternate, then the faster stays: ``ddl_core.memory_format``; ``memory_format_in_use``).
     ``guidance`` says where depth hints come from: ``none``; ``sgbm`` (``ddl_core.guidance.sgbm_hints``
     on the same pair, matched at ``hint_scale`` of the size); ``topic`` (only those passed to
     ``predict``); ``sgbm+topic`` (those passed, SGBM's where they have none). A guided checkpoint
@@ -116,7 +121,7 @@ class DepthEstimator:
                  min_depth: float | None = None, max_depth: float | None = None,
                  num_planes: int | None = None,
                  output_resolution: Literal['input', 'network'] = 'input',
-                 compile: bool = False, post: PostProcessing | None = None,
+                 compile: bool = False, memory_format: str = 'channels_last', post: PostProcessing | None = None,
                  max_scale_uncertainty: float | None | object = _KEEP, fill_holes: bool | object = _KEEP,
                  occlusion_fill: bool | object = _KEEP,
                  min_texture: float | None | object = _KEEP, texture_margin: int | object = _KEEP,
@@ -154,9 +159,14 @@ class DepthEstimator:
             torch.set_num_threads(num_threads)
         self.device = torch.device(device)
         self.model: DepthNetwork
+        #: The memory format the network runs in (``ddl_core.memory_format``; ``auto``: measured on
+        #: the first frames). ``memory_format_in_use`` says which.
+        self.formats = FormatChooser(memory_format if isinstance(model, DDLNet) else 'channels_last')
+        self._contiguous_model: DepthNetwork | None = None
         if isinstance(model, DDLNet):
             # BatchNorm folded into the convolutions: the same function, fewer passes over memory.
             self.model = optimise_for_inference(model).to(self.device)
+            self._contiguous_model = self._contiguous_copy()
             if compile:
                 # Opt-in: the first call per input size compiles (tens of seconds on a CPU).
                 self.model = torch.compile(self.model, dynamic=False)  # type: ignore[assignment]
@@ -208,7 +218,23 @@ class DepthEstimator:
         the swap is one assignment, so a predict in flight finishes with the old weights."""
         if not isinstance(self.model, DDLNet):
             raise ValueError('load_weights needs a PyTorch estimator, not an ONNX one')
-        self.model = optimise_for_inference(model).to(self.device)
+        optimised = optimise_for_inference(model).to(self.device)
+        self.model = optimised
+        self._contiguous_model = self._contiguous_copy()
+
+    def _contiguous_copy(self) -> DepthNetwork | None:
+        """The network with NCHW conv weights, where a format other than channels-last may run."""
+        if self.formats.chosen == 'channels_last' or not isinstance(self.model, DDLNet):
+            return None
+        copy_ = copy.deepcopy(self.model)
+        for module in copy_.modules():
+            if isinstance(module, torch.nn.Conv2d):
+                module.weight.data = module.weight.data.contiguous()
+        return copy_
+
+    @property
+    def memory_format_in_use(self) -> str:
+        return self.formats.in_use
 
     def network_camera(self, camera: StereoCamera) -> StereoCamera:
         """The camera of the images the network sees (after ``input_scale``)."""
@@ -318,7 +344,11 @@ class DepthEstimator:
                                  f'{self.fixed_input_size[1]}x{self.fixed_input_size[0]}')
         # Pad right/bottom only, so pixel coordinates (and cx, cy) are unchanged.
         batch = F.pad(batch, (0, pad_w, 0, pad_h), mode='replicate')
-        batch = batch.contiguous(memory_format=torch.channels_last)
+        memory_format = self.formats.next()
+        network = self.model if memory_format == 'channels_last' or self._contiguous_model is None \
+            else self._contiguous_model
+        batch = batch.contiguous(memory_format=torch.channels_last if memory_format == 'channels_last'
+                                 else torch.contiguous_format)
         focal_baseline = torch.tensor([camera.focal_baseline], dtype=torch.float32, device=self.device)
         cx_offset = torch.tensor([camera.cx_offset], dtype=torch.float32, device=self.device)
         guided = hints is not None and isinstance(self.model, DDLNet) and self.model.guided
@@ -328,8 +358,10 @@ class DepthEstimator:
                                 for m, fill in ((hints.depth, float('nan')), (hints.confidence, 0.0)))
         trust: npt.NDArray[Any] | None = None
         with torch.inference_mode():
-            out = self.model(batch[0:1], batch[1:2], focal_baseline, cx_offset,
-                             self.depth_planes(camera, settings), *hint_inputs)
+            started = time.perf_counter()
+            out = network(batch[0:1], batch[1:2], focal_baseline, cx_offset,
+                          self.depth_planes(camera, settings), *hint_inputs)
+            self.formats.record(memory_format, time.perf_counter() - started)
             if hint_inputs and isinstance(self.model, DDLNet) and self.model.trust is not None:
                 if settings.post.hint_trust > 0:
                     trust = self.model.hint_trust(batch[0:1], out, hint_inputs[0], hint_inputs[1],

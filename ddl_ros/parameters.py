@@ -11,6 +11,7 @@ from typing import Any
 
 from ddl_core.guidance import GUIDANCE_MODES
 from ddl_core.inference import NODE_DEFAULTS, DepthSettings
+from ddl_core.memory_format import MEMORY_FORMATS
 from ddl_core.postprocess import PostProcessing
 from ddl_ros.conversions import MAX_16UC1_DEPTH
 
@@ -49,6 +50,9 @@ _TABLE: dict[str, tuple[Any, str, bool, dict[str, ValueRange]]] = {
                    True, {}),
     'device': ('cpu', "torch device, e.g. 'cpu' or 'cuda'", True, {}),
     'num_threads': (0, 'torch CPU threads (0 = torch default)', True, {'integer_range': _int_range(0, 256)}),
+    'memory_format': ('auto', "the network's memory format: 'channels_last', 'contiguous' (NCHW) or 'auto' "
+                      '(the first 6 sets alternate, then the faster on this CPU stays; ddl_core.memory_format)',
+                      True, {}),
     'input_scale': (1.0, 'resize factor of both images before the network (aspect ratio kept, camera scaled exactly)',
                     True, {'floating_point_range': _float_range(0.1, 2.0)}),
     'min_depth': (1.0, 'nearest depth of the cost volume (m)', False, {'floating_point_range': _float_range(0.05, 1000.0)}),
@@ -150,9 +154,8 @@ _TABLE: dict[str, tuple[Any, str, bool, dict[str, ValueRange]]] = {
     'point_cloud.max_depth': (0.0, 'drop points farther than this (m); 0 = max_depth', False,
                               {'floating_point_range': _float_range(0.0, 5000.0)}),
 }
-CHOICES = {'output_resolution': ('input', 'network'), 'depth_encoding': ('32FC1', '16UC1'),
-            'image_transport': ('raw', 'compressed'), 'guidance': GUIDANCE_MODES,
-            }
+CHOICES = {'memory_format': MEMORY_FORMATS, 'output_resolution': ('input', 'network'),
+           'depth_encoding': ('32FC1', '16UC1'), 'image_transport': ('raw', 'compressed'), 'guidance': GUIDANCE_MODES}
 PARAMETERS: dict[str, ParameterSpec] = {
     name: ParameterSpec(default, description, read_only, next(iter(extra.values()), None))
     for name, (default, description, read_only, extra) in _TABLE.items()}

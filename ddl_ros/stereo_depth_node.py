@@ -165,7 +165,8 @@ class _StereoDepth:
                                                       **options)
         else:
             self.estimator = DepthEstimator.from_checkpoint(
-                checkpoint, device=p['device'], num_threads=p['num_threads'] or None, **options)
+                checkpoint, device=p['device'], num_threads=p['num_threads'] or None,
+                memory_format=p['memory_format'], **options)
         self._params = p
         self._checkpoint = checkpoint
         self._default_planes = self.estimator.model.config.num_planes
@@ -363,7 +364,13 @@ class _StereoDepth:
         self._say_unseen(camera)
         hints = self._topic_hints(stereo_set.stamp, left_msg.header.frame_id, camera) \
             if self.estimator.guidance_mode() in ('topic', 'sgbm+topic') else None
+        settled = self.estimator.formats.chosen
         result = self.estimator.predict(left, right, camera, hints=hints)
+        if settled is None and self.estimator.formats.chosen is not None:      # once, when auto decides
+            medians = {name: sorted(runs[1:])[len(runs[1:]) // 2] * 1000
+                       for name, runs in self.estimator.formats.durations.items()}
+            self.get_logger().info(f'memory format: {self.estimator.formats.chosen} (network ms on this CPU: '
+                                   + ', '.join(f'{name} {ms:.0f}' for name, ms in medians.items()) + ')')
         self.last_hint_density = result.hint_density
         if self.adaptation is not None and self.stats.published % self._params['adaptation.every_n_sets'] == 0:
             self.adaptation.offer(to_rgb8(left), to_rgb8(right), camera)
@@ -457,6 +464,7 @@ class _StereoDepth:
         values.append(KeyValue(key='time_jumps', value=str(self.sync.time_jumps)))
         ages = [age for age in (buffer.age(now) for buffer in self._hints.values()) if age is not None]
         values += [KeyValue(key='guidance', value=self.estimator.guidance_mode()),
+                   KeyValue(key='memory_format', value=self.estimator.memory_format_in_use),
                    KeyValue(key='hint_density', value=f'{self.last_hint_density:.3f}'),
                    KeyValue(key='hint_age_sec', value=f'{min(ages):.2f}' if ages else 'none'),
                    KeyValue(key='hints_missing', value=str(self.hints_missing))]

@@ -156,4 +156,6 @@ def test_bad_input_is_skipped_with_a_clear_log_and_the_next_good_pair_works(driv
     assert int(values.get('dropped_error_ConversionError', 0)) >= 1      # encoding, truncated
     assert int(values.get('dropped_error_CalibrationError', 0)) >= 1     # baselines, CameraInfo size
     assert int(values.get('dropped_unmatched', 0)) >= 1                  # never-synchronised images
+    # The default memory format is measured on the first 6 sets, then one stays (ddl_core.memory_format).
+    assert values['memory_format'] in ('channels_last', 'contiguous', 'auto (measuring)')
     assert driver.diagnostics[-1].status[0].level == b'\x01'              # WARN after bad input
