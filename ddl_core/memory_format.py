@@ -1,7 +1,7 @@
 """Which memory format the network runs in, chosen by measurement on the frames themselves.
 
 oneDNN's convolutions are faster channels-last on some CPUs and in plain NCHW on others: on an
-Intel Xeon (2 threads, the guided network at 881x400) channels-last took 496 ms against 559 ms
+Intel Xeon (2 threads, the guided network at 881x400) channels-last took 407 ms against 460 ms
 NCHW, on an AMD Zen NCHW 186 ms against 221 ms (``python -m bench.memory_format``). ``auto``
 runs the first frames alternately in both (real frames, so nothing is spent on trials; the two
 agree to 3e-4 m), drops each format's first run (warm-up), and keeps the faster median.

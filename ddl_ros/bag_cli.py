@@ -5,7 +5,7 @@
     ddl-bag synth --frames N --out BAG [--seed S] [--width W --height H]
     ddl-bag replay BAG [--rate R] [--loop] [--topics T ...]
     ddl-bag record OUT --topics T ... [--duration S]
-    ddl-bag eval --recorded BAG --gt BAG [--out DIR]
+    ddl-bag eval --recorded BAG --gt BAG [--out DIR] [--min-depth M --max-depth M]   # beside SGBM
 """
 from __future__ import annotations
 
@@ -83,11 +83,14 @@ def record_command(args: argparse.Namespace) -> int:
 
 def eval_command(args: argparse.Namespace) -> int:
     from ddl_ros.bag_eval import evaluate_bags
-    result = evaluate_bags(args.recorded, args.gt, args.out)
+    result = evaluate_bags(args.recorded, args.gt, args.out, min_depth=args.min_depth, max_depth=args.max_depth)
     print(f'frames: {result.frames} in ground truth, {result.received} with depth, {result.missing} without')
     if result.node_dropped:
         print('node dropped: ' + ', '.join(f'{k} {v}' for k, v in sorted(result.node_dropped.items())))
     print(result.table)
+    if result.ms_per_frame:
+        print('ms per frame: ' + ', '.join(f'{name} {ms:.0f}' for name, ms in result.ms_per_frame.items())
+              + ' (the node: its inference p50; SGBM: here, on the same frames)')
     for path in result.paths:
         print(f'wrote {path}')
     return 0
@@ -138,10 +141,13 @@ def _parser() -> argparse.ArgumentParser:
     record.add_argument('--duration', type=float, default=None)
     record.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
     record.set_defaults(run=record_command)
-    evaluate = verbs.add_parser('eval', help='PMAE of recorded depth against ground truth')
+    evaluate = verbs.add_parser('eval', help='PMAE of recorded depth against ground truth, beside SGBM and '
+                                'SGBM + fill on the same frames')
     evaluate.add_argument('--recorded', type=Path, required=True)
     evaluate.add_argument('--gt', type=Path, required=True)
     evaluate.add_argument('--out', type=Path, default=Path('out/bag_eval'))
+    evaluate.add_argument('--min-depth', type=float, default=1.0, help="SGBM's range: the node's (default 1)")
+    evaluate.add_argument('--max-depth', type=float, default=80.0, help="SGBM's range: the node's (default 80)")
     evaluate.set_defaults(run=eval_command)
     return parser
 

@@ -1,12 +1,21 @@
-"""Score recorded depth against a bag's ground truth, matched by header stamp."""
+"""Score recorded depth against a bag's ground truth, matched by header stamp, beside classical stereo.
+
+On the same frames the strongest plain OpenCV SGBM (``ddl_core.baselines.sgbm_depth``: 3-way,
+colour, padded, over the range's window) is run from the bag's own images, with and without the
+row fill, and the recorded depth is scored with the fill too: the question a user of
+stereo_image_proc asks ("is it better than SGBM?") is answered densely and as published.
+"""
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ddl_core.baselines import sgbm_depth
+from ddl_core.fill import background_fill
 from ddl_core.metrics import DepthErrorAccumulator, depth_metrics, format_pmae_table
 from ddl_core.reports import Evaluation, frame_sheet, write_report
 from ddl_core.visualize import colorize_depth, colorize_error, write_ply, write_png
@@ -35,6 +44,8 @@ class BagEvaluation:
     node_dropped: dict[str, int] = field(default_factory=dict)
     #: Every integer value of the node's last recorded /diagnostics (sets_in, published, dropped_*).
     node_counts: dict[str, int] = field(default_factory=dict)
+    #: ms per frame: the node's inference p50 (its diagnostics), SGBM's here on the same frames.
+    ms_per_frame: dict[str, float] = field(default_factory=dict)
 
     @property
     def missing(self) -> int:
@@ -42,10 +53,17 @@ class BagEvaluation:
 
 
 _LEFT_TOPICS = ('/left/image_rect', '/left/image_rect/compressed')
+_RIGHT_TOPICS = ('/right/image_rect', '/right/image_rect/compressed')
+#: The rows of the table, beside the recorded depth.
+RECORDED, RECORDED_FILLED = 'DDL-Net (recorded)', 'DDL-Net (recorded) + fill'
+SGBM, SGBM_FILLED = 'OpenCV SGBM (strongest)', 'OpenCV SGBM + fill'
 
 
 def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Path, *,
-                  depth_topic: str = '/depth/image', gt_topic: str = '/depth_gt') -> BagEvaluation:
+                  depth_topic: str = '/depth/image', gt_topic: str = '/depth_gt', baselines: bool = True,
+                  min_depth: float = 1.0, max_depth: float = 80.0) -> BagEvaluation:
+    """``baselines``: also SGBM and SGBM + fill on the same frames, over ``min_depth``-``max_depth``
+    (the node's range)."""
     out = Path(out)
     predictions: dict[int, np.ndarray] = {}
     cloud = None
@@ -62,6 +80,7 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     # pass over the ground-truth bag (the others are never decoded).
     sample = sorted(predictions)[len(predictions) // 2] if predictions else None
     sample_left: BagMessage | None = None
+    pairs: dict[int, dict[str, BagMessage]] = {}        # the recorded frames' images, for the baselines
     gt: dict[int, np.ndarray] = {}
     infos: dict[str, object] = {}
     for message in read_messages(ground_truth):
@@ -70,27 +89,44 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
             gt[_stamp(msg)] = depth_image_to_array(msg)
         elif message.topic in ('/left/camera_info', '/right/camera_info') and message.topic not in infos:
             infos[message.topic] = decode(message)
-        elif (message.topic in _LEFT_TOPICS and sample_left is None and sample is not None
-              and header_stamp(message) == sample):
-            sample_left = message
+        elif message.topic in _LEFT_TOPICS + _RIGHT_TOPICS:
+            stamp = header_stamp(message)
+            if message.topic in _LEFT_TOPICS and sample_left is None and stamp == sample:
+                sample_left = message
+            if baselines and stamp in predictions:
+                pairs.setdefault(stamp, {})['left' if message.topic in _LEFT_TOPICS else 'right'] = message
     if not gt:
         raise DDLRosError(f'{ground_truth} has no {gt_topic} messages')
     camera = None
     if len(infos) == 2:
         camera = camera_from_infos(infos['/left/camera_info'], infos['/right/camera_info'])
     fb = camera.focal_baseline if camera is not None else None
-    accumulator = DepthErrorAccumulator()
+    with_baselines = baselines and camera is not None
+    accumulators = {name: DepthErrorAccumulator() for name in
+                    ((RECORDED, RECORDED_FILLED, SGBM, SGBM_FILLED) if with_baselines else (RECORDED, RECORDED_FILLED))}
     rows: list[dict[str, object]] = []
+    sgbm_seconds: list[float] = []
+    sgbm_maps: dict[int, np.ndarray] = {}
     matched = sorted(set(gt) & set(predictions))
     for stamp in matched:
         prediction, truth = predictions[stamp], gt[stamp]
         if prediction.shape != truth.shape:
             raise DDLRosError(f'recorded depth {prediction.shape} and ground truth {truth.shape} differ in size '
                               '(record at output_resolution: input)')
-        accumulator.update(prediction, truth, focal_baseline=fb)
-        single = depth_metrics(prediction, truth, focal_baseline=fb)
-        rows.append({'frame': stamp, 'method': 'recorded', 'ms': '', 'mae': round(single.mae, 4),
-                     'density': round(single.density, 4)})
+        maps = {RECORDED: prediction, RECORDED_FILLED: background_fill(prediction)[0]}
+        pair = pairs.get(stamp, {})
+        if with_baselines and camera is not None and len(pair) == 2:
+            left_rgb, right_rgb = (to_rgb8(decode_image(pair[side])) for side in ('left', 'right'))
+            started = time.perf_counter()
+            classical = sgbm_depth(left_rgb, right_rgb, camera, min_depth=min_depth, max_depth=max_depth)
+            sgbm_seconds.append(time.perf_counter() - started)
+            maps.update({SGBM: classical, SGBM_FILLED: background_fill(classical)[0]})
+            sgbm_maps[stamp] = classical
+        for name, depth in maps.items():
+            accumulators[name].update(depth, truth, focal_baseline=fb)
+            single = depth_metrics(depth, truth, focal_baseline=fb)
+            rows.append({'frame': stamp, 'method': name, 'ms': '', 'mae': round(single.mae, 4),
+                         'density': round(single.density, 4)})
     node_counts: dict[str, int] = {}
     if diagnostics is not None and diagnostics.status:
         node_counts = {kv.key: int(kv.value) for kv in diagnostics.status[0].values if kv.value.isdigit()}
@@ -98,7 +134,14 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     if not matched:
         return BagEvaluation(frames=len(gt), received=0, table='(no depth frame matched the ground truth)',
                              node_dropped=node_dropped, node_counts=node_counts)
-    evaluation = Evaluation({'DDL-Net (recorded)': accumulator.result()}, rows)
+    shown = [name for name in accumulators if sgbm_seconds or name in (RECORDED, RECORDED_FILLED)]
+    evaluation = Evaluation({name: accumulators[name].result() for name in shown}, rows)
+    ms_per_frame: dict[str, float] = {}
+    if diagnostics is not None and diagnostics.status:
+        latency = {kv.key: kv.value for kv in diagnostics.status[0].values}.get('inference_ms_p50', 'nan')
+        ms_per_frame[RECORDED] = float(latency)
+    if sgbm_seconds:
+        ms_per_frame[SGBM] = float(np.median(sgbm_seconds) * 1000)
     title = (f'{len(matched)} of {len(gt)} ground-truth frames received a depth image; errors in metres.')
     paths = write_report(out, evaluation, title=title)
     if sample not in gt:           # the middle recorded frame has no ground truth: the middle matched one
@@ -106,7 +149,10 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     left = to_rgb8(decode_image(sample_left)) if sample_left is not None else None
     if left is not None:
         paths.append(out / 'sheet.png')
-        frame_sheet(left, gt[sample], {'DDL-Net (recorded)': predictions[sample]}, min_depth=1.0, max_depth=80.0,
+        shown_maps = {RECORDED: predictions[sample]}
+        if sample in sgbm_maps:
+            shown_maps[SGBM] = sgbm_maps[sample]
+        frame_sheet(left, gt[sample], shown_maps, min_depth=1.0, max_depth=80.0,
                     title=f'frame at {sample * 1e-9:.3f} s').savefig(paths[-1])
     paths.append(write_png(out / 'depth.png', colorize_depth(predictions[sample], min_depth=1.0, max_depth=80.0)))
     paths.append(write_png(out / 'error.png', colorize_error(predictions[sample], gt[sample])))
@@ -119,4 +165,4 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     elif camera is not None:
         paths.append(write_ply(out / 'points.ply', camera.backproject(predictions[sample]).reshape(-1, 3)))
     return BagEvaluation(frames=len(gt), received=len(matched), table=format_pmae_table(evaluation.metrics),
-                         paths=paths, node_dropped=node_dropped, node_counts=node_counts)
+                         paths=paths, node_dropped=node_dropped, node_counts=node_counts, ms_per_frame=ms_per_frame)

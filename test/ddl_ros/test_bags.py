@@ -121,6 +121,13 @@ def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, node_chec
     depth = [decode(m) for m in read_messages(tmp_path / 'recorded', topics=['/depth/image'])]
     assert {(m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) for m in depth} <= left
     assert '| DDL-Net (recorded) |' in result.table
+    # Beside it, on the same frames: the strongest plain SGBM and both with the row fill (dense).
+    rows = {line.split('|')[1].strip(): line.split('|')[2:-1] for line in result.table.splitlines()[2:]}
+    assert set(rows) == {'DDL-Net (recorded)', 'DDL-Net (recorded) + fill', 'OpenCV SGBM (strongest)',
+                         'OpenCV SGBM + fill'}
+    assert float(rows['OpenCV SGBM + fill'][-1]) > 0.99 and float(rows['DDL-Net (recorded) + fill'][-1]) > 0.99
+    assert float(rows['OpenCV SGBM (strongest)'][-1]) < float(rows['OpenCV SGBM + fill'][-1])
+    assert result.ms_per_frame['OpenCV SGBM (strongest)'] > 0 and 'DDL-Net (recorded)' in result.ms_per_frame
     assert (tmp_path / 'eval' / 'metrics.csv').is_file() and (tmp_path / 'eval' / 'points.ply').is_file()
     assert (tmp_path / 'eval' / 'sheet.png').is_file()
 
