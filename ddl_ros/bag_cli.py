@@ -89,8 +89,7 @@ def eval_command(args: argparse.Namespace) -> int:
         print('node dropped: ' + ', '.join(f'{k} {v}' for k, v in sorted(result.node_dropped.items())))
     print(result.table)
     if result.ms_per_frame:
-        print('ms per frame: ' + ', '.join(f'{name} {ms:.0f}' for name, ms in result.ms_per_frame.items())
-              + ' (the node: its inference p50; SGBM: here, on the same frames)')
+        print(result.speed_line())
     for path in result.paths:
         print(f'wrote {path}')
     return 0

@@ -51,6 +51,13 @@ class BagEvaluation:
     def missing(self) -> int:
         return self.frames - self.received
 
+    def speed_line(self) -> str:
+        """One line of ms per frame, or '' without timings."""
+        if not self.ms_per_frame:
+            return ''
+        return ('ms per frame: ' + ', '.join(f'{name} {ms:.0f}' for name, ms in self.ms_per_frame.items())
+                + ' (the node: its inference p50; SGBM: here, on the same frames)')
+
 
 _LEFT_TOPICS = ('/left/image_rect', '/left/image_rect/compressed')
 _RIGHT_TOPICS = ('/right/image_rect', '/right/image_rect/compressed')

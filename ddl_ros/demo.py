@@ -66,8 +66,7 @@ def main(argv: list[str] | None = None) -> int:
               f'dropped' + (f' (node: {reasons})' if reasons else ''))
         print(result.table)
         if result.ms_per_frame:
-            print('ms per frame: ' + ', '.join(f'{name} {ms:.0f}' for name, ms in result.ms_per_frame.items())
-                  + ' (the node: its inference p50; SGBM: here, on the same frames)')
+            print(result.speed_line())
         print(f'recorded outputs: {recorded}; node log: {args.out / "node.log"}')
         for path in result.paths:
             print(f'wrote {path}')
