@@ -218,8 +218,7 @@ class DepthEstimator:
         the swap is one assignment, so a predict in flight finishes with the old weights."""
         if not isinstance(self.model, DDLNet):
             raise ValueError('load_weights needs a PyTorch estimator, not an ONNX one')
-        optimised = optimise_for_inference(model).to(self.device)
-        self.model = optimised
+        self.model = optimise_for_inference(model).to(self.device)
         self._contiguous_model = self._contiguous_copy()
 
     def _contiguous_copy(self) -> DepthNetwork | None:
@@ -362,6 +361,8 @@ class DepthEstimator:
             out = network(batch[0:1], batch[1:2], focal_baseline, cx_offset,
                           self.depth_planes(camera, settings), *hint_inputs)
             self.formats.record(memory_format, time.perf_counter() - started)
+            if self.formats.chosen == 'channels_last':
+                self._contiguous_model = None          # auto settled: the NCHW copy is not needed
             if hint_inputs and isinstance(self.model, DDLNet) and self.model.trust is not None:
                 if settings.post.hint_trust > 0:
                     trust = self.model.hint_trust(batch[0:1], out, hint_inputs[0], hint_inputs[1],

@@ -30,7 +30,6 @@ class FormatChooser:
             raise ValueError(f'memory_format must be one of {MEMORY_FORMATS}, got {mode!r}')
         if trials < 1:
             raise ValueError(f'trials must be >= 1, got {trials}')
-        self.mode = mode
         self.trials = trials
         self.chosen: Format | None = next((name for name in FORMATS if name == mode), None)
         self.durations: dict[Format, list[float]] = {name: [] for name in FORMATS}
@@ -47,10 +46,15 @@ class FormatChooser:
             return
         self.durations[memory_format].append(seconds)
         if all(len(runs) > self.trials for runs in self.durations.values()):
-            # The first run of each is its warm-up (primitive creation, caches).
-            medians = {name: statistics.median(runs[1:]) for name, runs in self.durations.items()}
+            medians = self.medians()
             faster: Format = min(FORMATS, key=medians.__getitem__)
             self.chosen = faster
+
+    def medians(self) -> dict[Format, float]:
+        """Each format's median run in seconds, its first run (the warm-up: primitive creation,
+        caches) left out; NaN without a timed run."""
+        return {name: statistics.median(runs[1:]) if len(runs) > 1 else float('nan')
+                for name, runs in self.durations.items()}
 
     @property
     def in_use(self) -> str:

@@ -122,7 +122,7 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
                               '(record at output_resolution: input)')
         maps = {RECORDED: prediction, RECORDED_FILLED: background_fill(prediction)[0]}
         pair = pairs.get(stamp, {})
-        if with_baselines and camera is not None and len(pair) == 2:
+        if camera is not None and with_baselines and len(pair) == 2:
             left_rgb, right_rgb = (to_rgb8(decode_image(pair[side])) for side in ('left', 'right'))
             started = time.perf_counter()
             classical = sgbm_depth(left_rgb, right_rgb, camera, min_depth=min_depth, max_depth=max_depth)

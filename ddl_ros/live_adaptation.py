@@ -25,9 +25,10 @@ import numpy.typing as npt
 import torch
 
 from ddl_core.adaptation import AdaptConfig, Adapter, sgbm_proxy
-from ddl_core.adaptation.holdout import HeldOutPair, held_out_proxy_error, held_out_tiles, split_proxy
+from ddl_core.adaptation.holdout import HeldOutPair, held_out_pair, held_out_proxy_error, held_out_tiles, split_proxy
 from ddl_core.checkpoint import save_checkpoint
 from ddl_core.geometry import StereoCamera
+from ddl_core.guidance import sgbm_hints
 from ddl_core.model import DDLNet
 
 __all__ = ['LiveAdaptation']
@@ -105,8 +106,11 @@ class LiveAdaptation:
         config = self.adapter.config
         proxy = sgbm_proxy(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
         training, scoring = split_proxy(proxy, held_out_tiles(camera.height, camera.width))
-        self._pool.append(HeldOutPair(left, right, camera, scoring))
-        losses = self.adapter.step(left, right, camera, training)
+        # Made once for the step and every validation that scores this pair.
+        hints = sgbm_hints(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth) \
+            if self.adapter.model.guided else None
+        self._pool.append(held_out_pair(left, right, camera, scoring, hints=hints))
+        losses = self.adapter.step(left, right, camera, training, hints)
         self.last_loss = losses.total
         if self.adapter.steps - self._validated_at >= self.validate_every:
             self._validate()

@@ -43,122 +43,120 @@ def _int_range(low: int, high: int, step: int = 1) -> ValueRange:
     return ValueRange(low, high, step)
 
 
-# name -> (default, description, read_only, extra descriptor fields)
-_TABLE: dict[str, tuple[Any, str, bool, dict[str, ValueRange]]] = {
-    'checkpoint': ('', "DDL-Net checkpoint; '' = the shipped one", True, {}),
+# name -> (default, description, read_only, range or None): ParameterSpec fields
+_TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
+    'checkpoint': ('', "DDL-Net checkpoint; '' = the shipped one", True, None),
     'onnx_model': ('', "exported ONNX model (ddl-export) run with onnxruntime instead of checkpoint; '' = off",
-                   True, {}),
-    'device': ('cpu', "torch device, e.g. 'cpu' or 'cuda'", True, {}),
-    'num_threads': (0, 'torch CPU threads (0 = torch default)', True, {'integer_range': _int_range(0, 256)}),
+                   True, None),
+    'device': ('cpu', "torch device, e.g. 'cpu' or 'cuda'", True, None),
+    'num_threads': (0, 'torch CPU threads (0 = torch default)', True, _int_range(0, 256)),
     'memory_format': ('auto', "the network's memory format: 'channels_last', 'contiguous' (NCHW) or 'auto' "
                       '(the first 6 sets alternate, then the faster on this CPU stays; ddl_core.memory_format)',
-                      True, {}),
+                      True, None),
     'input_scale': (1.0, 'resize factor of both images before the network (aspect ratio kept, camera scaled exactly)',
-                    True, {'floating_point_range': _float_range(0.1, 2.0)}),
-    'min_depth': (1.0, 'nearest depth of the cost volume (m)', False, {'floating_point_range': _float_range(0.05, 1000.0)}),
-    'max_depth': (80.0, 'farthest depth of the cost volume (m)', False, {'floating_point_range': _float_range(0.1, 5000.0)}),
-    'num_planes': (0, "depth planes of the cost volume (0 = the checkpoint's)", False, {'integer_range': _int_range(0, 512)}),
+                    True, _float_range(0.1, 2.0)),
+    'min_depth': (1.0, 'nearest depth of the cost volume (m)', False, _float_range(0.05, 1000.0)),
+    'max_depth': (80.0, 'farthest depth of the cost volume (m)', False, _float_range(0.1, 5000.0)),
+    'num_planes': (0, "depth planes of the cost volume (0 = the checkpoint's)", False, _int_range(0, 512)),
     'output_resolution': ('input', "'input' (the camera's; post-processing and hints at that size too) or "
-                          "'network' (after input_scale)", False, {}),
+                          "'network' (after input_scale)", False, None),
     'depth_encoding': ('32FC1', "'32FC1' metres (NaN = none) or '16UC1' millimetres "
-                       "(0 = none; max_depth <= 65.535 m)", False, {}),
+                       "(0 = none; max_depth <= 65.535 m)", False, None),
     'uncertainty_threshold': (0.0, 'mask depth whose scale uncertainty (m) exceeds this; 0 = off', False,
-                              {'floating_point_range': _float_range(0.0, 1000.0)}),
+                              _float_range(0.0, 1000.0)),
     'min_texture': (NODE_DEFAULTS['min_texture'],
                     'no depth where the left image has less horizontal detail than this (RMS gradient, '
                     'grey levels; plain sky, blank walls); 0 = off', False,
-                    {'floating_point_range': _float_range(0.0, 50.0)}),
+                    _float_range(0.0, 50.0)),
     'texture_margin': (int(NODE_DEFAULTS['texture_margin']),
                        'pixels around a plain region that get no depth either (a network spreads a '
                        "foreground's depth into the plain background beside it)", False,
-                       {'integer_range': _int_range(0, 32)}),
+                       _int_range(0, 32)),
     'texture_noise_ratio': (NODE_DEFAULTS['texture_noise_ratio'],
                             'raise min_texture to this multiple of the image noise sigma (estimated per frame) '
-                            'where that is higher; 0 = off', False, {'floating_point_range': _float_range(0.0, 10.0)}),
+                            'where that is higher; 0 = off', False, _float_range(0.0, 10.0)),
     'max_photometric_error': (0.0, 'no depth where the right image warped by the depth differs from the left by '
                               'more than this (mean grey levels over 5x5; bad matches, occlusions); 0 = off',
-                              False, {'floating_point_range': _float_range(0.0, 255.0)}),
+                              False, _float_range(0.0, 255.0)),
     'subpixel_radius': (0, 'refine depth by matching at full resolution within this many pixels of the '
                         "network's disparity (3: more accurate, most at range, for about one SGBM's time more; "
                         'ddl_core.subpixel); 0 = off', False,
-                        {'integer_range': _int_range(0, 16)}),
+                        _int_range(0, 16)),
     'guidance': (PostProcessing().guidance,
                  "depth hints for the network: 'auto' (sgbm for a guided checkpoint, else none); 'none'; "
                  "'sgbm' (OpenCV SGBM on the same pair, each set); "
                  "'topic' (hints/depth 32FC1 metres registered to the left image, or hints/points in the left "
                  "optical frame, paired by stamp like the images); 'sgbm+topic' (the topic's hints, SGBM's "
-                 'where it has none: a LiDAR and the cameras together)', False, {}),
+                 'where it has none: a LiDAR and the cameras together)', False, None),
     'guidance_scale': (PostProcessing().hint_scale,
                        "size at which 'sgbm' hints are matched (1 = full size: more precise, slower)", False,
-                       {'floating_point_range': _float_range(0.1, 1.0)}),
+                       _float_range(0.1, 1.0)),
     'guidance_smoothing': (PostProcessing().hint_smoothing,
                            "robust smoothing of 'sgbm' hints (Gaussian sigma in px; edges kept; "
                            'ddl_core.baselines.smooth_disparity); 0 = off', False,
-                           {'floating_point_range': _float_range(0.0, 20.0)}),
+                           _float_range(0.0, 20.0)),
     'guidance_full_size_disparities': (PostProcessing().hint_full_size_disparities,
                                        "'sgbm' hints at full size, when the range's window is wider than twice this: "
                                        'SGBM matches this many disparities at full size and the nearer part of the '
                                        'range at half size (faster; a multiple of 16); 0 = the whole range at full size',
                                        False,
-                                       {'integer_range': _int_range(0, 1024, 16)}),
+                                       _int_range(0, 1024, 16)),
     'guidance_phases': (PostProcessing().hint_phases,
                         "'sgbm' hints: SGBM also matches the pair with the right image shifted by 1/n px, n-1 "
                         "times, and takes the mean, which cancels most of its sub-pixel bias (on the outside road "
                         "scenes 16 % less error on SGBM's pixels; one more SGBM per phase; "
                         'ddl_core.baselines.sgbm_disparity); 1 = off',
-                        False, {'integer_range': _int_range(1, 4)}),
+                        False, _int_range(1, 4)),
     'hint_agreement': (PostProcessing().hint_agreement,
                        "an unguided checkpoint keeps a hint's own value where its disparity is within this many px "
                        '(its uncertainty is then the hint\'s precision); 0 = never', False,
-                       {'floating_point_range': _float_range(0.0, 64.0)}),
+                       _float_range(0.0, 64.0)),
     'hint_trust': (PostProcessing().hint_trust, "a guided checkpoint publishes a hint's own value where its trust "
                    'head trusts it more than this (0 = every hint, 1 = none)', False,
-                   {'floating_point_range': _float_range(0.0, 1.0)}),
+                   _float_range(0.0, 1.0)),
     'classical_check': (PostProcessing().classical_check,
                         "'sgbm' hints: where SGBM answered but its further tests (phases, band) kept no hint, the "
                         "network's depth stays only within its uncertainty (+1 px) of SGBM's answer, else SGBM's "
-                        'answer is published (ddl_core.postprocess.check_against_classical)', False, {}),
+                        'answer is published (ddl_core.postprocess.check_against_classical)', False, None),
     'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
                          'this many pixels, before decoding them (memory)', False,
-                         {'integer_range': _int_range(1024, 100_000_000)}),
+                         _int_range(1024, 100_000_000)),
     'occlusion_fill': (PostProcessing().occlusion_fill,
                        "with hints: a run of the network's depth between two published hints, farther on the left "
                        'and as wide as the disparity jump between them (the strip the nearer object hides from the '
-                       "right camera), takes the farther hint's depth (ddl_core.fill.occlusion_fill)", False, {}),
+                       "right camera), takes the farther hint's depth (ddl_core.fill.occlusion_fill)", False, None),
     'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
-                   'their uncertainty is +inf', False, {}),
+                   'their uncertainty is +inf', False, None),
     'adaptation.enabled': (False, 'adapt the network to this camera while running (SGBM proxy labels); '
-                           'not with onnx_model', True, {}),
+                           'not with onnx_model', True, None),
     'adaptation.every_n_sets': (10, 'offer every n-th set to the adaptation thread', True,
-                                {'integer_range': _int_range(1, 10000)}),
+                                _int_range(1, 10000)),
     'adaptation.learning_rate': (1e-4, 'Adam learning rate of live adaptation', True,
-                                 {'floating_point_range': _float_range(1e-7, 1e-2)}),
-    'adaptation.crop_height': (192, 'crop of each adaptation step (px)', True, {'integer_range': _int_range(32, 4096)}),
-    'adaptation.crop_width': (384, 'crop of each adaptation step (px)', True, {'integer_range': _int_range(32, 8192)}),
+                                 _float_range(1e-7, 1e-2)),
+    'adaptation.crop_height': (192, 'crop of each adaptation step (px)', True, _int_range(32, 4096)),
+    'adaptation.crop_width': (384, 'crop of each adaptation step (px)', True, _int_range(32, 8192)),
     'adaptation.save_path': ('', "where adapted weights are saved (periodically and on shutdown); '' = not saved",
-                             True, {}),
+                             True, None),
     'adaptation.save_period_sec': (60.0, 'seconds between saves of the adapted weights', True,
-                                   {'floating_point_range': _float_range(1.0, 86400.0)}),
+                                   _float_range(1.0, 86400.0)),
     'adaptation.validate_every': (20, 'steps between validations on held-out proxy labels; inference takes '
                                   'adapted weights only when they score better', True,
-                                  {'integer_range': _int_range(1, 10000)}),
+                                  _int_range(1, 10000)),
     'image_transport': ('raw', "'raw' (sensor_msgs/Image on left|right/image_rect) or 'compressed' "
-                        "(CompressedImage JPEG/PNG on left|right/image_rect/compressed)", True, {}),
-    'approximate_sync': (False, 'pair topics by nearest stamp within sync_tolerance_sec (else exact stamps)', True, {}),
+                        "(CompressedImage JPEG/PNG on left|right/image_rect/compressed)", True, None),
+    'approximate_sync': (False, 'pair topics by nearest stamp within sync_tolerance_sec (else exact stamps)', True, None),
     'sync_tolerance_sec': (0.01, 'largest stamp difference paired by approximate_sync (s)', True,
-                           {'floating_point_range': _float_range(0.0, 1.0)}),
-    'queue_size': (5, 'messages kept per input topic while waiting for a match', True, {'integer_range': _int_range(1, 100)}),
-    'point_cloud.use_color': (True, 'add packed rgb from the left image to the point cloud', False, {}),
+                           _float_range(0.0, 1.0)),
+    'queue_size': (5, 'messages kept per input topic while waiting for a match', True, _int_range(1, 100)),
+    'point_cloud.use_color': (True, 'add packed rgb from the left image to the point cloud', False, None),
     'point_cloud.stride': (1, 'keep every stride-th row and column of the point cloud', False,
-                           {'integer_range': _int_range(1, 64)}),
+                           _int_range(1, 64)),
     'point_cloud.max_depth': (0.0, 'drop points farther than this (m); 0 = max_depth', False,
-                              {'floating_point_range': _float_range(0.0, 5000.0)}),
+                              _float_range(0.0, 5000.0)),
 }
 CHOICES = {'memory_format': MEMORY_FORMATS, 'output_resolution': ('input', 'network'),
            'depth_encoding': ('32FC1', '16UC1'), 'image_transport': ('raw', 'compressed'), 'guidance': GUIDANCE_MODES}
-PARAMETERS: dict[str, ParameterSpec] = {
-    name: ParameterSpec(default, description, read_only, next(iter(extra.values()), None))
-    for name, (default, description, read_only, extra) in _TABLE.items()}
+PARAMETERS: dict[str, ParameterSpec] = {name: ParameterSpec(*entry) for name, entry in _TABLE.items()}
 
 
 def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> DepthSettings:

@@ -154,7 +154,7 @@ class _StereoDepth:
         if self.unknown_parameters:
             self.get_logger().warning(f'unknown parameters ignored: {", ".join(self.unknown_parameters)} '
                                       f'(known: see config/stereo_depth.yaml)')
-        problem = self._check(p)
+        problem = check_parameters(p)
         if problem:
             raise ValueError(f'invalid parameter: {problem}')
         checkpoint = Path(p['checkpoint']) if p['checkpoint'] else DEFAULT_CHECKPOINT
@@ -267,16 +267,13 @@ class _StereoDepth:
         self.estimator = None      # type: ignore[assignment]
 
     # --- parameters ------------------------------------------------------------------------------
-    @staticmethod
-    def _check(p: dict[str, Any]) -> str | None:
-        return check_parameters(p)
 
     def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
         """On-set: accept or reject the whole change set; nothing is applied here. Also while a
         lifecycle node is unconfigured: a value configure would reject is rejected now."""
         current = self._params if self.estimator is not None else \
             {name: self.get_parameter(name).value for name in PARAMETERS}
-        problem = self._check({**current, **{change.name: change.value for change in changes}})
+        problem = check_parameters({**current, **{change.name: change.value for change in changes}})
         return SetParametersResult(successful=problem is None, reason=problem or '')
 
     def _apply_parameters(self, changes: list[Parameter]) -> None:
@@ -367,10 +364,9 @@ class _StereoDepth:
         settled = self.estimator.formats.chosen
         result = self.estimator.predict(left, right, camera, hints=hints)
         if settled is None and self.estimator.formats.chosen is not None:      # once, when auto decides
-            medians = {name: sorted(runs[1:])[len(runs[1:]) // 2] * 1000
-                       for name, runs in self.estimator.formats.durations.items()}
             self.get_logger().info(f'memory format: {self.estimator.formats.chosen} (network ms on this CPU: '
-                                   + ', '.join(f'{name} {ms:.0f}' for name, ms in medians.items()) + ')')
+                                   + ', '.join(f'{name} {seconds * 1000:.0f}' for name, seconds
+                                               in self.estimator.formats.medians().items()) + ')')
         self.last_hint_density = result.hint_density
         if self.adaptation is not None and self.stats.published % self._params['adaptation.every_n_sets'] == 0:
             self.adaptation.offer(to_rgb8(left), to_rgb8(right), camera)

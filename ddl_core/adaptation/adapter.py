@@ -158,15 +158,15 @@ class Adapter:
             # A guided network adapts as it runs: with the SGBM hints the estimator would give it.
             if hints is None:
                 hints = sgbm_hints(left, right, camera, min_depth=cfg.min_depth, max_depth=cfg.max_depth)
+            def maps(depth: npt.NDArray[Any], confidence: npt.NDArray[Any]) -> tuple[torch.Tensor, ...]:
+                return tuple(torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32))[None, None]
+                             for m in (depth, confidence))
             hint_depth, hint_confidence = hints.depth[rows, cols], hints.confidence[rows, cols]
-            reference_hints = tuple(torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32))[None, None]
-                                    for m in (hint_depth, hint_confidence))
+            reference_hints = maps(hint_depth, hint_confidence)     # the starting network sees them all
+            hint_inputs = reference_hints
             if cfg.hint_dropout > 0:
                 withheld = self._withheld(*hint_depth.shape)
-                hint_depth = np.where(withheld, np.nan, hint_depth)
-                hint_confidence = np.where(withheld, 0.0, hint_confidence)
-            hint_inputs = tuple(torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32))[None, None]
-                                for m in (hint_depth, hint_confidence))
+                hint_inputs = maps(np.where(withheld, np.nan, hint_depth), np.where(withheld, 0.0, hint_confidence))
         fb = torch.tensor([camera.focal_baseline], dtype=torch.float32)
         offset = torch.tensor([camera.cx_offset], dtype=torch.float32)
         planes = make_depth_planes(cfg.min_depth, cfg.max_depth, cfg.num_planes or self.model.config.num_planes,

@@ -10,11 +10,10 @@ held-out labels is lower than the weights they would replace.
 
 A guided network is scored with its hints withheld on the held-out tiles. With them, its depth
 there is the hint, and the hint is SGBM's, like the label: the score rewards copying. Adapting
-with the hints present taught exactly that. On three real pairs (Motorcycle, a crop of it with a
-135 px principal-point offset, Aloe) the held-out error with hints fell 3-7x, while the node's
-default output got worse where SGBM has no answer (the crop's dense error 0.112 -> 0.128 m) and
-the network's error with the hints withheld doubled (0.063 -> 0.126 m of the proxy on the crop).
-Withheld, the score is what the network brings to the pixels with no hint.
+with the hints present taught exactly that: on three real pairs the held-out error with hints
+fell 3-7x while the node's default output got worse where SGBM has no answer (docs/adaptation.md,
+the first version's table). Withheld, the score is what the network brings to the pixels with
+no hint.
 """
 from __future__ import annotations
 
@@ -30,8 +29,8 @@ from ddl_core.inference import DepthEstimator
 from ddl_core.model import DDLNet
 from ddl_core.postprocess import PostProcessing
 
-__all__ = ['HELD_OUT_EVERY', 'HELD_OUT_TILE', 'HeldOutPair', 'held_out_proxy_error', 'held_out_tiles', 'split_proxy',
-           'withhold_hints']
+__all__ = ['HELD_OUT_EVERY', 'HELD_OUT_TILE', 'HeldOutPair', 'Proxy', 'held_out_pair', 'held_out_proxy_error',
+           'held_out_tiles', 'split_proxy', 'withhold_hints']
 
 #: px: the side of a held-out tile; one tile in ``HELD_OUT_EVERY`` is held out, spread over the
 #: image. One in four cost most of the gain on a small object scene (test seed 23: ground-truth
@@ -75,6 +74,17 @@ class HeldOutPair:
     right: npt.NDArray[np.uint8]
     camera: StereoCamera
     proxy: Proxy
+    #: A guided network's SGBM hints for the pair, withheld on the held-out tiles (``held_out_pair``
+    #: makes them once; every validation scores with them). None: made when scored.
+    hints: Hints | None = None
+
+
+def held_out_pair(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uint8], camera: StereoCamera, proxy: Proxy, *,
+                  hints: Hints | None) -> HeldOutPair:
+    """A pair to score with, ``hints`` (the pair's SGBM hints, for a guided network) withheld on its
+    held-out tiles."""
+    withheld = None if hints is None else withhold_hints(hints, held_out_tiles(camera.height, camera.width))
+    return HeldOutPair(left, right, camera, proxy, withheld)
 
 
 def held_out_proxy_error(model: DDLNet, pairs: list[HeldOutPair], config: AdaptConfig) -> float:
@@ -90,7 +100,8 @@ def held_out_proxy_error(model: DDLNet, pairs: list[HeldOutPair], config: AdaptC
         tiles = held_out_tiles(pair.camera.height, pair.camera.width)
         hints = None
         if estimator.guidance_mode() != 'none':
-            hints = withhold_hints(estimator.make_hints(pair.left, pair.right, pair.camera), tiles)
+            hints = pair.hints if pair.hints is not None else \
+                withhold_hints(estimator.make_hints(pair.left, pair.right, pair.camera), tiles)
         depth = estimator.predict(pair.left, pair.right, pair.camera, hints=hints).depth
         labels, confidence = pair.proxy
         scored = tiles & (confidence > 0) & np.isfinite(labels)

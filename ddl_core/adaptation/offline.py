@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from ddl_core.adaptation.adapter import AdaptConfig, Adapter
-from ddl_core.adaptation.holdout import HeldOutPair, held_out_proxy_error, held_out_tiles, split_proxy
+from ddl_core.adaptation.holdout import HeldOutPair, Proxy, held_out_pair, held_out_proxy_error, held_out_tiles, split_proxy
 from ddl_core.adaptation.losses import photometric_loss
 from ddl_core.adaptation.proxy import sgbm_proxy
 from ddl_core.data.datasets import StereoFrames
@@ -159,6 +159,7 @@ def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *,
     train, held = split_held_out(len(frames), held_out)
     tiles = set(train) == set(held)            # nothing to hold out whole: hold out tiles of each pair
     proxies: dict[int, tuple[np.ndarray, np.ndarray]] = {}      # SGBM proxy per frame, computed once
+    splits: dict[int, tuple[Proxy, Proxy]] = {}                   # its (training, scoring) parts
     hints: dict[int, Hints] = {}                                  # and a guided network's SGBM hints
 
     def proxy_of(index: int) -> tuple[np.ndarray, np.ndarray]:
@@ -167,15 +168,27 @@ def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *,
             proxies[index] = _proxy(left, right, camera, config)
         return proxies[index]
 
-    def pieces(index: int) -> tuple[tuple[np.ndarray, np.ndarray], HeldOutPair]:
-        left, right, _, camera = frames.read(index)
-        full = proxy_of(index)
-        if not tiles:
-            return full, HeldOutPair(left, right, camera, full)
-        training, scoring = split_proxy(full, held_out_tiles(camera.height, camera.width))
-        return training, HeldOutPair(left, right, camera, scoring)
+    def split_of(index: int) -> tuple[Proxy, Proxy]:
+        if index not in splits:
+            full = proxy_of(index)
+            _, _, _, camera = frames.read(index)
+            splits[index] = split_proxy(full, held_out_tiles(camera.height, camera.width)) if tiles else (full, full)
+        return splits[index]
 
-    scoring_pairs = [pieces(index)[1] for index in held]
+    def hints_of(index: int) -> Hints | None:
+        """A guided network's SGBM hints for the pair (they do not change: made once)."""
+        if not model.guided:
+            return None
+        if index not in hints:
+            left, right, _, camera = frames.read(index)
+            hints[index] = sgbm_hints(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
+        return hints[index]
+
+    def scoring_pair(index: int) -> HeldOutPair:
+        left, right, _, camera = frames.read(index)
+        return held_out_pair(left, right, camera, split_of(index)[1], hints=hints_of(index))
+
+    scoring_pairs = [scoring_pair(index) for index in held]
     before = score_frames(model, frames, held, config, proxies=proxies)
     started_error = held_out_proxy_error(model, scoring_pairs, config)
     best_error, best_state = started_error, copy.deepcopy(model.state_dict())
@@ -199,11 +212,9 @@ def adapt_on_frames(model: DDLNet, frames: StereoFrames, config: AdaptConfig, *,
         attempts += 1
         index = train[int(rng.integers(len(train)))]
         left, right, _, camera = frames.read(index)
-        training_proxy = pieces(index)[0] if config.proxy_weight > 0 else None
-        if model.guided and index not in hints:      # the pair's SGBM hints do not change: made once
-            hints[index] = sgbm_hints(left, right, camera, min_depth=config.min_depth, max_depth=config.max_depth)
+        training_proxy = split_of(index)[0] if config.proxy_weight > 0 else None
         try:
-            result = adapter.step(left, right, camera, training_proxy, hints.get(index))
+            result = adapter.step(left, right, camera, training_proxy, hints_of(index))
         except Exception as error:      # one line for the CLI: which pair, what failed
             model.load_state_dict(best_state)          # never left half-adapted
             raise DDLError(f'adaptation step {adapter.steps + 1} failed on pair {index}: '
