@@ -27,7 +27,10 @@ docs/benchmarks.md and a fresh held-out set is added):
   on road-7300000 (the network's depth that SGBM confirms keeps the network's texture test);
 * ``indoor-7800000``: 4 new rooms (seeds 7800000+) seen by the compact camera with cx_right -
   cx_left = 24 px, 0.3-8 m (a window of 176 disparities): the fresh held-out set added after
-  the whole-window rule (``ddl_core.baselines.BAND_ABOVE``), which a look at aloe prompted.
+  the whole-window rule (``ddl_core.baselines.BAND_ABOVE``), which a look at aloe prompted;
+* ``motorcycle-crop-64``: Motorcycle with 64 columns cropped (cx_right - cx_left = 95 px), 2-6 m:
+  the fresh held-out pair added after the adaptation change (hints withheld, the anchor term)
+  that a look at motorcycle-crop and aloe prompted (docs/adaptation.md).
 
 Methods, on the same frames in one run: ``SGBM`` (the strongest plain OpenCV SGBM: 3-way, colour,
 padded, over the range's window, ``ddl_core.baselines.sgbm_depth``), ``SGBM in range, smoothed``
@@ -77,7 +80,7 @@ from ddl_core.inference import DepthEstimator
 FAR_BINS = ((40.0, 50.0), (50.0, 60.0), (60.0, 70.0), (70.0, 80.0))
 SELECTION = ('motorcycle', 'road-7100000', 'road-7200000')
 HELD_OUT = ('aloe', 'motorcycle-crop', 'indoor', 'road-7300000', 'periodic-7400000', 'indoor-offset', 'road-7500000',
-            'indoor-7800000')
+            'indoor-7800000', 'motorcycle-crop-64')
 #: f (px), B (m) and doffs (px) of Middlebury 2006 at full size (its site: f 3740 px, B 160 mm;
 #: Aloe's dmin 270 px); the half-size pair divides f and doffs by 2.
 ALOE_FULL = (3740.0, 0.160, 270.0)
@@ -85,8 +88,10 @@ ALOE_FULL = (3740.0, 0.160, 270.0)
 #: came after the right-border fix was checked on aloe and the crop; indoor-7800000 after the
 #: whole-window rule, which a look at aloe prompted.
 FRESH_INDOOR = {'indoor-offset': (40.0, 7_700_000, (0.3, 10.0)), 'indoor-7800000': (24.0, 7_800_000, (0.3, 8.0))}
-#: Columns cut from the Motorcycle pair for ``motorcycle-crop`` (cx_right - cx_left: 31 -> 135 px).
-MOTORCYCLE_CROP = 104
+#: Columns cut from the Motorcycle pair: for ``motorcycle-crop`` (cx_right - cx_left: 31 -> 135 px),
+#: and for the fresh ``motorcycle-crop-64`` (31 -> 95 px), added after the adaptation change that
+#: a look at motorcycle-crop and aloe prompted.
+MOTORCYCLE_CROPS = {'motorcycle-crop': 104, 'motorcycle-crop-64': 64}
 
 Method = Callable[[np.ndarray, np.ndarray, StereoCamera], np.ndarray]
 
@@ -137,8 +142,8 @@ def cropped_pair(frame: Frame, columns: int) -> Frame:
 def load_set(name: str, *, aloe: Path | None, photos: Path) -> SceneSet:
     if name == 'motorcycle':
         return SceneSet(name, motorcycle_frames(), (2.0, 6.0), False)
-    if name == 'motorcycle-crop':
-        return SceneSet(name, [cropped_pair(motorcycle_frames()[0], MOTORCYCLE_CROP)], (2.0, 6.0), False)
+    if name in MOTORCYCLE_CROPS:
+        return SceneSet(name, [cropped_pair(motorcycle_frames()[0], MOTORCYCLE_CROPS[name])], (2.0, 6.0), False)
     if name == 'aloe':
         if aloe is None:
             raise SystemExit('bench/heldout.py: the aloe set needs --aloe DIR (OpenCV samples/data)')
