@@ -34,6 +34,8 @@
     max_input_pixels: 4000000   # sets larger than this (after input_scale) are rejected before decoding
     classical_check: true       # sgbm hints: the network's depth where SGBM answered stays within its SU, else SGBM's
     occlusion_fill: true        # with hints: occlusion strips (left of a nearer object) take the background hint's depth
+    hint_completion: true       # topic hints (a LiDAR's) carried along surfaces, fused with stereo by uncertainty
+    hint_max_age_sec: 0.05      # a hint farther than this from its set's stamp is stale: not used, counted
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
     point_cloud.use_color: true # packed rgb from the left image
     point_cloud.stride: 1       # keep every stride-th row and column

@@ -59,6 +59,10 @@ class DepthResult:
     hinted: npt.NDArray[np.bool_] | None = None
     #: With SGBM hints: where SGBM's own answer replaced the network's depth (``classical_check``).
     classical: npt.NDArray[np.bool_] | None = None
+    #: With a topic's hints and ``hint_completion``: where the depth is the completed hints' or fused
+    #: with them (``ddl_core.completion``), and how many hints were dropped as outliers.
+    completed: npt.NDArray[np.bool_] | None = None
+    hint_outliers: int = 0
 
 
 def _as_rgb_float(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
@@ -113,7 +117,9 @@ class DepthEstimator:
     ``predict``); ``sgbm+topic`` (those passed, SGBM's where they have none). A guided checkpoint
     takes them into its planes and publishes a hint's own value where its trust head prefers the
     hint to its own depth; an unguided one keeps a hint's value where its disparity is within
-    ``hint_agreement`` px of the hint's (0 = never).
+    ``hint_agreement`` px of the hint's (0 = never). With ``topic`` and ``sgbm+topic``,
+    ``hint_completion`` (default on) then carries the given hints along surfaces and fuses them with
+    the depth by uncertainty (``ddl_core.completion``).
     """
 
     def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
@@ -132,7 +138,8 @@ class DepthEstimator:
                  hint_agreement: float | object = _KEEP, hint_trust: float | object = _KEEP,
                  classical_check: bool | object = _KEEP, classical_tolerance: float | object = _KEEP,
                  hint_texture_margin: int | object = _KEEP, hint_texture_colour: float | object = _KEEP,
-                 hint_texture_share: float | object = _KEEP, hint_plain_patch: int | object = _KEEP):
+                 hint_texture_share: float | object = _KEEP, hint_plain_patch: int | object = _KEEP,
+                 hint_completion: bool | object = _KEEP):
         config = model.config
         options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes,
                        occlusion_fill=occlusion_fill, min_texture=min_texture,
@@ -143,7 +150,8 @@ class DepthEstimator:
                        hint_agreement=hint_agreement, hint_trust=hint_trust,
                        classical_check=classical_check, classical_tolerance=classical_tolerance,
                        hint_texture_margin=hint_texture_margin, hint_texture_colour=hint_texture_colour,
-                       hint_texture_share=hint_texture_share, hint_plain_patch=hint_plain_patch)
+                       hint_texture_share=hint_texture_share, hint_plain_patch=hint_plain_patch,
+                       hint_completion=hint_completion)
         # None (the old "off") is 0 for the thresholds.
         changes = {name: (0.0 if value is None else value) for name, value in options.items() if value is not _KEEP}
         self.settings = DepthSettings(
@@ -291,6 +299,8 @@ class DepthEstimator:
             raise ValueError(f'hints are {hints.depth.shape[1]}x{hints.depth.shape[0]}, the images '
                              f'{left_arr.shape[1]}x{left_arr.shape[0]}')
         mode = self.guidance_mode(post)
+        # A topic's hints (a LiDAR's) are also completed along surfaces after the network (post step 6).
+        sparse = hints if mode in ('topic', 'sgbm+topic') else None
         if mode == 'sgbm' and hints is None:
             hints = self.make_hints(left_arr, right_arr, camera, settings)
         elif mode == 'sgbm+topic':
@@ -316,8 +326,9 @@ class DepthEstimator:
             # The post-processing looks at the network's input (after input_scale), like the maps.
             left_rgb, right_rgb = (image.permute(1, 2, 0).numpy() for image in images)
             out_camera, hints = net_camera, net_hints
+            sparse = None if sparse is None else sparse.resized(net_camera.width, net_camera.height)
         done = post.apply(depth, scale, left_rgb, right_rgb, out_camera, min_depth=settings.min_depth,
-                          max_depth=settings.max_depth, hints=hints, trust=trust)
+                          max_depth=settings.max_depth, hints=hints, trust=trust, sparse=sparse)
         depth, scale, filled, hinted = done.depth, done.scale_uncertainty, done.filled, done.hinted
         return DepthResult(depth=depth.astype(np.float32), scale_uncertainty=scale.astype(np.float32),
                            confidence=confidence.astype(np.float32),
@@ -325,7 +336,7 @@ class DepthEstimator:
                            min_depth=settings.min_depth, max_depth=settings.max_depth,
                            num_planes=settings.num_planes,
                            hint_density=0.0 if hints is None else hints.density, hinted=hinted,
-                           classical=done.classical)
+                           classical=done.classical, completed=done.completed, hint_outliers=done.hint_outliers)
 
     def _run_network(self, images: list[torch.Tensor], camera: StereoCamera, settings: DepthSettings,
                      hints: Hints | None = None) -> tuple[list[npt.NDArray[Any]], npt.NDArray[Any] | None]:

@@ -1,9 +1,10 @@
 """Hint messages kept by stamp until the stereo set they belong to is processed.
 
-Hints (``hints/depth``, ``hints/points``) are paired with a stereo set the way the images are
-paired with each other: the same stamp, or the nearest within the sync tolerance when the node
-pairs approximately. A hint that arrives a little after its images is still found, because the set
-waits in the inference mailbox; one that never comes leaves the set unguided.
+Hints (``hints/depth``, ``hints/points``) are paired with a stereo set by the nearest stamp within
+a tolerance (the node's ``hint_max_age_sec``: a LiDAR is rarely triggered with the cameras); the
+nearest one beyond it is stale (``nearest`` tells the node how far off it was). A hint that
+arrives a little after its images is still found, because the set waits in the inference mailbox;
+one that never comes leaves the set unguided.
 """
 from __future__ import annotations
 
@@ -29,15 +30,29 @@ class HintBuffer:
             self._items.append((stamp_ns, message))
             self.last_arrival = time.monotonic() if now is None else now
 
-    def find(self, stamp_ns: int) -> Any | None:
-        """The message with the nearest stamp within the tolerance of ``stamp_ns`` (newest on a tie)."""
+    @property
+    def tolerance_ns(self) -> int:
+        return self._tolerance
+
+    @tolerance_ns.setter
+    def tolerance_ns(self, value: int) -> None:      # a parameter change, from the next lookup on
+        self._tolerance = int(value)
+
+    def nearest(self, stamp_ns: int) -> tuple[int, Any] | None:
+        """(|stamp difference| in ns, message) of the message nearest ``stamp_ns`` (newest on a tie),
+        however far; None when the buffer is empty."""
         with self._lock:
             best: tuple[int, Any] | None = None
             for stamp, message in self._items:
                 gap = abs(stamp - stamp_ns)
-                if gap <= self._tolerance and (best is None or gap <= best[0]):
+                if best is None or gap <= best[0]:
                     best = (gap, message)
-            return None if best is None else best[1]
+            return best
+
+    def find(self, stamp_ns: int) -> Any | None:
+        """The message with the nearest stamp within the tolerance of ``stamp_ns`` (newest on a tie)."""
+        best = self.nearest(stamp_ns)
+        return None if best is None or best[0] > self._tolerance else best[1]
 
     def age(self, now: float | None = None) -> float | None:
         """Seconds since the newest message arrived (None: none yet)."""

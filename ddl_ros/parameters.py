@@ -125,6 +125,14 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
                        "with hints: a run of the network's depth between two published hints, farther on the left "
                        'and as wide as the disparity jump between them (the strip the nearer object hides from the '
                        "right camera), takes the farther hint's depth (ddl_core.fill.occlusion_fill)", False, None),
+    'hint_completion': (PostProcessing().hint_completion,
+                        "hints from the topic (a LiDAR's): carried along surfaces to the pixels between them, "
+                        'never across a depth edge stereo sees nor into its unknown (sky), and fused with the '
+                        'depth by uncertainty; hints confident stereo contradicts are dropped and counted '
+                        '(ddl_core.completion)', False, None),
+    'hint_max_age_sec': (0.05, 'a hint message is paired with the set of the nearest stamp within this many '
+                         'seconds; one farther off is stale: not used, counted in the diagnostics', False,
+                         _float_range(0.0, 10.0)),
     'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
                    'their uncertainty is +inf', False, None),
     'adaptation.enabled': (False, 'adapt the network to this camera while running (SGBM proxy labels); '
@@ -171,7 +179,7 @@ def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> Depth
         texture_margin=int(p['texture_margin']), texture_noise_ratio=float(p['texture_noise_ratio']),
         max_photometric_error=float(p['max_photometric_error']),
         max_scale_uncertainty=float(p['uncertainty_threshold']), occlusion_fill=bool(p['occlusion_fill']),
-        fill_holes=bool(p['fill_holes']))
+        hint_completion=bool(p['hint_completion']), fill_holes=bool(p['fill_holes']))
     # num_planes 0 = the checkpoint's.
     return DepthSettings(min_depth=float(p['min_depth']), max_depth=float(p['max_depth']),
                          num_planes=int(p['num_planes']) or default_planes,

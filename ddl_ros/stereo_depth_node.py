@@ -67,6 +67,13 @@ _ADAPTATION_WARN_SEC = 60.0
 _MIN_SIDE = 16        # px: below this there is nothing to match
 
 
+def _hint_tolerance_ns(p: dict[str, Any]) -> int:
+    """How far (ns) a hint's stamp may be from its set's: hint_max_age_sec, or the images' own sync
+    tolerance where that is wider."""
+    sync = p['sync_tolerance_sec'] if p['approximate_sync'] else 0.0
+    return int(round(max(p['hint_max_age_sec'], sync) * 1e9))
+
+
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     """The ROS descriptor of a table entry (its range as rcl_interfaces wants it)."""
     extra: dict[str, Any] = {}
@@ -205,11 +212,13 @@ class _StereoDepth:
         self._last_arrival: dict[str, float] = {}
         self._topics = {'left': f'left/image_rect{suffix}', 'right': f'right/image_rect{suffix}',
                         'left_info': 'left/camera_info', 'right_info': 'right/camera_info'}
-        tolerance = int(p['sync_tolerance_sec'] * 1e9) if p['approximate_sync'] else 0
-        self._hints = {name: HintBuffer(capacity=p['queue_size'] * 2, tolerance_ns=tolerance)
+        self._hints = {name: HintBuffer(capacity=p['queue_size'] * 2, tolerance_ns=_hint_tolerance_ns(p))
                        for name in ('depth', 'points')}
         self.hints_missing = 0
+        self.hints_stale = 0
         self.last_hint_density = 0.0
+        self.last_hint_completed = 0.0        # the share of pixels whose depth came from, or was fused with, the topic's hints
+        self.last_hint_outliers = 0
 
     def _activate(self) -> None:
         """Subscribe and start the inference worker and the diagnostics timer."""
@@ -296,6 +305,8 @@ class _StereoDepth:
             return
         proposed = {**self._params, **{change.name: change.value for change in changes}}
         estimator.settings = settings_from_parameters(proposed, default_planes=self._default_planes)
+        for buffer in getattr(self, '_hints', {}).values():
+            buffer.tolerance_ns = _hint_tolerance_ns(proposed)
         self._params = proposed
 
     # --- input -----------------------------------------------------------------------------------
@@ -368,6 +379,8 @@ class _StereoDepth:
                                    + ', '.join(f'{name} {seconds * 1000:.0f}' for name, seconds
                                                in self.estimator.formats.medians().items()) + ')')
         self.last_hint_density = result.hint_density
+        self.last_hint_completed = 0.0 if result.completed is None else float(result.completed.mean())
+        self.last_hint_outliers = result.hint_outliers
         if self.adaptation is not None and self.stats.published % self._params['adaptation.every_n_sets'] == 0:
             self.adaptation.offer(to_rgb8(left), to_rgb8(right), camera)
         header = left_msg.header
@@ -414,6 +427,13 @@ class _StereoDepth:
         """
         depth_msg = self._hints['depth'].find(stamp)
         points_msg = None if depth_msg is not None else self._hints['points'].find(stamp)
+        if depth_msg is None and points_msg is None:
+            nearest = [found[0] for found in (buffer.nearest(stamp) for buffer in self._hints.values()) if found]
+            if nearest:       # hints come, but none near enough this set: stale, not a guess
+                self.hints_stale += 1
+                self._warn_throttled(f'hints for {stamp} not used: the nearest is {min(nearest) * 1e-9:.3f} s off, '
+                                     f'beyond hint_max_age_sec {self._params["hint_max_age_sec"]:g}', key='hints:stale')
+                return None
         try:
             if depth_msg is not None:
                 depth = depth_image_to_array(depth_msg)
@@ -463,7 +483,10 @@ class _StereoDepth:
                    KeyValue(key='memory_format', value=self.estimator.memory_format_in_use),
                    KeyValue(key='hint_density', value=f'{self.last_hint_density:.3f}'),
                    KeyValue(key='hint_age_sec', value=f'{min(ages):.2f}' if ages else 'none'),
-                   KeyValue(key='hints_missing', value=str(self.hints_missing))]
+                   KeyValue(key='hints_missing', value=str(self.hints_missing)),
+                   KeyValue(key='hints_stale', value=str(self.hints_stale)),
+                   KeyValue(key='hint_completed_share', value=f'{self.last_hint_completed:.3f}'),
+                   KeyValue(key='hint_outliers', value=str(self.last_hint_outliers))]
         if self.adaptation is not None:
             values += [KeyValue(key='adaptation_steps', value=str(self.adaptation.steps)),
                        KeyValue(key='adaptation_loss', value=f'{self.adaptation.last_loss:.4f}'),

@@ -29,7 +29,11 @@
    the network's own depth between two published hints, as wide as the disparity jump between
    them with the farther on the left, is the strip the nearer object hides from the right camera;
    it takes the farther hint's depth (its SU at least the change);
-6. **hole filling** (``fill_holes``; ``ddl_core.fill``): the KITTI background fill, filled pixels
+6. **completion** (``hint_completion``, with sparse hints from a topic: a LiDAR's;
+   ``ddl_core.completion``): the hints that confident stereo contradicts are dropped, the rest
+   carried along surfaces to the pixels between, never across a depth edge stereo sees and never
+   into its unknown (sky), and fused with the depth so far by inverse variance (the SU is the fused one);
+7. **hole filling** (``fill_holes``; ``ddl_core.fill``): the KITTI background fill, filled pixels
    flagged and given an infinite SU.
 
 Thresholds are off at 0. ``PostProcessing()`` is the node's default; ``PostProcessing.bare()``
@@ -44,6 +48,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.completion import complete_sparse_depth, fuse_depths
 from ddl_core.consistency import photometric_error
 from ddl_core.fill import background_fill, occlusion_fill
 from ddl_core.geometry import StereoCamera
@@ -51,7 +56,8 @@ from ddl_core.guidance import GUIDANCE_MODES, Hints, fuse_hints
 from ddl_core.subpixel import refine_depth
 from ddl_core.texture import enclosed_patches, textureless_mask
 
-__all__ = ['CLASSICAL_DISPARITY_SIGMA', 'PostProcessed', 'PostProcessing', 'check_against_classical', 'no_estimate_mask']
+__all__ = ['CLASSICAL_DISPARITY_SIGMA', 'PostProcessed', 'PostProcessing', 'check_against_classical', 'complete_and_fuse',
+           'no_estimate_mask']
 
 FloatMap = npt.NDArray[np.float32]
 BoolMap = npt.NDArray[np.bool_]
@@ -63,6 +69,8 @@ class PostProcessed(NamedTuple):
     filled: BoolMap | None        # with fill_holes: where the depth was filled in
     hinted: BoolMap | None        # with hints: where the hint's own value was kept
     classical: BoolMap | None = None   # with SGBM hints: where SGBM's raw answer replaced the network's depth
+    completed: BoolMap | None = None   # with sparse hints (completion): where the depth is, or is fused with, theirs
+    hint_outliers: int = 0             # sparse hints dropped: confident stereo contradicted them
 
 
 @dataclass(frozen=True)
@@ -89,6 +97,7 @@ class PostProcessing:
     max_photometric_error: float = 0.0      # grey levels; 0 = off
     max_scale_uncertainty: float = 0.0      # metres; 0 = off
     occlusion_fill: bool = True             # with hints: occlusion strips take the background hint's depth
+    hint_completion: bool = True            # a topic's sparse hints carried along surfaces, fused by uncertainty
     fill_holes: bool = False
 
     def __post_init__(self) -> None:
@@ -122,15 +131,20 @@ class PostProcessing:
     @classmethod
     def bare(cls) -> PostProcessing:
         """The network's depth as it is: no hints, no tests, no refinement (only the no-estimate mask)."""
-        return cls(guidance='none', min_texture=0.0, texture_noise_ratio=0.0, occlusion_fill=False, classical_check=False)
+        return cls(guidance='none', min_texture=0.0, texture_noise_ratio=0.0, occlusion_fill=False, classical_check=False,
+                   hint_completion=False)
 
     def replace(self, **changes: object) -> PostProcessing:
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
 
     def apply(self, depth: FloatMap, scale_uncertainty: FloatMap, left: npt.NDArray[np.floating],
               right: npt.NDArray[np.floating], camera: StereoCamera, *, min_depth: float, max_depth: float,
-              hints: Hints | None = None, trust: FloatMap | None = None) -> PostProcessed:
-        """The steps above on the network's maps (H, W) for the (H, W, 3) float pair it saw, of ``camera``."""
+              hints: Hints | None = None, trust: FloatMap | None = None,
+              sparse: Hints | None = None) -> PostProcessed:
+        """The steps above on the network's maps (H, W) for the (H, W, 3) float pair it saw, of ``camera``.
+
+        ``sparse``: the hints that came from outside (a topic: a LiDAR's), for the completion; ``hints``
+        are all the network saw (with ``sgbm+topic`` also SGBM's)."""
         scale = scale_uncertainty
         if self.subpixel_radius:
             depth = refine_depth(left, right, depth, camera, radius=int(self.subpixel_radius)).depth
@@ -208,12 +222,18 @@ class PostProcessing:
                 if self.max_scale_uncertainty:      # the mask's SU threshold holds for the new values too
                     dropped = occluded & (scale > self.max_scale_uncertainty)
                     depth = np.where(dropped, np.float32(np.nan), depth).astype(np.float32)
+        completed: BoolMap | None = None
+        outliers = 0
+        if self.hint_completion and sparse is not None:
+            depth, scale, completed, outliers = complete_and_fuse(depth, scale, sparse, camera, hinted=hinted)
+            if classical is not None:
+                classical = classical & ~completed
         filled: BoolMap | None = None
         if self.fill_holes:
             depth, filled = background_fill(depth)
             scale = np.where(filled, np.float32(np.inf), scale)
         return PostProcessed(depth=depth, scale_uncertainty=scale.astype(np.float32), filled=filled, hinted=hinted,
-                             classical=classical)
+                             classical=classical, completed=completed, hint_outliers=outliers)
 
 
 #: SGBM's precision (px of disparity, 1 sigma) on the answers its further tests rejected: about a pixel.
@@ -246,6 +266,23 @@ def check_against_classical(depth: FloatMap, scale_uncertainty: FloatMap, classi
     sigma = per_pixel * CLASSICAL_DISPARITY_SIGMA
     return (np.where(replaced, classical, depth).astype(np.float32),
             np.where(replaced, sigma, scale_uncertainty).astype(np.float32), replaced)
+
+
+def complete_and_fuse(depth: FloatMap, scale_uncertainty: FloatMap, sparse: Hints, camera: StereoCamera, *,
+                      hinted: BoolMap | None = None) -> tuple[FloatMap, FloatMap, BoolMap, int]:
+    """Step 6: (depth, SU, completed, outliers) of ``sparse`` hints (a LiDAR's) completed along surfaces
+    with the depth so far as their guide (``ddl_core.completion.complete_sparse_depth``) and fused with
+    it by inverse variance (``fuse_depths``); ``completed`` is where the result is, or is fused with,
+    theirs. A sparse hint already published (``hinted`` there) is its own value: not fused with itself."""
+    if not sparse.valid.any():
+        return depth, scale_uncertainty, np.zeros(depth.shape, bool), 0
+    completion = complete_sparse_depth(sparse.depth, sparse.sigma, camera, stereo_depth=depth,
+                                       stereo_sigma=scale_uncertainty)
+    carried = completion.depth
+    if hinted is not None:
+        carried = np.where(hinted & sparse.valid, np.float32(np.nan), carried)
+    fused = fuse_depths(depth, scale_uncertainty, carried, completion.sigma)
+    return fused.depth, fused.sigma, fused.from_hints, int(completion.outliers.sum())
 
 
 def no_estimate_mask(depth: FloatMap, scale_uncertainty: FloatMap, camera: StereoCamera, *,

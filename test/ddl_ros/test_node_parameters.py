@@ -348,7 +348,15 @@ def test_guidance_switches_at_run_time_and_topic_hints_pair_by_stamp(context: Co
         node._hints['depth'].add(5_000, depth_to_image(depth, Header(stamp=stamp_msg(5_000), frame_id='cam')))
         hints = node._topic_hints(5_000, 'cam', camera)
         assert hints is not None and hints.density == 1.0 and float(hints.depth[0, 0]) == 9.0
-        assert node._topic_hints(6_000, 'cam', camera) is None and node.hints_missing == 1   # exact stamps
+        assert node._topic_hints(6_000, 'cam', camera) is not None        # 1 us off: within hint_max_age_sec
+        assert node._topic_hints(200_000_000, 'cam', camera) is None       # 0.2 s off: stale, not used
+        assert (node.hints_stale, node.hints_missing) == (1, 0)
+        assert node.set_parameters([Parameter('hint_max_age_sec', value=0.5)])[0].successful
+        assert node._topic_hints(200_000_000, 'cam', camera) is not None   # now within the tolerance
+        assert node.set_parameters([Parameter('hint_max_age_sec', value=0.0)])[0].successful
+        assert node._topic_hints(6_000, 'cam', camera) is None and node.hints_stale == 2   # exact stamps only
+        node._hints['depth'] = type(node._hints['depth'])()
+        assert node._topic_hints(6_000, 'cam', camera) is None and node.hints_missing == 1  # none came at all
         # Points in another frame: a named error, and no hints rather than a guess.
         cloud = PointCloud2(header=Header(stamp=stamp_msg(7_000), frame_id='lidar'), height=1, width=1,
                             fields=[PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)

@@ -1,0 +1,278 @@
+"""Sparse metric depth (a LiDAR's) carried along surfaces to the pixels between, then fused with stereo.
+
+A LiDAR gives a few percent of the pixels to centimetres at any range; stereo gives most pixels,
+to metres at range (a disparity of a few pixels is known to a fraction of one). The network takes
+hints into its depth planes but publishes them only on their own pixels, so beyond 40 m the pixels
+in between keep the stereo error. Here, classically (no learning, as Ku et al.'s IP-Basic, CRV 2018):
+
+1. **Outliers** (``sparse_outliers``): a hint whose disparity is more than ``outlier_sigmas``
+   sigmas (and ``outlier_min_px`` px) from confident stereo's is dropped: a LiDAR behind glass, a
+   calibration error, a point seen past an edge the camera sees differently.
+2. **Completion** (``complete_sparse_depth``): along each row, then along each column, a pixel
+   between two hints (at most ``gap_factor`` times the hints' typical spacing apart) takes the
+   linear interpolation of their inverse depth (exact on a plane: 1/Z is affine in the image), if
+   stereo agrees with it; where stereo agrees only with one side, that side's value (the pixel is
+   on that side of a depth edge); where stereo has no estimate, the interpolation if the two
+   hints agree with each other (``surface_tolerance``). Otherwise, and beyond the last hint, the
+   pixel stays stereo's: completion never crosses a depth edge stereo sees, never extrapolates,
+   so a hint-free sky stays unknown.
+3. **Fusion** (``fuse_depths``): where both answer and agree within ``fusion_sigmas`` combined
+   sigmas, the inverse-variance mean, with its sigma; where they disagree, the one with the
+   smaller sigma; where one answers, that one.
+
+A completed pixel's sigma grows with its distance to the hint it came from and with the depth
+change between the two hints it lies between. Maps are (H, W) float32; sigmas are metres, 1 sigma.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ddl_core.geometry import StereoCamera
+
+__all__ = ['CONFIDENT_STEREO_PX', 'Completion', 'Fused', 'complete_sparse_depth', 'fuse_depths', 'hint_spacing']
+
+FloatMap = npt.NDArray[np.float32]
+BoolMap = npt.NDArray[np.bool_]
+
+#: Stereo's disparity error (px, 1 sigma) below which it is "confident" enough to overrule a hint.
+CONFIDENT_STEREO_PX = 0.3
+
+
+@dataclass(frozen=True)
+class Completion:
+    depth: FloatMap        # metres; NaN where nothing was completed
+    sigma: FloatMap        # metres; inf where nothing was completed
+    measured: BoolMap      # a hint's own pixel (kept)
+    outliers: BoolMap      # hints dropped: they disagreed with confident stereo
+
+    @property
+    def completed(self) -> BoolMap:
+        """Pixels with a value: the hints' own and those carried from them."""
+        return np.isfinite(self.depth)
+
+
+@dataclass(frozen=True)
+class Fused:
+    depth: FloatMap        # NaN where neither answered
+    sigma: FloatMap        # inf where neither answered
+    from_hints: BoolMap    # the value is the completion's or a fusion with it
+
+
+def hint_spacing(valid: BoolMap, axis: int) -> float:
+    """The median distance (px) between neighbouring runs of hints along ``axis`` (1: within rows, 0:
+    within columns; gaps of one pixel, inside a run, do not count); 1 where every gap is one pixel,
+    0 with fewer than two hints on any line."""
+    lines = valid if axis == 1 else valid.T
+    index = np.flatnonzero(lines.ravel())
+    if index.size < 2:
+        return 0.0
+    gaps = np.diff(index)
+    gaps = gaps[(index[1:] // lines.shape[1]) == (index[:-1] // lines.shape[1])]
+    if not gaps.size:
+        return 0.0
+    between = gaps[gaps > 1]
+    return float(np.median(between)) if between.size else 1.0
+
+
+@dataclass(frozen=True)
+class _Stereo:
+    """Stereo's evidence, flat (H*W) in the pass's orientation: 1/Z (NaN: no estimate), how far from
+    it (in 1/Z) a candidate may be to agree, and where stereo is confident."""
+
+    inverse: FloatMap
+    gate: FloatMap
+    confident: BoolMap
+
+
+def _runs(starts: npt.NDArray[np.intp], lengths: npt.NDArray[np.intp]
+          ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """The flat indices of runs of ``lengths`` pixels from ``starts``, and each pixel's run and its
+    offset in the run (0 = the first)."""
+    run = np.repeat(np.arange(starts.size), lengths)
+    first = np.cumsum(lengths) - lengths
+    offset = np.arange(run.size) - np.repeat(first, lengths)
+    return starts[run] + offset, run, offset
+
+
+def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, spacing: float, gap_factor: float,
+                      surface_tolerance: float, distance_sigma: float, edge_sigma: float) -> None:
+    """One pass of the completion along the rows of (H, W) ``inverse`` (1/Z, NaN: none) and ``sigma``
+    (metres), in place. Two neighbouring hints are on one surface where their inverse depths agree
+    within ``surface_tolerance`` (relative), or where the line through one of them and the next hint
+    beyond it reaches the other (a slanted surface: a road seen across its scan lines).
+
+    Decisions are per pair of neighbouring hints; only the stereo tests are per pixel, on the pixels
+    between (a whole-image masked select costs more than the arithmetic on these CPUs).
+    """
+    width = inverse.shape[1]
+    flat_q, flat_s = inverse.ravel(), sigma.ravel()
+    hints = np.flatnonzero(np.isfinite(flat_q))
+    if hints.size < 1:
+        return
+    line = hints // width
+    # Pairs of neighbouring hints on one line, with a gap between them.
+    pair = np.flatnonzero((line[1:] == line[:-1]) & (np.diff(hints) > 1))
+    at_left, at_right = hints[pair], hints[pair + 1]
+    gaps = at_right - at_left - 1
+    q_left, q_right = flat_q[at_left], flat_q[at_right]
+    with np.errstate(invalid='ignore', divide='ignore'):
+        tolerance = surface_tolerance * np.maximum(q_left, q_right)
+        same = np.abs(q_left - q_right) <= tolerance
+        for beyond, near, far in ((pair - 1, at_left, at_right), (pair + 2, at_right, at_left)):
+            ok = (beyond >= 0) & (beyond < hints.size)
+            beyond_at = hints[np.clip(beyond, 0, hints.size - 1)]
+            ok &= line[np.clip(beyond, 0, hints.size - 1)] == line[pair]
+            q_near, q_far = flat_q[near], flat_q[far]
+            reached = q_near + (q_near - flat_q[beyond_at]) * ((far - near) / (near - beyond_at))
+            same |= ok & (np.abs(reached - q_far) <= tolerance)
+        jump = np.abs(1.0 / q_left - 1.0 / q_right)
+    bridged = gaps <= gap_factor * spacing - 1
+
+    # Between two hints: per pixel, the interpolation (one surface) or a side (an edge).
+    chosen = np.flatnonzero(bridged)
+    pixel, run, offset = _runs(at_left[chosen] + 1, gaps[chosen])
+    segment = chosen[run]
+    span = (gaps[segment] + 1).astype(np.float32)
+    to_left = (offset + 1).astype(np.float32)
+    to_right = span - to_left
+    ql, qr = q_left[segment], q_right[segment]
+    linear = ql + (to_left / span) * (qr - ql)
+    s_inverse, gate = stereo.inverse[pixel], stereo.gate[pixel]
+    one_surface = same[segment]
+    with np.errstate(invalid='ignore'):
+        # One surface: the interpolation, unless confident stereo sees something else between (an
+        # object no hint hit); stereo that is not confident is the hints' to correct.
+        take_linear = one_surface & (~stereo.confident[pixel] | (np.abs(linear - s_inverse) <= gate))
+        # An edge: the side stereo is nearer to, if it agrees with it (the sigma grows with the
+        # depth change: where the edge lies, stereo knows only roughly).
+        gap_left, gap_right = np.abs(ql - s_inverse), np.abs(qr - s_inverse)
+        edge = ~one_surface
+        take_left = edge & (gap_left <= gap_right) & (gap_left <= gate)
+        take_right = edge & (gap_right < gap_left) & (gap_right <= gate)
+    value = linear * take_linear + ql * take_left + qr * take_right
+    base = np.where(take_right | (take_linear & (to_right < to_left)), flat_s[at_right[segment]], flat_s[at_left[segment]])
+    distance = np.where(take_right | (take_linear & (to_right < to_left)), to_right, to_left)
+    taken = take_linear | take_left | take_right
+    with np.errstate(invalid='ignore', divide='ignore'):
+        grown = base + distance_sigma * distance / value + edge_sigma * jump[segment] * ~take_linear
+    keep = pixel[taken]
+    flat_q[keep] = value[taken]
+    flat_s[keep] = grown[taken]
+
+    # Past the last hint of a line (an object's top, an image border) or of a gap not bridged: the
+    # nearest hint's value up to one spacing away, where stereo agrees with it; never into stereo's
+    # unknown (sky).
+    reach = int(spacing)
+    first = np.ones(hints.size, bool)
+    first[1:] = line[1:] != line[:-1]
+    last = np.ones(hints.size, bool)
+    last[:-1] = line[1:] != line[:-1]
+    open_left = ~bridged
+    starts, lengths, sources = [], [], []
+    # After a hint: the line's last, or the left end of a gap not bridged.
+    after = np.concatenate([hints[last], at_left[open_left]])
+    room = np.concatenate([width - 1 - hints[last] % width, gaps[open_left]])
+    starts.append(after + 1)
+    lengths.append(np.minimum(room, reach))
+    sources.append(after)
+    # Before a hint: the line's first, or the right end of a gap not bridged.
+    before = np.concatenate([hints[first], at_right[open_left]])
+    room = np.concatenate([hints[first] % width, gaps[open_left]])
+    count = np.minimum(room, reach)
+    starts.append(before - count)
+    lengths.append(count)
+    sources.append(before)
+    pixel, run, offset = _runs(np.concatenate(starts), np.concatenate(lengths))
+    source = np.concatenate(sources)[run]
+    q_source = flat_q[source]
+    with np.errstate(invalid='ignore'):
+        near = np.abs(q_source - stereo.inverse[pixel]) <= stereo.gate[pixel]
+    near &= ~np.isfinite(flat_q[pixel])       # a pixel reached from both sides keeps the first answer
+    distance = np.abs(pixel - source).astype(np.float32)
+    keep = pixel[near]
+    flat_q[keep] = q_source[near]
+    flat_s[keep] = flat_s[source[near]] + distance_sigma * distance[near] / q_source[near]
+
+
+def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: StereoCamera, *,
+                          stereo_depth: FloatMap | None = None, stereo_sigma: FloatMap | None = None,
+                          gap_factor: float = 2.5, surface_tolerance: float = 0.02,
+                          stereo_gate_sigmas: float = 3.0, stereo_gate_px: float = 4.0,
+                          confident_px: float = CONFIDENT_STEREO_PX, outlier_sigmas: float = 3.0,
+                          outlier_min_px: float = 2.0, distance_sigma: float = 2e-4,
+                          edge_sigma: float = 0.1) -> Completion:
+    """Sparse ``depth`` (metres, NaN: none; ``sigma`` its 1-sigma error, a map or one value) carried
+    to the pixels between (the module's steps 1 and 2), guided by ``stereo_depth`` / ``stereo_sigma``.
+
+    Lines of hints are ``gap_factor`` times their typical spacing apart at most (``hint_spacing``;
+    2.5 bridges one lost point). Stereo agrees with a candidate within ``stereo_gate_sigmas`` of its
+    disparity sigma, at least ``stereo_gate_px`` px; it is confident where its disparity sigma is
+    below ``confident_px``. ``distance_sigma``: metres of sigma per metre of depth per pixel from
+    the hint; ``edge_sigma``: of the depth change across an edge. The defaults were chosen on the
+    selection road scenes (docs/benchmarks.md, "LiDAR").
+    """
+    depth = np.asarray(depth, np.float32)
+    if depth.shape != (camera.height, camera.width):
+        raise ValueError(f'sparse depth is {depth.shape[1]}x{depth.shape[0]}, the camera {camera.width}x{camera.height}')
+    with np.errstate(invalid='ignore'):
+        valid = np.isfinite(depth) & (depth > 0)
+    sigma_map = np.broadcast_to(np.asarray(sigma, np.float32), depth.shape)
+    fb = camera.focal_baseline
+    with np.errstate(invalid='ignore', divide='ignore'):
+        if stereo_depth is None:
+            stereo_inverse = np.full(depth.shape, np.nan, np.float32)
+            stereo_px = np.full(depth.shape, np.inf, np.float32)
+        else:
+            if stereo_sigma is None or stereo_depth.shape != depth.shape or stereo_sigma.shape != depth.shape:
+                raise ValueError('stereo_depth needs a stereo_sigma, both of the sparse depth\'s size')
+            known = np.isfinite(stereo_depth) & (stereo_depth > 0) & np.isfinite(stereo_sigma)
+            stereo_inverse = np.where(known, 1.0 / stereo_depth, np.nan).astype(np.float32)
+            stereo_px = np.where(known, stereo_sigma * fb * stereo_inverse * stereo_inverse, np.inf).astype(np.float32)
+        hint_inverse = np.where(valid, 1.0 / depth, np.nan).astype(np.float32)
+        hint_px = sigma_map * fb * hint_inverse * hint_inverse
+        confident = stereo_px < confident_px
+        # Step 1: hints that confident stereo contradicts.
+        gap_px = np.abs(hint_inverse - stereo_inverse) * fb
+        outliers = valid & confident & (gap_px > np.maximum(outlier_sigmas * np.hypot(stereo_px, hint_px), outlier_min_px))
+        valid &= ~outliers
+        gate = (np.maximum(stereo_gate_sigmas * stereo_px, stereo_gate_px) / fb).astype(np.float32)
+    inverse = np.where(valid, hint_inverse, np.nan).astype(np.float32)
+    sig = np.where(valid, sigma_map, np.inf).astype(np.float32)
+    options = dict(gap_factor=gap_factor, surface_tolerance=surface_tolerance, distance_sigma=distance_sigma,
+                   edge_sigma=edge_sigma)
+    along = hint_spacing(valid, axis=1)
+    if along:
+        _carry_along_rows(inverse, sig, _Stereo(stereo_inverse.ravel(), gate.ravel(), confident.ravel()),
+                          spacing=along, **options)
+    across = hint_spacing(np.isfinite(inverse), axis=0)     # between the scan lines, now runs
+    if across:
+        inverse_t, sig_t = np.ascontiguousarray(inverse.T), np.ascontiguousarray(sig.T)
+        stereo_t = _Stereo(*(np.ascontiguousarray(m.T).ravel() for m in (stereo_inverse, gate, confident)))
+        _carry_along_rows(inverse_t, sig_t, stereo_t, spacing=across, **options)
+        inverse, sig = inverse_t.T, sig_t.T
+    with np.errstate(divide='ignore', invalid='ignore'):
+        out = np.ascontiguousarray(1.0 / inverse, dtype=np.float32)
+    return Completion(depth=out, sigma=np.ascontiguousarray(sig, dtype=np.float32), measured=valid, outliers=outliers)
+
+
+def fuse_depths(stereo_depth: FloatMap, stereo_sigma: FloatMap, other_depth: FloatMap, other_sigma: FloatMap, *,
+                sigmas: float = 3.0) -> Fused:
+    """Per pixel: the inverse-variance mean of two depth estimates (and its sigma) where they agree
+    within ``sigmas`` combined sigmas; the one with the smaller sigma where they do not; the one
+    that answers where only one does (NaN, inf where neither)."""
+    with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
+        stereo_ok = np.isfinite(stereo_depth) & np.isfinite(stereo_sigma)
+        other_ok = np.isfinite(other_depth) & np.isfinite(other_sigma)
+        both = stereo_ok & other_ok
+        s2 = np.maximum(stereo_sigma, 1e-6) ** 2
+        o2 = np.maximum(other_sigma, 1e-6) ** 2
+        agree = both & (np.abs(stereo_depth - other_depth) <= sigmas * np.sqrt(s2 + o2))
+        mean = (stereo_depth / s2 + other_depth / o2) / (1.0 / s2 + 1.0 / o2)
+        mean_sigma = 1.0 / np.sqrt(1.0 / s2 + 1.0 / o2)
+        other_wins = other_ok & (~stereo_ok | (both & ~agree & (other_sigma < stereo_sigma)))
+        depth = np.where(agree, mean, np.where(other_wins, other_depth, np.where(stereo_ok, stereo_depth, np.nan)))
+        sigma = np.where(agree, mean_sigma, np.where(other_wins, other_sigma, np.where(stereo_ok, stereo_sigma, np.inf)))
+    return Fused(depth=depth.astype(np.float32), sigma=sigma.astype(np.float32), from_hints=agree | other_wins)

@@ -1,0 +1,110 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ddl_core.completion import Completion, complete_sparse_depth, fuse_depths, hint_spacing
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF
+
+CAMERA = DRIVINGSTEREO_HALF.resized(220, 100)
+HEIGHT, WIDTH = CAMERA.height, CAMERA.width
+ROWS, COLUMNS = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+
+
+def scan_lines(truth: np.ndarray, rng: np.random.Generator, *, every_row: int = 4, every_column: int = 6,
+               noise: float = 0.03) -> np.ndarray:
+    """A LiDAR-like sample of ``truth``: every n-th row and column, Gaussian noise."""
+    mask = (ROWS % every_row == 1) & (COLUMNS % every_column == 2) & np.isfinite(truth)
+    return np.where(mask, truth + rng.normal(0.0, noise, truth.shape), np.nan).astype(np.float32)
+
+
+def unconfident_stereo(truth: np.ndarray, rng: np.random.Generator, *, pixels: float = 0.5
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Stereo of ``truth`` off by about ``pixels`` of disparity, with an SU that says so."""
+    disparity = CAMERA.focal_baseline / truth + rng.normal(0.0, pixels, truth.shape)
+    depth = (CAMERA.focal_baseline / np.maximum(disparity, 0.5)).astype(np.float32)
+    sigma = (depth * depth / CAMERA.focal_baseline * pixels * 2).astype(np.float32)
+    return np.where(np.isfinite(truth), depth, np.nan), np.where(np.isfinite(truth), sigma, np.inf)
+
+
+def test_a_slanted_plane_is_recovered_between_scan_lines_to_within_the_noise() -> None:
+    rng = np.random.default_rng(0)
+    # 1/Z affine in the image: a plane, from 20 m at the top-left to about 60 m at the bottom-right.
+    truth = 1.0 / (1 / 20 - 0.012 * COLUMNS / WIDTH - 0.02 * ROWS / HEIGHT)
+    stereo, su = unconfident_stereo(truth, rng)
+    hints = scan_lines(truth, rng)
+    done = complete_sparse_depth(hints, 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su)
+    inside = (ROWS >= 1) & (ROWS <= 97) & (COLUMNS >= 2) & (COLUMNS <= 218)     # between the first and last hints
+    assert done.completed[inside].mean() > 0.99
+    error = np.abs(done.depth - truth)[inside & done.completed]
+    assert np.median(error) < 0.03 and np.percentile(error, 95) < 0.08       # the hints' own noise: 3 cm
+    assert np.abs(stereo - truth)[inside].mean() > 10 * error.mean()        # stereo alone is metres off
+    # The sigma grows away from the hints, and stays near the hints' noise on a plane.
+    assert np.all(done.sigma[done.measured] == pytest.approx(0.03))
+    assert (done.sigma[inside & ~done.measured] > 0.03).all() and np.median(done.sigma[inside]) < 0.2
+
+
+def test_the_completion_does_not_bleed_across_a_depth_edge() -> None:
+    rng = np.random.default_rng(1)
+    edge_column = 111                 # between two hint columns (every 6th, from 2)
+    truth = np.where(COLUMNS < edge_column, 10.0, 30.0)
+    stereo, su = unconfident_stereo(truth, rng, pixels=0.2)
+    done = complete_sparse_depth(scan_lines(truth, rng), 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su)
+    values = done.depth[done.completed]
+    assert not ((values > 10.5) & (values < 29.0)).any()         # nothing mixed from the two sides
+    right_side = done.completed & (COLUMNS >= edge_column)
+    left_side = done.completed & (COLUMNS < edge_column)
+    assert np.abs(done.depth[left_side] - 10.0).max() < 0.2
+    assert np.abs(done.depth[right_side] - 30.0).max() < 0.2
+    assert done.completed[(ROWS > 2) & (ROWS < 96)].mean() > 0.95
+
+
+def test_a_hint_free_sky_stays_unknown() -> None:
+    rng = np.random.default_rng(2)
+    horizon = 40
+    truth = np.where(ROWS >= horizon, 1.0 / (0.002 + 0.002 * np.maximum(ROWS - horizon, 0)), np.nan)   # road; sky above
+    stereo, su = unconfident_stereo(truth, rng)
+    done = complete_sparse_depth(scan_lines(truth, rng), 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su)
+    assert not done.completed[:horizon].any()
+    assert done.completed[horizon + 2:].mean() > 0.95
+
+
+def test_a_hint_that_confident_stereo_contradicts_is_dropped() -> None:
+    rng = np.random.default_rng(3)
+    truth = np.full((HEIGHT, WIDTH), 20.0)
+    hints = scan_lines(truth, rng)
+    hints[49, 110] = 12.0              # a LiDAR return off glass: 12 m where the wall is at 20 m
+    stereo = np.full((HEIGHT, WIDTH), 20.0, np.float32)
+    su = np.full((HEIGHT, WIDTH), 20.0 ** 2 / CAMERA.focal_baseline * 0.05, np.float32)    # 0.05 px: confident
+    done = complete_sparse_depth(hints, 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su)
+    assert done.outliers.sum() == 1 and done.outliers[49, 110]
+    assert not done.measured[49, 110]
+    assert np.abs(done.depth[44:54, 104:117] - 20.0).max() < 0.15          # its neighbours are not pulled
+    # The same hint with stereo that is not sure (1 px) stays: then it is the hint that knows.
+    unsure = np.full_like(su, 20.0 ** 2 / CAMERA.focal_baseline * 1.0)
+    kept = complete_sparse_depth(hints, 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=unsure)
+    assert not kept.outliers.any() and kept.measured[49, 110]
+
+
+def test_two_gaussians_fuse_by_inverse_variance() -> None:
+    stereo = np.array([[10.0, 10.0, np.nan, 10.0]], np.float32)
+    stereo_sigma = np.array([[0.3, 0.3, np.inf, 0.3]], np.float32)
+    other = np.array([[10.4, 14.0, 12.0, np.nan]], np.float32)
+    other_sigma = np.array([[0.4, 0.2, 0.5, np.inf]], np.float32)
+    fused = fuse_depths(stereo, stereo_sigma, other, other_sigma)
+    weights = np.array([1 / 0.3 ** 2, 1 / 0.4 ** 2])
+    assert fused.depth[0, 0] == pytest.approx((10.0 * weights[0] + 10.4 * weights[1]) / weights.sum(), rel=1e-6)
+    assert fused.sigma[0, 0] == pytest.approx(1 / np.sqrt(weights.sum()), rel=1e-6)      # 0.24 m
+    assert (fused.depth[0, 1], fused.sigma[0, 1]) == pytest.approx((14.0, 0.2))   # 8 sigmas apart: the surer one
+    assert (fused.depth[0, 2], fused.sigma[0, 2]) == pytest.approx((12.0, 0.5))   # only one answers
+    assert (fused.depth[0, 3], fused.sigma[0, 3]) == pytest.approx((10.0, 0.3))
+    assert fused.from_hints.tolist() == [[True, True, True, False]]
+
+
+def test_spacing_and_no_hints() -> None:
+    mask = (ROWS % 4 == 1) & (COLUMNS % 6 == 2)
+    assert hint_spacing(mask, axis=1) == 6 and hint_spacing(mask, axis=0) == 4
+    empty = complete_sparse_depth(np.full((HEIGHT, WIDTH), np.nan, np.float32), 0.03, CAMERA)
+    assert isinstance(empty, Completion) and not empty.completed.any()
+    with pytest.raises(ValueError, match='sparse depth is 10x10'):
+        complete_sparse_depth(np.ones((10, 10), np.float32), 0.03, CAMERA)
