@@ -25,6 +25,7 @@ change between the two hints it lies between. Maps are (H, W) float32; sigmas ar
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,14 +64,16 @@ class Fused:
 
 def hint_spacing(valid: BoolMap, axis: int) -> float:
     """The median distance (px) between neighbouring runs of hints along ``axis`` (1: within rows, 0:
-    within columns; gaps of one pixel, inside a run, do not count); 1 where every gap is one pixel,
-    0 with fewer than two hints on any line."""
+    within columns; gaps of one pixel, inside a run, do not count), from every 4th line that has a
+    hint; 1 where every gap is one pixel, 0 with fewer than two hints on any of those lines."""
     lines = valid if axis == 1 else valid.T
+    lines = np.ascontiguousarray(lines[np.flatnonzero(lines.any(axis=1))[::4]])
     index = np.flatnonzero(lines.ravel())
     if index.size < 2:
         return 0.0
     gaps = np.diff(index)
-    gaps = gaps[(index[1:] // lines.shape[1]) == (index[:-1] // lines.shape[1])]
+    line = index // lines.shape[1]
+    gaps = gaps[line[1:] == line[:-1]]
     if not gaps.size:
         return 0.0
     between = gaps[gaps > 1]
@@ -79,12 +82,23 @@ def hint_spacing(valid: BoolMap, axis: int) -> float:
 
 @dataclass(frozen=True)
 class _Stereo:
-    """Stereo's evidence, flat (H*W) in the pass's orientation: 1/Z (NaN: no estimate), how far from
-    it (in 1/Z) a candidate may be to agree, and where stereo is confident."""
+    """Stereo's evidence, flat (H*W) in the pass's orientation: 1/Z (NaN: no estimate) and its depth
+    sigma (m); ``at`` gives, for some pixels, 1/Z, how far from it (in 1/Z) a candidate may be to agree
+    (NaN where stereo has no estimate) and whether stereo is confident there."""
 
-    inverse: FloatMap
-    gate: FloatMap
-    confident: BoolMap
+    inverse: FloatMap         # NaN also where the sigma is not finite
+    sigma: FloatMap
+    focal_baseline: float
+    gate_sigmas: float
+    gate_px: float
+    confident_px: float
+
+    def at(self, pixel: npt.NDArray[np.intp]) -> tuple[FloatMap, FloatMap, BoolMap]:
+        inverse = self.inverse[pixel]
+        with np.errstate(invalid='ignore', over='ignore'):
+            pixels = self.sigma[pixel] * self.focal_baseline * inverse * inverse     # the disparity sigma
+            gate = np.maximum(self.gate_sigmas * pixels, self.gate_px) / self.focal_baseline
+            return inverse, gate.astype(np.float32), pixels < self.confident_px
 
 
 def _runs(starts: npt.NDArray[np.intp], lengths: npt.NDArray[np.intp]
@@ -113,39 +127,47 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
     if hints.size < 1:
         return
     line = hints // width
+    q_hints = flat_q[hints]
     # Pairs of neighbouring hints on one line, with a gap between them.
     pair = np.flatnonzero((line[1:] == line[:-1]) & (np.diff(hints) > 1))
     at_left, at_right = hints[pair], hints[pair + 1]
     gaps = at_right - at_left - 1
-    q_left, q_right = flat_q[at_left], flat_q[at_right]
+    q_left, q_right = q_hints[pair], q_hints[pair + 1]
+    pair_line = line[pair]
+    last_hint = hints.size - 1
     with np.errstate(invalid='ignore', divide='ignore'):
         tolerance = surface_tolerance * np.maximum(q_left, q_right)
         same = np.abs(q_left - q_right) <= tolerance
-        for beyond, near, far in ((pair - 1, at_left, at_right), (pair + 2, at_right, at_left)):
-            ok = (beyond >= 0) & (beyond < hints.size)
-            beyond_at = hints[np.clip(beyond, 0, hints.size - 1)]
-            ok &= line[np.clip(beyond, 0, hints.size - 1)] == line[pair]
-            q_near, q_far = flat_q[near], flat_q[far]
-            reached = q_near + (q_near - flat_q[beyond_at]) * ((far - near) / (near - beyond_at))
-            same |= ok & (np.abs(reached - q_far) <= tolerance)
+        span = (at_right - at_left).astype(np.float32)
+        # Slanted: the line through the hint beyond the left one and the left one reaches the right
+        # one (or the same from the right).
+        beyond = np.maximum(pair - 1, 0)
+        slope = (q_left - q_hints[beyond]) / (at_left - hints[beyond]).astype(np.float32)
+        same |= (pair >= 1) & (line[beyond] == pair_line) & (np.abs(q_left + slope * span - q_right) <= tolerance)
+        beyond = np.minimum(pair + 2, last_hint)
+        slope = (q_hints[beyond] - q_right) / (hints[beyond] - at_right).astype(np.float32)
+        same |= (pair + 2 <= last_hint) & (line[beyond] == pair_line) & (np.abs(q_right - slope * span - q_left) <= tolerance)
         jump = np.abs(1.0 / q_left - 1.0 / q_right)
     bridged = gaps <= gap_factor * spacing - 1
 
-    # Between two hints: per pixel, the interpolation (one surface) or a side (an edge).
+    # Between two hints: per pixel, the interpolation (one surface) or a side (an edge). The pairs'
+    # values are repeated over their pixels (sequential copies: cheaper than gathers).
     chosen = np.flatnonzero(bridged)
-    pixel, run, offset = _runs(at_left[chosen] + 1, gaps[chosen])
-    segment = chosen[run]
-    span = (gaps[segment] + 1).astype(np.float32)
-    to_left = (offset + 1).astype(np.float32)
-    to_right = span - to_left
-    ql, qr = q_left[segment], q_right[segment]
-    linear = ql + (to_left / span) * (qr - ql)
-    s_inverse, gate = stereo.inverse[pixel], stereo.gate[pixel]
-    one_surface = same[segment]
+    lengths = gaps[chosen]
+    total = int(lengths.sum())
+    to_left = (np.arange(1, total + 1, dtype=np.int64) - np.repeat(np.cumsum(lengths) - lengths, lengths))
+    pixel = np.repeat(at_left[chosen], lengths) + to_left
+    span = np.repeat((lengths + 1).astype(np.float32), lengths)
+    to_left_f = to_left.astype(np.float32)
+    to_right = span - to_left_f
+    ql, qr = np.repeat(q_left[chosen], lengths), np.repeat(q_right[chosen], lengths)
+    linear = ql + (to_left_f / span) * (qr - ql)
+    s_inverse, gate, confident = stereo.at(pixel)
+    one_surface = np.repeat(same[chosen], lengths)
     with np.errstate(invalid='ignore'):
         # One surface: the interpolation, unless confident stereo sees something else between (an
         # object no hint hit); stereo that is not confident is the hints' to correct.
-        take_linear = one_surface & (~stereo.confident[pixel] | (np.abs(linear - s_inverse) <= gate))
+        take_linear = one_surface & (~confident | (np.abs(linear - s_inverse) <= gate))
         # An edge: the side stereo is nearer to, if it agrees with it (the sigma grows with the
         # depth change: where the edge lies, stereo knows only roughly).
         gap_left, gap_right = np.abs(ql - s_inverse), np.abs(qr - s_inverse)
@@ -153,11 +175,12 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
         take_left = edge & (gap_left <= gap_right) & (gap_left <= gate)
         take_right = edge & (gap_right < gap_left) & (gap_right <= gate)
     value = linear * take_linear + ql * take_left + qr * take_right
-    base = np.where(take_right | (take_linear & (to_right < to_left)), flat_s[at_right[segment]], flat_s[at_left[segment]])
-    distance = np.where(take_right | (take_linear & (to_right < to_left)), to_right, to_left)
+    right_side = take_right | (take_linear & (to_right < to_left_f))
+    base = np.where(right_side, np.repeat(flat_s[at_right[chosen]], lengths), np.repeat(flat_s[at_left[chosen]], lengths))
+    distance = np.where(right_side, to_right, to_left_f)
     taken = take_linear | take_left | take_right
     with np.errstate(invalid='ignore', divide='ignore'):
-        grown = base + distance_sigma * distance / value + edge_sigma * jump[segment] * ~take_linear
+        grown = base + distance_sigma * distance / value + edge_sigma * np.repeat(jump[chosen], lengths) * edge
     keep = pixel[taken]
     flat_q[keep] = value[taken]
     flat_s[keep] = grown[taken]
@@ -171,25 +194,28 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
     last = np.ones(hints.size, bool)
     last[:-1] = line[1:] != line[:-1]
     open_left = ~bridged
-    starts, lengths, sources = [], [], []
+    starts: list[npt.NDArray[np.intp]] = []
+    counts: list[npt.NDArray[np.intp]] = []
+    sources: list[npt.NDArray[np.intp]] = []
     # After a hint: the line's last, or the left end of a gap not bridged.
     after = np.concatenate([hints[last], at_left[open_left]])
     room = np.concatenate([width - 1 - hints[last] % width, gaps[open_left]])
     starts.append(after + 1)
-    lengths.append(np.minimum(room, reach))
+    counts.append(np.minimum(room, reach))
     sources.append(after)
     # Before a hint: the line's first, or the right end of a gap not bridged.
     before = np.concatenate([hints[first], at_right[open_left]])
     room = np.concatenate([hints[first] % width, gaps[open_left]])
     count = np.minimum(room, reach)
     starts.append(before - count)
-    lengths.append(count)
+    counts.append(count)
     sources.append(before)
-    pixel, run, offset = _runs(np.concatenate(starts), np.concatenate(lengths))
+    pixel, run, offset = _runs(np.concatenate(starts), np.concatenate(counts))
     source = np.concatenate(sources)[run]
     q_source = flat_q[source]
+    s_inverse, gate, _ = stereo.at(pixel)
     with np.errstate(invalid='ignore'):
-        near = np.abs(q_source - stereo.inverse[pixel]) <= stereo.gate[pixel]
+        near = np.abs(q_source - s_inverse) <= gate
     near &= ~np.isfinite(flat_q[pixel])       # a pixel reached from both sides keeps the first answer
     distance = np.abs(pixel - source).astype(np.float32)
     keep = pixel[near]
@@ -217,62 +243,70 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
     depth = np.asarray(depth, np.float32)
     if depth.shape != (camera.height, camera.width):
         raise ValueError(f'sparse depth is {depth.shape[1]}x{depth.shape[0]}, the camera {camera.width}x{camera.height}')
-    with np.errstate(invalid='ignore'):
-        valid = np.isfinite(depth) & (depth > 0)
-    sigma_map = np.broadcast_to(np.asarray(sigma, np.float32), depth.shape)
     fb = camera.focal_baseline
+    if stereo_depth is None:
+        stereo_depth = np.full(depth.shape, np.nan, np.float32)
+        stereo_sigma = np.full(depth.shape, np.inf, np.float32)
+    elif stereo_sigma is None or stereo_depth.shape != depth.shape or stereo_sigma.shape != depth.shape:
+        raise ValueError("stereo_depth needs a stereo_sigma, both of the sparse depth's size")
     with np.errstate(invalid='ignore', divide='ignore'):
-        if stereo_depth is None:
-            stereo_inverse = np.full(depth.shape, np.nan, np.float32)
-            stereo_px = np.full(depth.shape, np.inf, np.float32)
-        else:
-            if stereo_sigma is None or stereo_depth.shape != depth.shape or stereo_sigma.shape != depth.shape:
-                raise ValueError('stereo_depth needs a stereo_sigma, both of the sparse depth\'s size')
-            known = np.isfinite(stereo_depth) & (stereo_depth > 0) & np.isfinite(stereo_sigma)
-            stereo_inverse = np.where(known, 1.0 / stereo_depth, np.nan).astype(np.float32)
-            stereo_px = np.where(known, stereo_sigma * fb * stereo_inverse * stereo_inverse, np.inf).astype(np.float32)
-        hint_inverse = np.where(valid, 1.0 / depth, np.nan).astype(np.float32)
-        hint_px = sigma_map * fb * hint_inverse * hint_inverse
-        confident = stereo_px < confident_px
-        # Step 1: hints that confident stereo contradicts.
-        gap_px = np.abs(hint_inverse - stereo_inverse) * fb
-        outliers = valid & confident & (gap_px > np.maximum(outlier_sigmas * np.hypot(stereo_px, hint_px), outlier_min_px))
-        valid &= ~outliers
-        gate = (np.maximum(stereo_gate_sigmas * stereo_px, stereo_gate_px) / fb).astype(np.float32)
-    inverse = np.where(valid, hint_inverse, np.nan).astype(np.float32)
-    sig = np.where(valid, sigma_map, np.inf).astype(np.float32)
+        stereo_inverse = np.asarray(1.0 / stereo_depth, np.float32)
+        stereo_inverse[~(np.isfinite(stereo_sigma) & (stereo_inverse > 0))] = np.nan     # no estimate there
+    stereo = _Stereo(stereo_inverse.ravel(), np.asarray(stereo_sigma, np.float32).ravel(), fb, stereo_gate_sigmas,
+                     stereo_gate_px, confident_px)
+    # The hints' own pixels only (a few percent): step 1, hints that confident stereo contradicts.
+    with np.errstate(invalid='ignore'):
+        hint = np.flatnonzero(np.isfinite(depth) & (depth > 0))
+    hint_depth = depth.ravel()[hint]
+    hint_sigma = np.broadcast_to(np.asarray(sigma, np.float32), depth.shape).ravel()[hint]
+    hint_inverse = 1.0 / hint_depth
+    s_inverse, _, confident = stereo.at(hint)
+    with np.errstate(invalid='ignore'):
+        s_pixels = stereo.sigma[hint] * fb * s_inverse * s_inverse
+        combined = np.hypot(s_pixels, hint_sigma * fb * hint_inverse * hint_inverse)
+        contradicted = confident & (np.abs(hint_inverse - s_inverse) * fb > np.maximum(outlier_sigmas * combined,
+                                                                                      outlier_min_px))
+    outliers = np.zeros(depth.shape, bool)
+    outliers.ravel()[hint[contradicted]] = True
+    kept = hint[~contradicted]
+    inverse = np.full(depth.shape, np.nan, np.float32)
+    inverse.ravel()[kept] = hint_inverse[~contradicted]
+    sig = np.full(depth.shape, np.inf, np.float32)
+    sig.ravel()[kept] = hint_sigma[~contradicted]
+    measured = np.zeros(depth.shape, bool)
+    measured.ravel()[kept] = True
     options = dict(gap_factor=gap_factor, surface_tolerance=surface_tolerance, distance_sigma=distance_sigma,
                    edge_sigma=edge_sigma)
-    along = hint_spacing(valid, axis=1)
+    along = hint_spacing(measured, axis=1)
     if along:
-        _carry_along_rows(inverse, sig, _Stereo(stereo_inverse.ravel(), gate.ravel(), confident.ravel()),
-                          spacing=along, **options)
+        _carry_along_rows(inverse, sig, stereo, spacing=along, **options)
     across = hint_spacing(np.isfinite(inverse), axis=0)     # between the scan lines, now runs
     if across:
         inverse_t, sig_t = np.ascontiguousarray(inverse.T), np.ascontiguousarray(sig.T)
-        stereo_t = _Stereo(*(np.ascontiguousarray(m.T).ravel() for m in (stereo_inverse, gate, confident)))
+        stereo_t = dataclasses.replace(stereo, inverse=np.ascontiguousarray(stereo_inverse.T).ravel(),
+                                       sigma=np.ascontiguousarray(np.asarray(stereo_sigma, np.float32).T).ravel())
         _carry_along_rows(inverse_t, sig_t, stereo_t, spacing=across, **options)
         inverse, sig = inverse_t.T, sig_t.T
     with np.errstate(divide='ignore', invalid='ignore'):
         out = np.ascontiguousarray(1.0 / inverse, dtype=np.float32)
-    return Completion(depth=out, sigma=np.ascontiguousarray(sig, dtype=np.float32), measured=valid, outliers=outliers)
+    return Completion(depth=out, sigma=np.ascontiguousarray(sig, dtype=np.float32), measured=measured,
+                      outliers=outliers)
 
 
 def fuse_depths(stereo_depth: FloatMap, stereo_sigma: FloatMap, other_depth: FloatMap, other_sigma: FloatMap, *,
                 sigmas: float = 3.0) -> Fused:
     """Per pixel: the inverse-variance mean of two depth estimates (and its sigma) where they agree
     within ``sigmas`` combined sigmas; the one with the smaller sigma where they do not; the one
-    that answers where only one does (NaN, inf where neither)."""
+    that answers where only one does (a depth with an infinite sigma does not answer)."""
     with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
-        stereo_ok = np.isfinite(stereo_depth) & np.isfinite(stereo_sigma)
-        other_ok = np.isfinite(other_depth) & np.isfinite(other_sigma)
-        both = stereo_ok & other_ok
-        s2 = np.maximum(stereo_sigma, 1e-6) ** 2
-        o2 = np.maximum(other_sigma, 1e-6) ** 2
-        agree = both & (np.abs(stereo_depth - other_depth) <= sigmas * np.sqrt(s2 + o2))
-        mean = (stereo_depth / s2 + other_depth / o2) / (1.0 / s2 + 1.0 / o2)
-        mean_sigma = 1.0 / np.sqrt(1.0 / s2 + 1.0 / o2)
-        other_wins = other_ok & (~stereo_ok | (both & ~agree & (other_sigma < stereo_sigma)))
-        depth = np.where(agree, mean, np.where(other_wins, other_depth, np.where(stereo_ok, stereo_depth, np.nan)))
-        sigma = np.where(agree, mean_sigma, np.where(other_wins, other_sigma, np.where(stereo_ok, stereo_sigma, np.inf)))
+        stereo_variance = stereo_sigma * stereo_sigma
+        other_variance = other_sigma * other_sigma
+        total = stereo_variance + other_variance
+        agree = np.abs(stereo_depth - other_depth) <= sigmas * np.sqrt(total)       # NaN, inf: False
+        # (z1 / s1^2 + z2 / s2^2) / (1 / s1^2 + 1 / s2^2), written without the reciprocals.
+        mean = (stereo_depth * other_variance + other_depth * stereo_variance) / total
+        other_wins = ~agree & np.isfinite(other_depth) & np.isfinite(other_sigma) & ~(stereo_sigma <= other_sigma)
+        depth = np.where(agree, mean, np.where(other_wins, other_depth, stereo_depth))
+        sigma = np.where(agree, np.sqrt(stereo_variance * other_variance / total),
+                         np.where(other_wins, other_sigma, stereo_sigma))
     return Fused(depth=depth.astype(np.float32), sigma=sigma.astype(np.float32), from_hints=agree | other_wins)

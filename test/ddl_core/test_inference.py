@@ -136,7 +136,8 @@ def test_sgbm_and_topic_hints_together(sample) -> None:
     guided = DDLNet(TINY.replace(guidance='hints')).eval()
     truth = np.where(np.isfinite(sample.depth), sample.depth, np.nan)
     sparse = depth_hints(np.where(np.arange(truth.shape[0])[:, None] % 8 == 0, truth, np.nan))   # scan lines
-    both = DepthEstimator(guided, guidance='sgbm+topic', min_texture=0.0)
+    # The merge itself (the completion, which then fuses the two, has its own tests: test_completion.py).
+    both = DepthEstimator(guided, guidance='sgbm+topic', min_texture=0.0, hint_completion=False)
     own = both.make_hints(sample.left, sample.right, CAMERA)
     result = both.predict(sample.left, sample.right, CAMERA, hints=sparse)
     assert result.hint_density > max(own.density, sparse.density)
