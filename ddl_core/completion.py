@@ -5,23 +5,27 @@ to metres at range (a disparity of a few pixels is known to a fraction of one). 
 hints into its depth planes but publishes them only on their own pixels, so beyond 40 m the pixels
 in between keep the stereo error. Here, classically (no learning, as Ku et al.'s IP-Basic, CRV 2018):
 
-1. **Outliers** (``sparse_outliers``): a hint whose disparity is more than ``outlier_sigmas``
-   sigmas (and ``outlier_min_px`` px) from confident stereo's is dropped: a LiDAR behind glass, a
-   calibration error, a point seen past an edge the camera sees differently.
+1. **Outliers**: a hint whose disparity is more than ``outlier_sigmas`` sigmas (and
+   ``outlier_min_px`` px) from confident stereo's (disparity sigma below ``CONFIDENT_STEREO_PX``)
+   is dropped: a LiDAR behind glass, a calibration error, a point seen past an edge the camera
+   sees differently.
 2. **Completion** (``complete_sparse_depth``): along each row, then along each column, a pixel
-   between two hints (at most ``gap_factor`` times the hints' typical spacing apart) takes the
-   linear interpolation of their inverse depth (exact on a plane: 1/Z is affine in the image), if
-   stereo agrees with it; where stereo agrees only with one side, that side's value (the pixel is
-   on that side of a depth edge); where stereo has no estimate, the interpolation if the two
-   hints agree with each other (``surface_tolerance``). Otherwise, and beyond the last hint, the
-   pixel stays stereo's: completion never crosses a depth edge stereo sees, never extrapolates,
-   so a hint-free sky stays unknown.
-3. **Fusion** (``fuse_depths``): where both answer and agree within ``fusion_sigmas`` combined
+   between two neighbouring hints (at most ``gap_factor`` times the hints' typical spacing apart)
+   takes the linear interpolation of their inverse depth (exact on a plane: 1/Z is affine in the
+   image) where the two lie on one surface (their inverse depths agree within
+   ``surface_tolerance``, or continue the line through the next hint: a road), unless confident
+   stereo sees something else between them (an object no hint hit); across a depth edge, the value
+   of the side stereo is nearer to, if it agrees with it. Past the last hint of a line, only up to
+   one spacing and where stereo agrees. So the completion never mixes the two sides of an edge
+   stereo sees, and fills a pixel stereo leaves unknown only between two hints of one surface (a
+   plain road between scan lines), never beyond them: a hint-free sky stays unknown.
+3. **Fusion** (``fuse_depths``): where both answer and agree within ``sigmas`` (3) combined
    sigmas, the inverse-variance mean, with its sigma; where they disagree, the one with the
    smaller sigma; where one answers, that one.
 
-A completed pixel's sigma grows with its distance to the hint it came from and with the depth
-change between the two hints it lies between. Maps are (H, W) float32; sigmas are metres, 1 sigma.
+A completed pixel's sigma grows with its distance to the hint it came from and, at an edge, with the
+depth change across it. Maps are (H, W) float32; sigmas are metres, 1 sigma. The defaults were chosen
+on the selection road scenes and are reported on held-out ones (docs/benchmarks.md, "LiDAR").
 """
 from __future__ import annotations
 
@@ -112,7 +116,8 @@ def _runs(starts: npt.NDArray[np.intp], lengths: npt.NDArray[np.intp]
 
 
 def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, spacing: float, gap_factor: float,
-                      surface_tolerance: float, distance_sigma: float, edge_sigma: float) -> None:
+                      surface_tolerance: float, distance_sigma: float, edge_sigma: float,
+                      unknown_gap_factor: float) -> None:
     """One pass of the completion along the rows of (H, W) ``inverse`` (1/Z, NaN: none) and ``sigma``
     (metres), in place. Two neighbouring hints are on one surface where their inverse depths agree
     within ``surface_tolerance`` (relative), or where the line through one of them and the next hint
@@ -168,6 +173,9 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
         # One surface: the interpolation, unless confident stereo sees something else between (an
         # object no hint hit); stereo that is not confident is the hints' to correct.
         take_linear = one_surface & (~confident | (np.abs(linear - s_inverse) <= gate))
+        # Where stereo has no estimate, only across a gap of no lost hint: a gap of sky between two
+        # objects at one depth is not a surface.
+        take_linear &= np.isfinite(s_inverse) | (span <= unknown_gap_factor * spacing)
         # An edge: the side stereo is nearer to, if it agrees with it (the sigma grows with the
         # depth change: where the edge lies, stereo knows only roughly).
         gap_left, gap_right = np.abs(ql - s_inverse), np.abs(qr - s_inverse)
@@ -229,16 +237,18 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
                           stereo_gate_sigmas: float = 3.0, stereo_gate_px: float = 4.0,
                           confident_px: float = CONFIDENT_STEREO_PX, outlier_sigmas: float = 3.0,
                           outlier_min_px: float = 2.0, distance_sigma: float = 2e-4,
-                          edge_sigma: float = 0.1) -> Completion:
+                          edge_sigma: float = 0.1, unknown_gap_factor: float = 1.5) -> Completion:
     """Sparse ``depth`` (metres, NaN: none; ``sigma`` its 1-sigma error, a map or one value) carried
     to the pixels between (the module's steps 1 and 2), guided by ``stereo_depth`` / ``stereo_sigma``.
 
     Lines of hints are ``gap_factor`` times their typical spacing apart at most (``hint_spacing``;
-    2.5 bridges one lost point). Stereo agrees with a candidate within ``stereo_gate_sigmas`` of its
-    disparity sigma, at least ``stereo_gate_px`` px; it is confident where its disparity sigma is
-    below ``confident_px``. ``distance_sigma``: metres of sigma per metre of depth per pixel from
-    the hint; ``edge_sigma``: of the depth change across an edge. The defaults were chosen on the
-    selection road scenes (docs/benchmarks.md, "LiDAR").
+    2.5 bridges one lost point), ``unknown_gap_factor`` times where stereo has no estimate (1.5:
+    no lost point; a gap of sky between two objects at one depth is not bridged). Stereo agrees with
+    a candidate within ``stereo_gate_sigmas`` of its disparity sigma, at least ``stereo_gate_px``
+    px; it is confident where its disparity sigma is below ``confident_px``. ``distance_sigma``:
+    metres of sigma per metre of depth per pixel from the hint; ``edge_sigma``: of the depth change
+    across an edge. The defaults were chosen on the selection road scenes (docs/benchmarks.md,
+    "LiDAR").
     """
     depth = np.asarray(depth, np.float32)
     if depth.shape != (camera.height, camera.width):
@@ -276,7 +286,7 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
     measured = np.zeros(depth.shape, bool)
     measured.ravel()[kept] = True
     options = dict(gap_factor=gap_factor, surface_tolerance=surface_tolerance, distance_sigma=distance_sigma,
-                   edge_sigma=edge_sigma)
+                   edge_sigma=edge_sigma, unknown_gap_factor=unknown_gap_factor)
     along = hint_spacing(measured, axis=1)
     if along:
         _carry_along_rows(inverse, sig, stereo, spacing=along, **options)

@@ -127,9 +127,9 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
                        "right camera), takes the farther hint's depth (ddl_core.fill.occlusion_fill)", False, None),
     'hint_completion': (PostProcessing().hint_completion,
                         "hints from the topic (a LiDAR's): carried along surfaces to the pixels between them, "
-                        'never across a depth edge stereo sees nor into its unknown (sky), and fused with the '
-                        'depth by uncertainty; hints confident stereo contradicts are dropped and counted '
-                        '(ddl_core.completion)', False, None),
+                        'never across a depth edge stereo sees nor past the last hint into its unknown (sky), '
+                        'and fused with the depth by uncertainty; hints confident stereo contradicts are dropped '
+                        'and counted (ddl_core.completion)', False, None),
     'hint_max_age_sec': (0.05, 'a hint message is paired with the set of the nearest stamp within this many '
                          'seconds; one farther off is stale: not used, counted in the diagnostics', False,
                          _float_range(0.0, 10.0)),

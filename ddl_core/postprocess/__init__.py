@@ -32,7 +32,8 @@
 6. **completion** (``hint_completion``, with sparse hints from a topic: a LiDAR's;
    ``ddl_core.completion``): the hints that confident stereo contradicts are dropped, the rest
    carried along surfaces to the pixels between, never across a depth edge stereo sees and never
-   into its unknown (sky), and fused with the depth so far by inverse variance (the SU is the fused one);
+   past the last hint into its unknown (sky), and fused with the depth so far by inverse variance
+   (the SU is the fused one);
 7. **hole filling** (``fill_holes``; ``ddl_core.fill``): the KITTI background fill, filled pixels
    flagged and given an infinite SU.
 

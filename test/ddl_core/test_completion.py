@@ -67,6 +67,12 @@ def test_a_hint_free_sky_stays_unknown() -> None:
     done = complete_sparse_depth(scan_lines(truth, rng), 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su)
     assert not done.completed[:horizon].any()
     assert done.completed[horizon + 2:].mean() > 0.95
+    # Sky between two walls at one depth (a gap no hint hit, where stereo has none) is no surface.
+    walls = np.where((COLUMNS <= 100) | (COLUMNS >= 109), 30.0, np.nan)
+    stereo, su = unconfident_stereo(walls, rng)
+    done = complete_sparse_depth(scan_lines(walls, rng), 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su)
+    assert not done.completed[:, 101:109].any()
+    assert done.completed[5:95, 3:98].mean() > 0.95 and done.completed[5:95, 111:215].mean() > 0.95
 
 
 def test_a_hint_that_confident_stereo_contradicts_is_dropped() -> None:
