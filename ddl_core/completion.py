@@ -224,7 +224,7 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
     s_inverse, gate, _ = stereo.at(pixel)
     with np.errstate(invalid='ignore'):
         near = np.abs(q_source - s_inverse) <= gate
-    near &= ~np.isfinite(flat_q[pixel])       # a pixel reached from both sides keeps the first answer
+    near &= ~np.isfinite(flat_q[pixel])       # (a pixel reached from both sides: one of the two, whole)
     distance = np.abs(pixel - source).astype(np.float32)
     keep = pixel[near]
     flat_q[keep] = q_source[near]
@@ -261,14 +261,15 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
         raise ValueError("stereo_depth needs a stereo_sigma, both of the sparse depth's size")
     with np.errstate(invalid='ignore', divide='ignore'):
         stereo_inverse = np.asarray(1.0 / stereo_depth, np.float32)
-        stereo_inverse[~(np.isfinite(stereo_sigma) & (stereo_inverse > 0))] = np.nan     # no estimate there
+        stereo_inverse[~(np.isfinite(stereo_sigma) & np.isfinite(stereo_inverse) & (stereo_inverse > 0))] = np.nan
     stereo = _Stereo(stereo_inverse.ravel(), np.asarray(stereo_sigma, np.float32).ravel(), fb, stereo_gate_sigmas,
                      stereo_gate_px, confident_px)
     # The hints' own pixels only (a few percent): step 1, hints that confident stereo contradicts.
+    sigma_map = np.broadcast_to(np.asarray(sigma, np.float32), depth.shape)
     with np.errstate(invalid='ignore'):
-        hint = np.flatnonzero(np.isfinite(depth) & (depth > 0))
+        hint = np.flatnonzero(np.isfinite(depth) & (depth > 0) & np.isfinite(sigma_map))
     hint_depth = depth.ravel()[hint]
-    hint_sigma = np.broadcast_to(np.asarray(sigma, np.float32), depth.shape).ravel()[hint]
+    hint_sigma = sigma_map.ravel()[hint]
     hint_inverse = 1.0 / hint_depth
     s_inverse, _, confident = stereo.at(hint)
     with np.errstate(invalid='ignore'):
@@ -307,16 +308,21 @@ def fuse_depths(stereo_depth: FloatMap, stereo_sigma: FloatMap, other_depth: Flo
                 sigmas: float = 3.0) -> Fused:
     """Per pixel: the inverse-variance mean of two depth estimates (and its sigma) where they agree
     within ``sigmas`` combined sigmas; the one with the smaller sigma where they do not; the one
-    that answers where only one does (a depth with an infinite sigma does not answer)."""
+    that answers where only one does (a depth answers where it and its sigma are finite)."""
     with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
+        stereo_ok = np.isfinite(stereo_depth) & np.isfinite(stereo_sigma)
+        other_ok = np.isfinite(other_depth) & np.isfinite(other_sigma)
         stereo_variance = stereo_sigma * stereo_sigma
         other_variance = other_sigma * other_sigma
         total = stereo_variance + other_variance
-        agree = np.abs(stereo_depth - other_depth) <= sigmas * np.sqrt(total)       # NaN, inf: False
-        # (z1 / s1^2 + z2 / s2^2) / (1 / s1^2 + 1 / s2^2), written without the reciprocals.
-        mean = (stereo_depth * other_variance + other_depth * stereo_variance) / total
-        other_wins = ~agree & np.isfinite(other_depth) & np.isfinite(other_sigma) & ~(stereo_sigma <= other_sigma)
+        agree = stereo_ok & other_ok & (np.abs(stereo_depth - other_depth) <= sigmas * np.sqrt(total))
+        # (z1 / s1^2 + z2 / s2^2) / (1 / s1^2 + 1 / s2^2), written without the reciprocals; two exact
+        # estimates (both sigmas 0) give their mean.
+        exact = total == 0
+        mean = np.where(exact, 0.5 * (stereo_depth + other_depth),
+                        (stereo_depth * other_variance + other_depth * stereo_variance) / np.where(exact, 1.0, total))
+        mean_sigma = np.sqrt(stereo_variance * other_variance / np.where(exact, 1.0, total))
+        other_wins = other_ok & ~agree & (~stereo_ok | (other_sigma < stereo_sigma))
         depth = np.where(agree, mean, np.where(other_wins, other_depth, stereo_depth))
-        sigma = np.where(agree, np.sqrt(stereo_variance * other_variance / total),
-                         np.where(other_wins, other_sigma, stereo_sigma))
+        sigma = np.where(agree, mean_sigma, np.where(other_wins, other_sigma, stereo_sigma))
     return Fused(depth=depth.astype(np.float32), sigma=sigma.astype(np.float32), from_hints=agree | other_wins)

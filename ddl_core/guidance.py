@@ -79,6 +79,28 @@ class Hints:
                      classical=None if self.classical is None else resize(self.classical))
 
 
+    def scattered(self, width: int, height: int) -> Hints:
+        """Sparse hints (a LiDAR's) at another image size: each hint lands on the pixel its centre falls
+        in, the nearest where several do (a z-buffer); nearest-neighbour resizing would drop most
+        isolated points when shrinking."""
+        source_height, source_width = self.depth.shape
+        if (width, height) == (source_width, source_height):
+            return self
+        rows, columns = np.nonzero(self.valid)
+        u = np.clip(((columns + 0.5) * width / source_width).astype(np.int64), 0, width - 1)
+        v = np.clip(((rows + 0.5) * height / source_height).astype(np.int64), 0, height - 1)
+        target = v * width + u
+        order = np.lexsort((self.depth[rows, columns], target))           # by target pixel, nearest first
+        first = np.unique(target[order], return_index=True)[1]
+        keep = order[first]
+        maps = []
+        for source, empty in ((self.depth, np.nan), (self.confidence, 0.0), (self.sigma, np.inf)):
+            scattered = np.full(height * width, empty, np.float32)
+            scattered[target[keep]] = source[rows[keep], columns[keep]]
+            maps.append(scattered.reshape(height, width))
+        return Hints(depth=maps[0], confidence=maps[1], sigma=maps[2])
+
+
 def _hints(depth: npt.ArrayLike, confidence: npt.ArrayLike, sigma: npt.ArrayLike,
            classical: FloatMap | None = None) -> Hints:
     depth_map = np.asarray(depth, dtype=np.float32)

@@ -326,7 +326,7 @@ class DepthEstimator:
             # The post-processing looks at the network's input (after input_scale), like the maps.
             left_rgb, right_rgb = (image.permute(1, 2, 0).numpy() for image in images)
             out_camera, hints = net_camera, net_hints
-            sparse = None if sparse is None else sparse.resized(net_camera.width, net_camera.height)
+            sparse = None if sparse is None else sparse.scattered(net_camera.width, net_camera.height)
         done = post.apply(depth, scale, left_rgb, right_rgb, out_camera, min_depth=settings.min_depth,
                           max_depth=settings.max_depth, hints=hints, trust=trust, sparse=sparse)
         depth, scale, filled, hinted = done.depth, done.scale_uncertainty, done.filled, done.hinted

@@ -226,7 +226,11 @@ class PostProcessing:
         completed: BoolMap | None = None
         outliers = 0
         if self.hint_completion and sparse is not None:
-            depth, scale, completed, outliers = complete_and_fuse(depth, scale, sparse, camera, hinted=hinted)
+            depth, scale, completed, outliers = complete_and_fuse(
+                depth, scale, sparse, camera, hinted=hinted, min_depth=min_depth, max_depth=max_depth,
+                max_scale_uncertainty=self.max_scale_uncertainty)
+            if hinted is not None:       # SGBM's hints fused with the completion are no longer their own value
+                hinted = hinted & (~completed | sparse.valid)
             if classical is not None:
                 classical = classical & ~completed
         filled: BoolMap | None = None
@@ -270,20 +274,28 @@ def check_against_classical(depth: FloatMap, scale_uncertainty: FloatMap, classi
 
 
 def complete_and_fuse(depth: FloatMap, scale_uncertainty: FloatMap, sparse: Hints, camera: StereoCamera, *,
-                      hinted: BoolMap | None = None) -> tuple[FloatMap, FloatMap, BoolMap, int]:
+                      hinted: BoolMap | None = None, min_depth: float = 0.0, max_depth: float = np.inf,
+                      max_scale_uncertainty: float = 0.0) -> tuple[FloatMap, FloatMap, BoolMap, int]:
     """Step 6: (depth, SU, completed, outliers) of ``sparse`` hints (a LiDAR's) completed along surfaces
     with the depth so far as their guide (``ddl_core.completion.complete_sparse_depth``) and fused with
     it by inverse variance (``fuse_depths``); ``completed`` is where the result is, or is fused with,
-    theirs. A sparse hint already published (``hinted`` there) is its own value: not fused with itself."""
+    theirs (a sparse hint already published, ``hinted`` there, is its own value: not fused with itself,
+    and counted). A new value outside [min_depth, max_depth] or with an SU above
+    ``max_scale_uncertainty`` (0 = off) is not taken: the depth so far stays there."""
+    published = np.zeros(depth.shape, bool) if hinted is None else hinted & sparse.valid
     if not sparse.valid.any():
-        return depth, scale_uncertainty, np.zeros(depth.shape, bool), 0
-    completion = complete_sparse_depth(sparse.depth, sparse.sigma, camera, stereo_depth=depth,
-                                       stereo_sigma=scale_uncertainty)
-    carried = completion.depth
-    if hinted is not None:
-        carried = np.where(hinted & sparse.valid, np.float32(np.nan), carried)
+        return depth, scale_uncertainty, published, 0
+    completion = complete_sparse_depth(np.where(sparse.valid, sparse.depth, np.float32(np.nan)), sparse.sigma, camera,
+                                       stereo_depth=depth, stereo_sigma=scale_uncertainty)
+    carried = np.where(published, np.float32(np.nan), completion.depth)
     fused = fuse_depths(depth, scale_uncertainty, carried, completion.sigma)
-    return fused.depth, fused.sigma, fused.from_hints, int(completion.outliers.sum())
+    with np.errstate(invalid='ignore'):
+        rejected = fused.from_hints & ~((fused.depth >= min_depth) & (fused.depth <= max_depth))
+        if max_scale_uncertainty:
+            rejected |= fused.from_hints & (fused.sigma > max_scale_uncertainty)
+    fused_depth = np.where(rejected, depth, fused.depth).astype(np.float32)
+    fused_sigma = np.where(rejected, scale_uncertainty, fused.sigma).astype(np.float32)
+    return fused_depth, fused_sigma, (fused.from_hints & ~rejected) | published, int(completion.outliers.sum())
 
 
 def no_estimate_mask(depth: FloatMap, scale_uncertainty: FloatMap, camera: StereoCamera, *,

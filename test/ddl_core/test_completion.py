@@ -114,3 +114,42 @@ def test_spacing_and_no_hints() -> None:
     assert isinstance(empty, Completion) and not empty.completed.any()
     with pytest.raises(ValueError, match='sparse depth is 10x10'):
         complete_sparse_depth(np.ones((10, 10), np.float32), 0.03, CAMERA)
+
+
+def test_fusion_where_one_side_does_not_answer() -> None:
+    """A depth answers where it and its sigma are finite: NaN with a small sigma (the mask's no
+    estimate), or a depth with an infinite sigma, leaves the other; two exact estimates average."""
+    stereo = np.array([[np.nan, 10.0, 10.0]], np.float32)
+    stereo_sigma = np.array([[0.01, np.inf, 0.0]], np.float32)
+    other = np.array([[20.0, 10.5, 10.0]], np.float32)
+    other_sigma = np.array([[0.5, 0.5, 0.0]], np.float32)
+    fused = fuse_depths(stereo, stereo_sigma, other, other_sigma)
+    np.testing.assert_allclose(fused.depth, [[20.0, 10.5, 10.0]])
+    np.testing.assert_allclose(fused.sigma, [[0.5, 0.5, 0.0]])
+    assert fused.from_hints.all()
+
+
+def test_sparse_hints_shrink_without_losing_points() -> None:
+    from ddl_core.guidance import depth_hints
+    depth = np.full((HEIGHT, WIDTH), np.nan, np.float32)
+    depth[1::4, 2::6] = 20.0
+    depth[1, 2], depth[1, 3] = 30.0, 12.0          # two hints on one half-size pixel: the nearer stays
+    small = depth_hints(depth).scattered(WIDTH // 2, HEIGHT // 2)
+    assert small.valid.sum() == np.isfinite(depth[1::4, 2::6]).sum()         # every scan-line point kept
+    assert small.depth[0, 1] == 12.0
+    assert depth_hints(depth).resized(WIDTH // 2, HEIGHT // 2).valid.sum() < small.valid.sum()
+
+
+def test_completed_values_keep_to_the_range_and_the_uncertainty_threshold() -> None:
+    from ddl_core.guidance import depth_hints
+    from ddl_core.postprocess import complete_and_fuse
+    rng = np.random.default_rng(4)
+    truth = np.where(COLUMNS < 110, 30.0, 150.0)            # a wall, and a LiDAR return beyond max_depth
+    stereo, su = unconfident_stereo(np.where(COLUMNS < 110, 30.0, 79.0), rng)
+    hints = depth_hints(scan_lines(truth, rng), sigma=0.03)
+    depth, sigma, completed, _ = complete_and_fuse(stereo, su, hints, CAMERA, min_depth=1.0, max_depth=80.0)
+    assert completed[:, 5:105].mean() > 0.9 and not completed[:, 112:].any()
+    assert (depth[completed] <= 80.0).all()
+    np.testing.assert_array_equal(depth[:, 112:], stereo[:, 112:])          # the depth so far stays there
+    _, sigma, completed, _ = complete_and_fuse(stereo, su, hints, CAMERA, max_scale_uncertainty=0.02)
+    assert not completed[~hints.valid].any()                # carried values (sigma > the hints' 3 cm) are not taken
