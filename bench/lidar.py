@@ -2,7 +2,9 @@
 the default's SGBM hints alone, on the road scenes of ``bench/heldout.py``.
 
 Sets: ``road-7100000``, ``road-7200000`` (selection: the completion's defaults were chosen on these)
-and ``road-7300000``, ``road-7500000`` (held out), 1-80 m. Per frame and density (``--densities``,
+and ``road-7300000``, ``road-7500000`` (held out), 1-80 m; ``road-7900000`` and then ``road-8100000``
+(3 new road scenes each) are the fresh held-out sets added after looks at the held-out sky counts
+prompted ``unknown_gap_factor`` and then ``past_last`` (docs/benchmarks.md, "LiDAR"). Per frame and density (``--densities``,
 default 1, 2.9 and 5 % of the pixels), LiDAR-like hints (``ddl_core.guidance.lidar_like_hints``:
 scan lines, 3 cm noise, 10 % dropout; seeded per frame and density) are given to the default
 checkpoint alone (``guidance: topic``) and with SGBM's (``sgbm+topic``), each without and with the
@@ -16,7 +18,7 @@ maps ``predict`` gives it) is timed beside SGBM-128 (OpenCV SGBM 3-way, grey, 12
 unpadded) on the same frames, interleaved: the ratio is what carries between CPUs.
 
     python -m bench.lidar --sets road-7100000 road-7200000      # selection
-    python -m bench.lidar --sets road-7300000 road-7500000      # held out
+    python -m bench.lidar --sets road-7300000 road-7500000 road-7900000 road-8100000      # held out
 """
 from __future__ import annotations
 
@@ -83,11 +85,12 @@ def table(errors: dict[str, Errors]) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--sets', nargs='+', default=['road-7300000', 'road-7500000'])
+    parser.add_argument('--sets', nargs='+', default=['road-7300000', 'road-7500000', 'road-7900000', 'road-8100000'])
     parser.add_argument('--densities', type=float, nargs='+', default=[0.01, 0.029, 0.05])
     parser.add_argument('--checkpoint', type=Path, default=DEFAULT_CHECKPOINT)
     parser.add_argument('--photos', type=Path, default=DEFAULT_PHOTOS)
     parser.add_argument('--threads', type=int, default=2)
+    parser.add_argument('--frames', type=int, default=None, help='only the first N frames of each set')
     parser.add_argument('--out', type=Path, default=None, help='also write the tables to this Markdown file')
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -101,7 +104,7 @@ def main() -> int:
     frames = 0
     for set_name in args.sets:
         scene_set = load_set(set_name, aloe=None, photos=args.photos)
-        for index, (left, right, gt, camera) in enumerate(scene_set.frames):
+        for index, (left, right, gt, camera) in enumerate(scene_set.frames[:args.frames]):
             frames += 1
             errors[REFERENCE].add(estimators['sgbm'].predict(left, right, camera).depth, gt)
             grey = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (left, right)]

@@ -16,7 +16,7 @@ in between keep the stereo error. Here, classically (no learning, as Ku et al.'s
    ``surface_tolerance``, or continue the line through the next hint: a road), unless confident
    stereo sees something else between them (an object no hint hit); across a depth edge, the value
    of the side stereo is nearer to, if it agrees with it. Past the last hint of a line, only up to
-   one spacing and where stereo agrees. So the completion never mixes the two sides of an edge
+   half a spacing and where stereo agrees. So the completion never mixes the two sides of an edge
    stereo sees, and fills a pixel stereo leaves unknown only between two hints of one surface (a
    plain road between scan lines), never beyond them: a hint-free sky stays unknown.
 3. **Fusion** (``fuse_depths``): where both answer and agree within ``sigmas`` (3) combined
@@ -117,7 +117,7 @@ def _runs(starts: npt.NDArray[np.intp], lengths: npt.NDArray[np.intp]
 
 def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, spacing: float, gap_factor: float,
                       surface_tolerance: float, distance_sigma: float, edge_sigma: float,
-                      unknown_gap_factor: float) -> None:
+                      unknown_gap_factor: float, past_last: float) -> None:
     """One pass of the completion along the rows of (H, W) ``inverse`` (1/Z, NaN: none) and ``sigma``
     (metres), in place. Two neighbouring hints are on one surface where their inverse depths agree
     within ``surface_tolerance`` (relative), or where the line through one of them and the next hint
@@ -194,9 +194,10 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
     flat_s[keep] = grown[taken]
 
     # Past the last hint of a line (an object's top, an image border) or of a gap not bridged: the
-    # nearest hint's value up to one spacing away, where stereo agrees with it; never into stereo's
-    # unknown (sky).
-    reach = int(spacing)
+    # nearest hint's value up to ``past_last`` of a spacing away, where stereo agrees with it; never
+    # into stereo's unknown (sky). Stereo spreads an object into the sky beside it, so further out
+    # its agreement made sky phantoms.
+    reach = int(past_last * spacing)
     first = np.ones(hints.size, bool)
     first[1:] = line[1:] != line[:-1]
     last = np.ones(hints.size, bool)
@@ -237,18 +238,19 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
                           stereo_gate_sigmas: float = 3.0, stereo_gate_px: float = 4.0,
                           confident_px: float = CONFIDENT_STEREO_PX, outlier_sigmas: float = 3.0,
                           outlier_min_px: float = 2.0, distance_sigma: float = 2e-4,
-                          edge_sigma: float = 0.1, unknown_gap_factor: float = 1.5) -> Completion:
+                          edge_sigma: float = 0.1, unknown_gap_factor: float = 1.5,
+                          past_last: float = 0.5) -> Completion:
     """Sparse ``depth`` (metres, NaN: none; ``sigma`` its 1-sigma error, a map or one value) carried
     to the pixels between (the module's steps 1 and 2), guided by ``stereo_depth`` / ``stereo_sigma``.
 
     Lines of hints are ``gap_factor`` times their typical spacing apart at most (``hint_spacing``;
-    2.5 bridges one lost point), ``unknown_gap_factor`` times where stereo has no estimate (1.5:
-    no lost point; a gap of sky between two objects at one depth is not bridged). Stereo agrees with
-    a candidate within ``stereo_gate_sigmas`` of its disparity sigma, at least ``stereo_gate_px``
-    px; it is confident where its disparity sigma is below ``confident_px``. ``distance_sigma``:
-    metres of sigma per metre of depth per pixel from the hint; ``edge_sigma``: of the depth change
-    across an edge. The defaults were chosen on the selection road scenes (docs/benchmarks.md,
-    "LiDAR").
+    2.5 bridges one lost point), ``unknown_gap_factor`` times where stereo has no estimate (1.5: no
+    lost point; a gap of sky between two objects at one depth is not bridged); past the last hint of
+    a line, ``past_last`` of a spacing where stereo agrees. Stereo agrees with a candidate within
+    ``stereo_gate_sigmas`` of its disparity sigma, at least ``stereo_gate_px`` px; it is confident
+    where its disparity sigma is below ``confident_px``. ``distance_sigma``: metres of sigma per
+    metre of depth per pixel from the hint; ``edge_sigma``: of the depth change across an edge. The
+    defaults were chosen on the selection road scenes (docs/benchmarks.md, "LiDAR").
     """
     depth = np.asarray(depth, np.float32)
     if depth.shape != (camera.height, camera.width):
@@ -287,7 +289,7 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
     measured = np.zeros(depth.shape, bool)
     measured.ravel()[kept] = True
     options = dict(gap_factor=gap_factor, surface_tolerance=surface_tolerance, distance_sigma=distance_sigma,
-                   edge_sigma=edge_sigma, unknown_gap_factor=unknown_gap_factor)
+                   edge_sigma=edge_sigma, unknown_gap_factor=unknown_gap_factor, past_last=past_last)
     along = hint_spacing(measured, axis=1)
     if along:
         _carry_along_rows(inverse, sig, stereo, spacing=along, **options)

@@ -20,6 +20,7 @@ from bench import (
     bench_interleaved,
     error_sources,
     guided,
+    lidar,
     matching_floor,
     outside_scenes,
     safety,
@@ -58,6 +59,13 @@ def test_guided(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
         '--guidance', 'none')
     out = capsys.readouterr().out
     assert '| SGBM (scene range) |' in out and 'Where the method and SGBM both answer' in out
+
+
+def test_lidar(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(lidar, monkeypatch, '--sets', 'road-7300000', '--frames', '1', '--densities', '0.05', '--photos', str(photos),
+        '--threads', '1')
+    out = capsys.readouterr().out
+    assert '| LiDAR 5.0% + SGBM, completed |' in out and 'x SGBM-128' in out and '[40, 80)' in out
 
 
 def test_bench_interleaved(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
