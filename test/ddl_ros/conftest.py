@@ -1,4 +1,4 @@
-"""Fixtures of the node tests: the shipped checkpoint, and a driver node on the loopback graph."""
+"""Fixtures of the node tests: an rclpy context, the shipped checkpoint, and a driver node on the loopback graph."""
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -7,6 +7,17 @@ from pathlib import Path
 import pytest
 
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
+
+
+@pytest.fixture()
+def context() -> Iterator[object]:
+    """An rclpy context of its own for one test (in-process nodes), shut down after it."""
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
 
 
 @pytest.fixture(scope='session')

@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
-import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 from std_msgs.msg import Header
@@ -17,14 +15,6 @@ from ddl_ros.sync import StereoSet
 
 CAMERA = DRIVINGSTEREO_HALF.resized(220, 100)
 STAMP = 5_000_000_000
-
-
-@pytest.fixture()
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def test_points_on_hints_points_are_completed_between_scan_lines(context: Context) -> None:

@@ -16,14 +16,6 @@ from ddl_core.model import DDLNet
 from ddl_ros.stereo_depth_node import StereoDepthNode
 
 
-@pytest.fixture()
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
 @pytest.fixture(scope='module')
 def checkpoint(tmp_path_factory) -> Path:
     torch.manual_seed(0)
