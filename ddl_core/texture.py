@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from ddl_core.data.images import grey_levels
 
-__all__ = ['enclosed_patches', 'horizontal_texture', 'noise_sigma', 'textureless_mask']
+__all__ = ['enclosed_patches', 'horizontal_texture', 'noise_sigma', 'plain_pixels', 'textureless_mask']
 
 #: px: the square over which ``textureless_mask(min_share=...)`` counts plain pixels.
 SHARE_WINDOW = 9
@@ -115,9 +115,17 @@ def grow_by_colour(mask: npt.NDArray[np.bool_], image: npt.NDArray[np.generic], 
     return grown > 0
 
 
+def plain_pixels(image: npt.NDArray[np.generic], *, min_texture: float, window: int = 15,
+                 noise_ratio: float = 0.0) -> npt.NDArray[np.bool_]:
+    """True where the RMS horizontal gradient over the window is below the threshold
+    (``textureless_mask``'s first step, before the share and the margin)."""
+    threshold = max(min_texture, noise_ratio * noise_sigma(image)) if noise_ratio > 0 else min_texture
+    return np.asarray(horizontal_texture(image, window=window) < threshold, bool)
+
+
 def textureless_mask(image: npt.NDArray[np.generic], *, min_texture: float, window: int = 15,
                      margin: int = 0, noise_ratio: float = 0.0, colour_tolerance: float = 0.0,
-                     min_share: float = 0.0) -> npt.NDArray[np.bool_]:
+                     min_share: float = 0.0, plain: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.bool_]:
     """True where the RMS horizontal gradient over the window is below the threshold, grown by
     ``margin`` pixels: a stereo network spreads a foreground's depth a few pixels into the plain
     background beside it (edge fattening), and the blur and gradient reach about 2 px.
@@ -130,10 +138,10 @@ def textureless_mask(image: npt.NDArray[np.generic], *, min_texture: float, wind
 
     The threshold is ``min_texture`` grey levels, or ``noise_ratio`` x the image's own noise sigma
     (``noise_sigma``) where that is higher: noise alone gives plain sky ~0.13 sigma of texture, so a
-    noisier camera needs a higher threshold to find its sky.
+    noisier camera needs a higher threshold to find its sky. ``plain``: that first step's result
+    (``plain_pixels`` of the same image and settings), when it is already known.
     """
-    threshold = max(min_texture, noise_ratio * noise_sigma(image)) if noise_ratio > 0 else min_texture
-    mask = horizontal_texture(image, window=window) < threshold
+    mask = plain_pixels(image, min_texture=min_texture, window=window, noise_ratio=noise_ratio) if plain is None else plain
     if min_share > 0:
         share = cv2.boxFilter(mask.astype(np.float32), -1, (SHARE_WINDOW, SHARE_WINDOW), borderType=cv2.BORDER_REFLECT)
         mask = share >= min_share

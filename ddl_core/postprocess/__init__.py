@@ -55,7 +55,7 @@ from ddl_core.fill import background_fill, occlusion_fill
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import GUIDANCE_MODES, Hints, fuse_hints
 from ddl_core.subpixel import refine_depth
-from ddl_core.texture import enclosed_patches, textureless_mask
+from ddl_core.texture import enclosed_patches, plain_pixels, textureless_mask
 
 __all__ = ['CLASSICAL_DISPARITY_SIGMA', 'PostProcessed', 'PostProcessing', 'check_against_classical', 'complete_and_fuse',
            'no_estimate_mask']
@@ -175,8 +175,10 @@ class PostProcessing:
             measured = values | confirmed
         unknown: BoolMap | None = None
         if self.min_texture:
+            # The gradient test once: both masks below grow from it.
+            plain = plain_pixels(left, min_texture=self.min_texture, noise_ratio=self.texture_noise_ratio)
             unknown = textureless_mask(left, min_texture=self.min_texture, margin=int(self.texture_margin),
-                                       noise_ratio=self.texture_noise_ratio)
+                                       noise_ratio=self.texture_noise_ratio, plain=plain)
             patch = int(self.hint_plain_patch)
             if confirmed is not None and patch:
                 unknown = np.where(confirmed, unknown & ~enclosed_patches(unknown, max_size=patch), unknown)
@@ -184,7 +186,7 @@ class PostProcessing:
                                          or self.hint_texture_share):
                 near_plain = textureless_mask(left, min_texture=self.min_texture, margin=int(self.hint_texture_margin),
                                               noise_ratio=self.texture_noise_ratio, colour_tolerance=self.hint_texture_colour,
-                                              min_share=self.hint_texture_share)
+                                              min_share=self.hint_texture_share, plain=plain)
                 if patch:
                     near_plain = near_plain & ~enclosed_patches(near_plain, max_size=patch)
                 own = measured if confirmed is None else measured & ~confirmed

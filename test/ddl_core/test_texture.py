@@ -151,3 +151,15 @@ def test_sgbm_values_stay_in_an_enclosed_plain_patch_not_in_an_open_sky() -> Non
                                                      min_depth=1.0, max_depth=80.0, hints=hints,
                                                      trust=np.ones_like(depth))
     assert not np.isfinite(before.depth[45:65, 65:115]).any()            # without the rule, emptied
+
+
+def test_a_known_gradient_test_gives_the_same_masks() -> None:
+    """The post-processing runs the gradient test once and grows both of its masks from it."""
+    from ddl_core.texture import plain_pixels
+    sample = render_random_pair(4, DRIVINGSTEREO_HALF.resized(220, 100))
+    settings = dict(min_texture=0.15, noise_ratio=0.13)
+    plain = plain_pixels(sample.left, **settings)
+    assert 0.01 < plain.mean() < 0.99
+    for options in (dict(margin=5), dict(margin=5, colour_tolerance=4.0, min_share=0.4)):
+        np.testing.assert_array_equal(textureless_mask(sample.left, **settings, **options, plain=plain),
+                                      textureless_mask(sample.left, **settings, **options))
