@@ -106,13 +106,11 @@ class _Stereo:
 
 
 def _runs(starts: npt.NDArray[np.intp], lengths: npt.NDArray[np.intp]
-          ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], npt.NDArray[np.intp]]:
-    """The flat indices of runs of ``lengths`` pixels from ``starts``, and each pixel's run and its
-    offset in the run (0 = the first)."""
-    run = np.repeat(np.arange(starts.size), lengths)
-    first = np.cumsum(lengths) - lengths
-    offset = np.arange(run.size) - np.repeat(first, lengths)
-    return starts[run] + offset, run, offset
+          ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """The flat indices of runs of ``lengths`` pixels from ``starts``, and each pixel's offset in its
+    run (0 = the first); a run's own values reach its pixels by ``np.repeat(values, lengths)``."""
+    offset = np.arange(int(lengths.sum()), dtype=np.int64) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    return np.repeat(starts, lengths) + offset, offset
 
 
 def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, spacing: float, gap_factor: float,
@@ -159,11 +157,9 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
     # values are repeated over their pixels (sequential copies: cheaper than gathers).
     chosen = np.flatnonzero(bridged)
     lengths = gaps[chosen]
-    total = int(lengths.sum())
-    to_left = (np.arange(1, total + 1, dtype=np.int64) - np.repeat(np.cumsum(lengths) - lengths, lengths))
-    pixel = np.repeat(at_left[chosen], lengths) + to_left
+    pixel, offset = _runs(at_left[chosen] + 1, lengths)
     span = np.repeat((lengths + 1).astype(np.float32), lengths)
-    to_left_f = to_left.astype(np.float32)
+    to_left_f = (offset + 1).astype(np.float32)
     to_right = span - to_left_f
     ql, qr = np.repeat(q_left[chosen], lengths), np.repeat(q_right[chosen], lengths)
     linear = ql + (to_left_f / span) * (qr - ql)
@@ -219,8 +215,9 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
     starts.append(before - count)
     counts.append(count)
     sources.append(before)
-    pixel, run, offset = _runs(np.concatenate(starts), np.concatenate(counts))
-    source = np.concatenate(sources)[run]
+    run_lengths = np.concatenate(counts)
+    pixel, _ = _runs(np.concatenate(starts), run_lengths)
+    source = np.repeat(np.concatenate(sources), run_lengths)
     q_source = flat_q[source]
     s_inverse, gate, _ = stereo.at(pixel)
     with np.errstate(invalid='ignore'):

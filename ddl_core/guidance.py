@@ -78,7 +78,6 @@ class Hints:
         return Hints(depth=resize(self.depth), confidence=resize(self.confidence), sigma=resize(self.sigma),
                      classical=None if self.classical is None else resize(self.classical))
 
-
     def scattered(self, width: int, height: int) -> Hints:
         """Sparse hints (a LiDAR's) at another image size: each hint lands on the pixel its centre falls
         in, the nearest where several do (a z-buffer); nearest-neighbour resizing would drop most

@@ -305,7 +305,7 @@ class _StereoDepth:
             return
         proposed = {**self._params, **{change.name: change.value for change in changes}}
         estimator.settings = settings_from_parameters(proposed, default_planes=self._default_planes)
-        for buffer in getattr(self, '_hints', {}).values():
+        for buffer in self._hints.values():
             buffer.tolerance_ns = _hint_tolerance_ns(proposed)
         self._params = proposed
 
@@ -425,15 +425,17 @@ class _StereoDepth:
         A hint that does not fit (size, frame, encoding) is a throttled error and the set runs
         without hints: never a guess at a transform.
         """
-        depth_msg = self._hints['depth'].find(stamp)
-        points_msg = None if depth_msg is not None else self._hints['points'].find(stamp)
-        if depth_msg is None and points_msg is None:
-            nearest = [found[0] for found in (buffer.nearest(stamp) for buffer in self._hints.values()) if found]
-            if nearest:       # hints come, but none near enough this set: stale, not a guess
-                self.hints_stale += 1
-                self._warn_throttled(f'hints for {stamp} not used: the nearest is {min(nearest) * 1e-9:.3f} s off, '
-                                     f'beyond hint_max_age_sec {self._params["hint_max_age_sec"]:g}', key='hints:stale')
-                return None
+        nearest = {name: buffer.nearest(stamp) for name, buffer in self._hints.items()}
+        fresh = {name: found[1] for name, found in nearest.items()
+                 if found is not None and found[0] <= self._hints[name].tolerance_ns}
+        depth_msg = fresh.get('depth')
+        points_msg = None if depth_msg is not None else fresh.get('points')
+        gaps = [found[0] for found in nearest.values() if found is not None]
+        if not fresh and gaps:       # hints come, but none near enough this set: stale, not a guess
+            self.hints_stale += 1
+            self._warn_throttled(f'hints for {stamp} not used: the nearest is {min(gaps) * 1e-9:.3f} s off, '
+                                 f'beyond hint_max_age_sec {self._params["hint_max_age_sec"]:g}', key='hints:stale')
+            return None
         try:
             if depth_msg is not None:
                 depth = depth_image_to_array(depth_msg)
