@@ -115,8 +115,12 @@ def main() -> int:
                     result = estimators[mode].predict(left, right, camera, hints=hints)
                     errors.setdefault(f'LiDAR {density:.1%} {named}', Errors()).add(result.depth, gt)
                     started = time.perf_counter()
+                    # The post-processing's step 6 as predict runs it with hint_completion on.
+                    estimator = estimators[mode]
                     depth, *_ = complete_and_fuse(result.depth, result.scale_uncertainty, hints, camera,
-                                                  hinted=result.hinted)
+                                                  hinted=result.hinted, min_depth=estimator.min_depth,
+                                                  max_depth=estimator.max_depth,
+                                                  max_scale_uncertainty=estimator.post.max_scale_uncertainty)
                     completion_ms.append(1000 * (time.perf_counter() - started))
                     started = time.perf_counter()
                     sgbm_disparity(grey[0], grey[1], SearchWindow(0, 128, camera.width), pad=False)
