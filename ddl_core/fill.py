@@ -82,16 +82,27 @@ def occlusion_fill(depth: npt.ArrayLike, anchored: npt.ArrayLike, focal_baseline
     height, width = values.shape
     present = np.isfinite(values)
     anchors = anchors & present
-    left, right = _row_neighbours(anchors)
-    rows = np.arange(height)[:, None]
-    # Missing estimates up to each column: a run must have none between its bounds.
-    missing = np.cumsum(~present, axis=1)
-    bounded = (left >= 0) & (right < width)
-    left_c, right_c = np.clip(left, 0, width - 1), np.clip(right, 0, width - 1)
-    gapless = (missing[rows, right_c] - missing[rows, left_c]) == 0
-    far, near = values[rows, left_c], values[rows, right_c]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        jump = focal_baseline / near - focal_baseline / far
-        replaced = (present & ~anchors & bounded & gapless & (far > near)
-                    & (right - left - 1 <= jump + slack))
-    return np.where(replaced, far, values).astype(np.float32), replaced
+    # Per row, with a missing column at each end: 0 missing, 1 anchored, 2 a present unanchored
+    # estimate. A candidate strip is a run of 2s with a 1 at each end (a 0 would be a gap).
+    kind = np.zeros((height, width + 2), np.int8)
+    kind[:, 1:-1] = np.where(anchors, 1, np.where(present, 2, 0))
+    flat = kind.ravel()
+    loose = flat == 2
+    edges = np.diff(loose.view(np.int8))
+    starts, ends = np.flatnonzero(edges == 1) + 1, np.flatnonzero(edges == -1)   # ends: the run's last
+    replaced = np.zeros(flat.shape, bool)
+    result = np.pad(values, ((0, 0), (1, 1)), constant_values=np.nan).ravel()
+    if starts.size:
+        bounded = (flat[starts - 1] == 1) & (flat[ends + 1] == 1)
+        starts, ends = starts[bounded], ends[bounded]
+        far, near = result[starts - 1], result[ends + 1]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            jump = focal_baseline / near - focal_baseline / far
+            strip = (far > near) & ((ends - starts + 1) <= jump + slack)
+        starts, lengths, far = starts[strip], (ends - starts + 1)[strip], far[strip]
+        offset = np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        pixels = np.repeat(starts, lengths) + offset
+        replaced[pixels] = True
+        result[pixels] = np.repeat(far, lengths)
+    replaced_map = replaced.reshape(height, width + 2)[:, 1:-1]
+    return np.ascontiguousarray(result.reshape(height, width + 2)[:, 1:-1], np.float32), np.ascontiguousarray(replaced_map)

@@ -96,23 +96,48 @@ def grow_by_colour(mask: npt.NDArray[np.bool_], image: npt.NDArray[np.generic], 
 
     A plain sky grows over the few pixels beside an edge that still have the sky's colour (where a
     matcher spreads the foreground's depth into the sky), not into the foreground's own pixels.
+
+    Only the ring's pixels are looked at (their 3x3 neighbours gathered, the image reflected at its
+    border as a 3x3 box filter's default does): a few thousand pixels a step, not the whole image.
+    The sums are those of the box filter; for 8-bit levels (also as floats, /255) they are exact.
     """
     levels = _colour_levels(image)
-    grown = mask.astype(np.float32)
+    height, width = mask.shape
+    padded_width = width + 2
+    # Reflected by one pixel (OpenCV's BORDER_REFLECT_101, numpy's 'reflect'), flat for gathering.
+    padded_levels = np.pad(levels, ((1, 1), (1, 1), (0, 0)), mode='reflect').reshape(-1, levels.shape[2])
+    padded = np.pad(np.asarray(mask, bool), 1, mode='reflect')
+    flat = padded.reshape(-1)
+    offsets = np.array([dy * padded_width + dx for dy in (-1, 0, 1) for dx in (-1, 0, 1)], np.intp)
+    slot = np.empty(flat.size, np.intp)
+    # The first ring from the whole mask; later, only pixels beside the last ring's additions can
+    # change their verdict (the others' neighbours did not change).
+    rows, columns = np.nonzero((cv2.dilate(padded[1:-1, 1:-1].view(np.uint8), np.ones((3, 3), np.uint8)) > 0)
+                               & ~padded[1:-1, 1:-1])
+    centre = (rows + 1) * padded_width + (columns + 1)
     for _ in range(steps):
-        weight = cv2.boxFilter(grown, -1, (3, 3), normalize=False)
-        candidates = (weight > 0) & (grown == 0)
-        if not candidates.any():
+        if not centre.size:
             break
-        close = np.ones(mask.shape, bool)
-        for channel in range(levels.shape[2]):
-            mean = cv2.boxFilter(levels[:, :, channel] * grown, -1, (3, 3), normalize=False) / np.maximum(weight, 1e-6)
-            close &= np.abs(levels[:, :, channel] - mean) <= tolerance
-        added = candidates & close
-        if not added.any():
+        around = centre[:, None] + offsets[None, :]                       # (N, 9) flat indices
+        weights = flat[around].astype(np.float32)
+        sums = np.einsum('nk,nkc->nc', weights, padded_levels[around])
+        mean = sums / np.maximum(weights.sum(axis=1), 1e-6)[:, None]
+        close = np.all(np.abs(padded_levels[centre] - mean) <= tolerance, axis=1)
+        added = centre[close]
+        if not added.size:
             break
-        grown = np.maximum(grown, added.astype(np.float32))
-    return grown > 0
+        flat[added] = True
+        padded[0], padded[-1] = padded[2], padded[-3]          # keep the reflected border in step
+        padded[:, 0], padded[:, -1] = padded[:, 2], padded[:, -3]
+        beside = (added[:, None] + offsets[None, :]).reshape(-1)
+        beside = beside[~flat[beside]]
+        beside_row, beside_column = np.divmod(beside, padded_width)
+        beside = beside[(beside_row >= 1) & (beside_row <= height) & (beside_column >= 1) & (beside_column <= width)]
+        # Each pixel once (the last of its copies), without sorting.
+        order = np.arange(beside.size)
+        slot[beside] = order
+        centre = beside[slot[beside] == order]
+    return np.ascontiguousarray(padded[1:-1, 1:-1])
 
 
 def plain_pixels(image: npt.NDArray[np.generic], *, min_texture: float, window: int = 15,
