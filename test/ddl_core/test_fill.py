@@ -70,3 +70,36 @@ def test_occlusion_fill_gives_an_occlusion_strip_the_background_depth() -> None:
         out, replaced = occlusion_fill(values[None], anchors[None], focal_baseline)
         assert not replaced.any()
         np.testing.assert_array_equal(out[0], values)
+
+
+def _occlusion_fill_per_pixel(depth: np.ndarray, anchored: np.ndarray, focal_baseline: float,
+                              slack: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The definition, pixel by pixel: bounds are the nearest anchors left and right in the row."""
+    out, replaced = depth.copy(), np.zeros(depth.shape, bool)
+    present = np.isfinite(depth)
+    anchors = anchored & present
+    for row in range(depth.shape[0]):
+        for column in np.flatnonzero(present[row] & ~anchors[row]):
+            left = [c for c in range(column, -1, -1) if anchors[row, c]]
+            right = [c for c in range(column, depth.shape[1]) if anchors[row, c]]
+            if not left or not right or not present[row, left[0]:right[0] + 1].all():
+                continue
+            far, near = depth[row, left[0]], depth[row, right[0]]
+            jump = focal_baseline / near - focal_baseline / far
+            if far > near and right[0] - left[0] - 1 <= jump + slack:
+                out[row, column], replaced[row, column] = far, True
+    return out, replaced
+
+
+def test_occlusion_fill_is_the_per_pixel_definition() -> None:
+    from ddl_core.fill import occlusion_fill
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        depth = rng.choice(np.array([2.0, 3.0, 10.0, 40.0], np.float32), size=(12, 40))
+        depth[rng.random(depth.shape) < 0.05] = nan
+        anchored = rng.random(depth.shape) < 0.5
+        expected = _occlusion_fill_per_pixel(depth, anchored, 40.0)
+        assert expected[1].sum() > 5                      # some strips replaced: the test has teeth
+        filled, replaced = occlusion_fill(depth, anchored, 40.0)
+        np.testing.assert_array_equal(replaced, expected[1])
+        np.testing.assert_array_equal(filled, expected[0])

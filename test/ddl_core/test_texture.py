@@ -163,3 +163,35 @@ def test_a_known_gradient_test_gives_the_same_masks() -> None:
     for options in (dict(margin=5), dict(margin=5, colour_tolerance=4.0, min_share=0.4)):
         np.testing.assert_array_equal(textureless_mask(sample.left, **settings, **options, plain=plain),
                                       textureless_mask(sample.left, **settings, **options))
+
+
+def _grow_by_colour_whole_image(mask: np.ndarray, image: np.ndarray, *, steps: int, tolerance: float) -> np.ndarray:
+    """The definition, on the whole image each step (3x3 box sums, OpenCV's default border)."""
+    import cv2
+    levels = image.astype(np.float32)
+    grown = mask.astype(np.float32)
+    for _ in range(steps):
+        weight = cv2.boxFilter(grown, -1, (3, 3), normalize=False)
+        close = np.ones(mask.shape, bool)
+        for channel in range(levels.shape[2]):
+            mean = cv2.boxFilter(levels[:, :, channel] * grown, -1, (3, 3), normalize=False) / np.maximum(weight, 1e-6)
+            close &= np.abs(levels[:, :, channel] - mean) <= tolerance
+        grown = np.maximum(grown, ((weight > 0) & (grown == 0) & close).astype(np.float32))
+    return grown > 0
+
+
+def test_grow_by_colour_is_the_whole_image_definition() -> None:
+    """Only the ring is looked at; the result is the per-image definition's, borders included,
+    for 8-bit levels given as uint8 or as floats /255 (the estimator's)."""
+    from ddl_core.texture import grow_by_colour
+    rng = np.random.default_rng(3)
+    for trial in range(6):
+        # Blocky colours with noise, so rings grow some way and stop at edges, also at the border.
+        blocks = rng.integers(0, 4, (6, 8, 3)) * 60 + 30
+        image = np.clip(np.kron(blocks, np.ones((8, 8, 1))) + rng.integers(-3, 4, (48, 64, 3)), 0, 255).astype(np.uint8)
+        mask = rng.random((48, 64)) < (0.02 if trial % 2 else 0.2)
+        expected = _grow_by_colour_whole_image(mask, image, steps=5, tolerance=4.0)
+        assert expected.sum() > mask.sum() + 20                   # it grew: the test has teeth
+        np.testing.assert_array_equal(grow_by_colour(mask, image, steps=5, tolerance=4.0), expected)
+        as_float = image.astype(np.float32) / 255.0
+        np.testing.assert_array_equal(grow_by_colour(mask, as_float, steps=5, tolerance=4.0), expected)
