@@ -28,6 +28,10 @@ docs/benchmarks.md and a fresh held-out set is added):
 * ``indoor-7800000``: 4 new rooms (seeds 7800000+) seen by the compact camera with cx_right -
   cx_left = 24 px, 0.3-8 m (a window of 176 disparities): the fresh held-out set added after
   the whole-window rule (``ddl_core.baselines.BAND_ABOVE``), which a look at aloe prompted;
+* ``indoor-7900000``: 4 new rooms (seeds 7900000+) seen by the compact camera with cx_right -
+  cx_left = 56 px, 0.25-8 m (a window of about 200 disparities): the fresh held-out set added after
+  the depth modes' whole-window rule (``ddl_core.baselines.WHOLE_WINDOW``), which a look at aloe
+  prompted;
 * ``motorcycle-crop-64``: Motorcycle with 64 columns cropped (cx_right - cx_left = 95 px), 2-6 m:
   the fresh held-out pair added after the adaptation change (hints withheld, the anchor term)
   that a look at motorcycle-crop and aloe prompted (docs/adaptation.md).
@@ -80,14 +84,15 @@ from ddl_core.inference import DepthEstimator
 FAR_BINS = ((40.0, 50.0), (50.0, 60.0), (60.0, 70.0), (70.0, 80.0))
 SELECTION = ('motorcycle', 'road-7100000', 'road-7200000')
 HELD_OUT = ('aloe', 'motorcycle-crop', 'indoor', 'road-7300000', 'periodic-7400000', 'indoor-offset', 'road-7500000',
-            'indoor-7800000', 'motorcycle-crop-64')
+            'indoor-7800000', 'motorcycle-crop-64', 'indoor-7900000')
 #: f (px), B (m) and doffs (px) of Middlebury 2006 at full size (its site: f 3740 px, B 160 mm;
 #: Aloe's dmin 270 px); the half-size pair divides f and doffs by 2.
 ALOE_FULL = (3740.0, 0.160, 270.0)
 #: The fresh indoor held-out sets: cx_right - cx_left (px), first seed, depth range (m). indoor-offset
 #: came after the right-border fix was checked on aloe and the crop; indoor-7800000 after the
 #: whole-window rule, which a look at aloe prompted.
-FRESH_INDOOR = {'indoor-offset': (40.0, 7_700_000, (0.3, 10.0)), 'indoor-7800000': (24.0, 7_800_000, (0.3, 8.0))}
+FRESH_INDOOR = {'indoor-offset': (40.0, 7_700_000, (0.3, 10.0)), 'indoor-7800000': (24.0, 7_800_000, (0.3, 8.0)),
+                'indoor-7900000': (56.0, 7_900_000, (0.25, 8.0))}
 #: Columns cut from the Motorcycle pair: for ``motorcycle-crop`` (cx_right - cx_left: 31 -> 135 px),
 #: and for the fresh ``motorcycle-crop-64`` (31 -> 95 px), added after the adaptation change that
 #: a look at motorcycle-crop and aloe prompted.

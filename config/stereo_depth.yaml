@@ -8,7 +8,11 @@
     device: cpu                 # torch device: cpu, cuda, cuda:1 ...
     num_threads: 0              # torch CPU threads; 0 = torch default (all cores)
     memory_format: auto         # channels_last, contiguous (NCHW) or auto: measured on the first 6 sets
-    input_scale: 1.0            # resize both images by this before the network; camera scaled exactly
+    # Speed for accuracy (changeable at run time): fast, balanced or accurate. The mode sets
+    # input_scale, guidance_phases and guidance_full_size_disparities; one of them given here
+    # overrides its mode's value (docs/benchmarks.md, "Depth modes").
+    depth_mode: balanced
+    # input_scale: 0.5          # resize both images by this before the network (the mode's value)
     # Cost volume (changeable at run time; accuracy is best near the trained range)
     min_depth: 1.0              # metres, nearest plane
     max_depth: 80.0             # metres, farthest plane
@@ -27,8 +31,8 @@
     guidance: auto              # auto: sgbm for a guided checkpoint, else none; none; sgbm: OpenCV SGBM on the pair; topic: hints/depth or hints/points; sgbm+topic: both
     guidance_scale: 1.0         # size at which sgbm hints are matched (0.5: half size, faster, less precise)
     guidance_smoothing: 3.0     # robust smoothing of sgbm hints (px; 0 = off)
-    guidance_full_size_disparities: 128  # sgbm hints: disparities at full size, the nearer range at half, for windows > 2x (0 = all)
-    guidance_phases: 2          # sgbm hints: matches with the right image shifted by 1/n px averaged (sub-pixel bias); 1 = off
+    # guidance_full_size_disparities: 64  # sgbm hints: disparities at full size, the nearer range at half (the mode's value)
+    # guidance_phases: 2        # sgbm hints: n matches with the right image shifted by 1/n px averaged (the mode's value)
     hint_agreement: 1.0         # px; keep a hint's value where the network's disparity is this close; 0 = never
     hint_trust: 0.0             # a guided checkpoint keeps a hint's value where its trust exceeds this; 0 = every hint
     max_input_pixels: 4000000   # sets larger than this (after input_scale) are rejected before decoding

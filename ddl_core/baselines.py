@@ -17,8 +17,8 @@ import numpy.typing as npt
 from ddl_core.geometry import StereoCamera
 from ddl_core.search_window import SearchWindow, multiple_of_16, search_window
 
-__all__ = ['BAND_ABOVE', 'PHASE_AGREEMENT', 'BandedMatches', 'Matches', 'banded_sgbm_disparity', 'sgbm_depth', 'sgbm_disparity',
-           'sgbm_matches', 'shifted_right', 'smooth_disparity']
+__all__ = ['BAND_ABOVE', 'PHASE_AGREEMENT', 'WHOLE_WINDOW', 'BandedMatches', 'Matches', 'banded_sgbm_disparity',
+           'sgbm_depth', 'sgbm_disparity', 'sgbm_matches', 'shifted_right', 'smooth_disparity']
 
 #: ``banded_sgbm_disparity`` bands only a window wider than this many bands (a narrower one is
 #: matched whole at full size): on the Motorcycle pair at 1-6 m (176 disparities) and 0.8-6 m (224)
@@ -26,6 +26,12 @@ __all__ = ['BAND_ABOVE', 'PHASE_AGREEMENT', 'BandedMatches', 'Matches', 'banded_
 #: faster or about as fast (1227 vs 1533 ms a frame at 176, 1499 vs 1427 at 224): the band pays
 #: off on wide windows (the road's 560).
 BAND_ABOVE = 2
+#: Disparities up to which a window is matched whole at full size however narrow the band
+#: (``BAND_ABOVE`` x the default band of 128): a depth mode's narrower band saves time on the wide
+#: windows of a road (560), not on the narrow ones of a room or a close-up pair, where the half-size
+#: pass would cost precision (the Motorcycle pair, 80 disparities, banded at 32: 1.32x SGBM's error
+#: on its pixels instead of 0.95x; docs/benchmarks.md, "Depth modes").
+WHOLE_WINDOW = BAND_ABOVE * 128
 
 #: Phases (``sgbm_disparity(phases=n)``) further apart than this (px) at a pixel leave it without a match.
 PHASE_AGREEMENT = 1.0
@@ -146,7 +152,7 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     (1-80 m on an 881-wide image: 544), yet its depth needs the least disparity precision (dZ =
     Z^2 / fB * dd). So SGBM matches the pair at half size over the whole window, and at full size
     over its first ``full_size_disparities`` only, from the range's far end (a window of at most
-    ``BAND_ABOVE`` bands is matched whole at full size instead). A pixel whose half-size
+    ``BAND_ABOVE`` bands, or ``WHOLE_WINDOW`` disparities, is matched whole at full size instead). A pixel whose half-size
     disparity lies within ``margin`` px of the band's end or beyond takes the half-size match (x2);
     any other takes the full-size match, if it has one inside the band within the range of the
     half-size matches around it (5x5, +-3 px: a plain per-pixel agreement, or +-1.5 px, lost good
@@ -163,7 +169,7 @@ def banded_sgbm_disparity(left: npt.NDArray[np.uint8], right: npt.NDArray[np.uin
     if margin < 0:
         raise ValueError(f'margin must be >= 0 px, got {margin}')
     window = window or search_window(camera, min_depth=min_depth, max_depth=max_depth)
-    if window.num_disparities <= BAND_ABOVE * full_size_disparities:     # a narrow window: plain SGBM
+    if window.num_disparities <= max(WHOLE_WINDOW, BAND_ABOVE * full_size_disparities):   # narrow: plain SGBM
         whole = sgbm_matches(left, right, window, phases=phases)
         return BandedMatches(whole.disparity, np.zeros(whole.disparity.shape, bool), whole.raw)
     height, width = left.shape[:2]

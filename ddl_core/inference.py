@@ -14,6 +14,7 @@ import numpy.typing as npt
 import torch
 import torch.nn.functional as F
 
+from ddl_core.depth_modes import DEFAULT_DEPTH_MODE, mode_settings
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import Hints, depth_hints, merge_hints, sgbm_hints
 from ddl_core.memory_format import FormatChooser
@@ -89,8 +90,11 @@ class DepthSettings:
     num_planes: int
     output_resolution: Literal['input', 'network'] = 'input'
     post: PostProcessing = PostProcessing()
+    input_scale: float = 1.0      # resize factor of both images before the network
 
     def __post_init__(self) -> None:
+        if not 0 < self.input_scale <= 4:
+            raise ValueError(f'input_scale must be in (0, 4], got {self.input_scale}')
         if not 0 < self.min_depth < self.max_depth:
             raise ValueError(f'need 0 < min_depth < max_depth, got {self.min_depth}, {self.max_depth}')
         if self.num_planes < 2:
@@ -102,13 +106,18 @@ class DepthSettings:
 class DepthEstimator:
     """Runs DDL-Net on rectified pairs of any size, then its post-processing (``ddl_core.postprocess``).
 
-    With no options it behaves as ``stereo_depth_node`` does by default (``PostProcessing()``);
+    ``from_checkpoint(path)`` with no options behaves as ``stereo_depth_node`` does by default
+    (depth mode ``balanced``, ``PostProcessing()``);
     ``post=PostProcessing.bare()`` gives the network as it is. The keyword options override single
     fields of ``post`` (``min_texture=None`` or 0 turns the texture test off, and so on).
     ``input_scale`` resizes both images (and the camera, exactly) before the network; maps come back
     at the input resolution (``output_resolution='input'``, nearest-neighbour so no depth is mixed
     across edges, and then post-processed with the images and hints at that resolution) or at the
-    network's (post-processed there). ``min_depth``/``max_depth``/``num_planes`` override the
+    network's (post-processed there). ``depth_mode`` (``fast``, ``balanced``, ``accurate``;
+    ``ddl_core.depth_modes``) sets ``input_scale``, ``hint_phases`` and
+    ``hint_full_size_disparities`` where they are not given; None (the constructor's default): each
+    at its own default, which are ``accurate``'s. ``from_checkpoint`` defaults to ``balanced``, as
+    the node does. ``min_depth``/``max_depth``/``num_planes`` override the
     checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
     ``memory_format``: ``channels_last`` (default), ``contiguous`` (NCHW) or ``auto`` (the first
     frames alternate, then the faster stays: ``ddl_core.memory_format``; ``memory_format_in_use``).
@@ -123,7 +132,8 @@ class DepthEstimator:
     """
 
     def __init__(self, model: DepthNetwork, *, device: str | torch.device = 'cpu',
-                 num_threads: int | None = None, input_scale: float = 1.0,
+                 num_threads: int | None = None, depth_mode: str | None = None,
+                 input_scale: float | object = _KEEP,
                  min_depth: float | None = None, max_depth: float | None = None,
                  num_planes: int | None = None,
                  output_resolution: Literal['input', 'network'] = 'input',
@@ -135,18 +145,29 @@ class DepthEstimator:
                  subpixel_radius: int | object = _KEEP, guidance: str | object = _KEEP,
                  hint_scale: float | object = _KEEP, hint_smoothing: float | object = _KEEP,
                  hint_full_size_disparities: int | object = _KEEP, hint_phases: int | object = _KEEP,
+
                  hint_agreement: float | object = _KEEP, hint_trust: float | object = _KEEP,
                  classical_check: bool | object = _KEEP, classical_tolerance: float | object = _KEEP,
                  hint_texture_margin: int | object = _KEEP, hint_texture_colour: float | object = _KEEP,
                  hint_texture_share: float | object = _KEEP, hint_plain_patch: int | object = _KEEP,
                  hint_completion: bool | object = _KEEP):
         config = model.config
+        if depth_mode is not None:      # the mode's values where the option is not given
+            preset = mode_settings(depth_mode)
+            if input_scale is _KEEP:
+                input_scale = preset['input_scale']
+            if hint_phases is _KEEP:
+                hint_phases = preset['hint_phases']
+            if hint_full_size_disparities is _KEEP:
+                hint_full_size_disparities = preset['hint_full_size_disparities']
+        self.depth_mode = depth_mode
         options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes,
                        occlusion_fill=occlusion_fill, min_texture=min_texture,
                        texture_margin=texture_margin, texture_noise_ratio=texture_noise_ratio,
                        max_photometric_error=max_photometric_error, subpixel_radius=subpixel_radius,
                        guidance=guidance, hint_scale=hint_scale, hint_smoothing=hint_smoothing,
                        hint_full_size_disparities=hint_full_size_disparities, hint_phases=hint_phases,
+
                        hint_agreement=hint_agreement, hint_trust=hint_trust,
                        classical_check=classical_check, classical_tolerance=classical_tolerance,
                        hint_texture_margin=hint_texture_margin, hint_texture_colour=hint_texture_colour,
@@ -158,9 +179,8 @@ class DepthEstimator:
             min_depth=float(config.min_depth if min_depth is None else min_depth),
             max_depth=float(config.max_depth if max_depth is None else max_depth),
             num_planes=int(config.num_planes if num_planes is None else num_planes),
-            output_resolution=output_resolution, post=(post or PostProcessing()).replace(**changes))
-        if not (0 < input_scale <= 4):
-            raise ValueError(f'input_scale must be in (0, 4], got {input_scale}')
+            output_resolution=output_resolution, post=(post or PostProcessing()).replace(**changes),
+            input_scale=1.0 if input_scale is _KEEP else float(input_scale))  # type: ignore[arg-type]
         if num_threads is not None:
             if num_threads < 1:
                 raise ValueError(f'num_threads must be >= 1, got {num_threads}')
@@ -182,7 +202,6 @@ class DepthEstimator:
             self.model = model
         #: An exported ONNX graph has one input size; inputs are padded up to it.
         self.fixed_input_size: tuple[int, int] | None = getattr(model, 'input_size', None)
-        self.input_scale = float(input_scale)
 
     # Read-only views of the current settings (change them by assigning ``settings``).
     @property
@@ -201,25 +220,33 @@ class DepthEstimator:
     def post(self) -> PostProcessing:
         return self.settings.post
 
+    @property
+    def input_scale(self) -> float:
+        return self.settings.input_scale
+
     def with_changes(self, **changes: Any) -> DepthSettings:
         """The current settings with some fields changed: range fields directly, the rest in ``post``."""
-        own = {key: changes.pop(key) for key in ('min_depth', 'max_depth', 'num_planes', 'output_resolution')
+        own = {key: changes.pop(key) for key in ('min_depth', 'max_depth', 'num_planes', 'output_resolution',
+                                                 'input_scale')
                if key in changes}
         return dataclasses.replace(self.settings, post=self.settings.post.replace(**changes), **own)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, device: str | torch.device = 'cpu',
-                        **options: object) -> DepthEstimator:
+                        depth_mode: str | None = DEFAULT_DEPTH_MODE, **options: object) -> DepthEstimator:
         from ddl_core.checkpoint import load_checkpoint
         model, _ = load_checkpoint(path, device=device)
-        return cls(model, device=device, **options)  # type: ignore[arg-type]
+        return cls(model, device=device, depth_mode=depth_mode, **options)  # type: ignore[arg-type]
 
     @classmethod
     def from_onnx(cls, path: str | Path, *, num_threads: int | None = None,
-                  **options: object) -> DepthEstimator:
-        """Run an exported model (``ddl-export``) with onnxruntime on the CPU."""
+                  depth_mode: str | None = None, **options: object) -> DepthEstimator:
+        """Run an exported model (``ddl-export``) with onnxruntime on the CPU. An exported graph
+        has one input size, so no depth mode by default (``input_scale`` 1: export at the size the
+        network sees, e.g. ``--width 441 --height 200`` for ``balanced`` at 881x400)."""
         from ddl_core.onnx_backend import OnnxDDLNet  # onnxruntime is optional
-        return cls(OnnxDDLNet(path, num_threads=num_threads), **options)  # type: ignore[arg-type]
+        network = OnnxDDLNet(path, num_threads=num_threads)
+        return cls(network, depth_mode=depth_mode, **options)  # type: ignore[arg-type]
 
     def load_weights(self, model: DDLNet) -> None:
         """Run ``model``'s current weights from the next ``predict`` on (e.g. after adapting it);
@@ -243,13 +270,14 @@ class DepthEstimator:
     def memory_format_in_use(self) -> str:
         return self.formats.in_use
 
-    def network_camera(self, camera: StereoCamera) -> StereoCamera:
+    def network_camera(self, camera: StereoCamera, settings: DepthSettings | None = None) -> StereoCamera:
         """The camera of the images the network sees (after ``input_scale``)."""
-        if self.input_scale == 1.0:
+        scale = (settings or self.settings).input_scale
+        if scale == 1.0:
             return camera
         multiple = self.model.config.size_multiple
-        width = max(multiple, int(round(camera.width * self.input_scale)))
-        height = max(multiple, int(round(camera.height * self.input_scale)))
+        width = max(multiple, int(round(camera.width * scale)))
+        height = max(multiple, int(round(camera.height * scale)))
         return camera.resized(width, height)
 
     def depth_planes(self, camera: StereoCamera, settings: DepthSettings | None = None) -> torch.Tensor:
@@ -306,7 +334,7 @@ class DepthEstimator:
         elif mode == 'sgbm+topic':
             own = self.make_hints(left_arr, right_arr, camera, settings)
             hints = own if hints is None else merge_hints(hints, own)
-        net_camera = self.network_camera(camera)
+        net_camera = self.network_camera(camera, settings)
         net_hints = None if hints is None else hints.resized(net_camera.width, net_camera.height)
         rgb_pair = [_as_rgb_float(image) for image in (left_arr, right_arr)]     # once: also the post's input
         images = [_network_image(image, camera, net_camera) for image in rgb_pair]

@@ -4,10 +4,14 @@ On the same frames the strongest plain OpenCV SGBM (``ddl_core.baselines.sgbm_de
 colour, padded, over the range's window) is run from the bag's own images, with and without the
 row fill, and the recorded depth is scored with the fill too: the question a user of
 stereo_image_proc asks ("is it better than SGBM?") is answered densely and as published.
+With ``depth_modes`` each named mode of the checkpoint (``ddl_core.depth_modes``) is also run here,
+in this process, on the same frames and timed beside SGBM: the recorded depth is the node's mode,
+the others are what the node would publish in theirs.
 """
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,7 +60,7 @@ class BagEvaluation:
         if not self.ms_per_frame:
             return ''
         return ('ms per frame: ' + ', '.join(f'{name} {ms:.0f}' for name, ms in self.ms_per_frame.items())
-                + ' (the node: its inference p50; SGBM: here, on the same frames)')
+                + ' (the node: its inference p50; SGBM and the modes run here: medians, on the same frames)')
 
 
 _LEFT_TOPICS = ('/left/image_rect', '/left/image_rect/compressed')
@@ -66,12 +70,26 @@ RECORDED, RECORDED_FILLED = 'DDL-Net (recorded)', 'DDL-Net (recorded) + fill'
 SGBM, SGBM_FILLED = 'OpenCV SGBM (strongest)', 'OpenCV SGBM + fill'
 
 
+def mode_name(mode: str) -> str:
+    """The row of a depth mode run in-process."""
+    return f'DDL-Net {mode} (here)'
+
+
 def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Path, *,
                   depth_topic: str = '/depth/image', gt_topic: str = '/depth_gt', baselines: bool = True,
-                  min_depth: float = 1.0, max_depth: float = 80.0) -> BagEvaluation:
+                  min_depth: float = 1.0, max_depth: float = 80.0, depth_modes: Sequence[str] = (),
+                  checkpoint: str | Path | None = None) -> BagEvaluation:
     """``baselines``: also SGBM and SGBM + fill on the same frames, over ``min_depth``-``max_depth``
-    (the node's range)."""
+    (the node's range). ``depth_modes``: also each of these modes of ``checkpoint`` (default: the
+    shipped one) on the same frames, in this process, timed."""
     out = Path(out)
+    estimators: dict[str, Any] = {}
+    if depth_modes:
+        from ddl_core.checkpoint import DEFAULT_CHECKPOINT
+        from ddl_core.inference import DepthEstimator
+        estimators = {mode_name(mode): DepthEstimator.from_checkpoint(checkpoint or DEFAULT_CHECKPOINT, depth_mode=mode,
+                                                                      min_depth=min_depth, max_depth=max_depth)
+                      for mode in depth_modes}
     predictions: dict[int, np.ndarray] = {}
     cloud = None
     diagnostics = None
@@ -100,7 +118,7 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
             stamp = header_stamp(message)
             if message.topic in _LEFT_TOPICS and sample_left is None and stamp == sample:
                 sample_left = message
-            if baselines and stamp in predictions:
+            if (baselines or estimators) and stamp in predictions:
                 pairs.setdefault(stamp, {})['left' if message.topic in _LEFT_TOPICS else 'right'] = message
     if not gt:
         raise DDLRosError(f'{ground_truth} has no {gt_topic} messages')
@@ -109,11 +127,12 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
         camera = camera_from_infos(infos['/left/camera_info'], infos['/right/camera_info'])
     fb = camera.focal_baseline if camera is not None else None
     with_baselines = baselines and camera is not None
-    accumulators = {name: DepthErrorAccumulator() for name in
-                    ((RECORDED, RECORDED_FILLED, SGBM, SGBM_FILLED) if with_baselines else (RECORDED, RECORDED_FILLED))}
+    names = [RECORDED, RECORDED_FILLED, *((SGBM, SGBM_FILLED) if with_baselines else ()),
+             *(estimators if camera is not None else ())]
+    accumulators = {name: DepthErrorAccumulator() for name in names}
     rows: list[dict[str, object]] = []
-    sgbm_seconds: list[float] = []
-    sgbm_maps: dict[int, np.ndarray] = {}
+    seconds: dict[str, list[float]] = {name: [] for name in (SGBM, *estimators)}
+    shown_maps_at: dict[str, dict[int, np.ndarray]] = {name: {} for name in (SGBM, *estimators)}
     matched = sorted(set(gt) & set(predictions))
     for stamp in matched:
         prediction, truth = predictions[stamp], gt[stamp]
@@ -122,13 +141,19 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
                               '(record at output_resolution: input)')
         maps = {RECORDED: prediction, RECORDED_FILLED: background_fill(prediction)[0]}
         pair = pairs.get(stamp, {})
-        if camera is not None and with_baselines and len(pair) == 2:
+        if camera is not None and len(pair) == 2:
             left_rgb, right_rgb = (to_rgb8(decode_image(pair[side])) for side in ('left', 'right'))
-            started = time.perf_counter()
-            classical = sgbm_depth(left_rgb, right_rgb, camera, min_depth=min_depth, max_depth=max_depth)
-            sgbm_seconds.append(time.perf_counter() - started)
-            maps.update({SGBM: classical, SGBM_FILLED: background_fill(classical)[0]})
-            sgbm_maps[stamp] = classical
+            if with_baselines:
+                started = time.perf_counter()
+                classical = sgbm_depth(left_rgb, right_rgb, camera, min_depth=min_depth, max_depth=max_depth)
+                seconds[SGBM].append(time.perf_counter() - started)
+                maps.update({SGBM: classical, SGBM_FILLED: background_fill(classical)[0]})
+                shown_maps_at[SGBM][stamp] = classical
+            for name, estimator in estimators.items():
+                started = time.perf_counter()
+                maps[name] = estimator.predict(left_rgb, right_rgb, camera).depth
+                seconds[name].append(time.perf_counter() - started)
+                shown_maps_at[name][stamp] = maps[name]
         for name, depth in maps.items():
             accumulators[name].update(depth, truth, focal_baseline=fb)
             single = depth_metrics(depth, truth, focal_baseline=fb)
@@ -141,14 +166,16 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     if not matched:
         return BagEvaluation(frames=len(gt), received=0, table='(no depth frame matched the ground truth)',
                              node_dropped=node_dropped, node_counts=node_counts)
-    shown = [name for name in accumulators if sgbm_seconds or name in (RECORDED, RECORDED_FILLED)]
+    shown = [name for name in accumulators if name in (RECORDED, RECORDED_FILLED) or seconds.get(name)
+             or (name == SGBM_FILLED and seconds[SGBM])]
     evaluation = Evaluation({name: accumulators[name].result() for name in shown}, rows)
     ms_per_frame: dict[str, float] = {}
     if diagnostics is not None and diagnostics.status:
         latency = {kv.key: kv.value for kv in diagnostics.status[0].values}.get('inference_ms_p50', 'nan')
         ms_per_frame[RECORDED] = float(latency)
-    if sgbm_seconds:
-        ms_per_frame[SGBM] = float(np.median(sgbm_seconds) * 1000)
+    for name, values in seconds.items():
+        if values:
+            ms_per_frame[name] = float(np.median(values) * 1000)
     title = (f'{len(matched)} of {len(gt)} ground-truth frames received a depth image; errors in metres.')
     paths = write_report(out, evaluation, title=title)
     if sample not in gt:           # the middle recorded frame has no ground truth: the middle matched one
@@ -157,8 +184,7 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     if left is not None:
         paths.append(out / 'sheet.png')
         shown_maps = {RECORDED: predictions[sample]}
-        if sample in sgbm_maps:
-            shown_maps[SGBM] = sgbm_maps[sample]
+        shown_maps.update({name: maps_at[sample] for name, maps_at in shown_maps_at.items() if sample in maps_at})
         frame_sheet(left, gt[sample], shown_maps, min_depth=1.0, max_depth=80.0,
                     title=f'frame at {sample * 1e-9:.3f} s').savefig(paths[-1])
     paths.append(write_png(out / 'depth.png', colorize_depth(predictions[sample], min_depth=1.0, max_depth=80.0)))

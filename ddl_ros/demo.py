@@ -15,11 +15,21 @@ from pathlib import Path
 
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.cli import run_command
+from ddl_core.depth_modes import DEFAULT_DEPTH_MODE, DEPTH_MODES
 from ddl_core.errors import DDLError
 from ddl_ros.errors import DDLRosError
 from ddl_ros.launching import loopback_environment
 
 __all__ = ['main']
+
+
+def _configured_depth_mode() -> str:
+    """The depth mode of the node's shipped parameter file (the one run_pipeline starts it with)."""
+    import yaml
+
+    from ddl_ros.launching import config_file
+    parameters = yaml.safe_load(config_file().read_text())['/**']['ros__parameters']
+    return str(parameters.get('depth_mode', DEFAULT_DEPTH_MODE))
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='ddl-demo-bag', description=__doc__.splitlines()[0])
@@ -60,7 +70,12 @@ def main(argv: list[str] | None = None) -> int:
         recorded = args.out / f'recorded_{stamp}'
         print(f'running stereo_depth_node on {bag} (replay x{args.rate:g}) ...', flush=True)
         run_pipeline(bag, recorded, checkpoint=args.checkpoint, rate=args.rate, node_log=args.out / 'node.log')
-        result = evaluate_bags(recorded, bag, args.out / 'eval')
+        # The node ran config/stereo_depth.yaml's depth mode; the others run here on the same frames.
+        node_mode = _configured_depth_mode()
+        others = [mode for mode in DEPTH_MODES if mode != node_mode]
+        print(f'scoring the recorded depth (depth_mode {node_mode}), SGBM and the modes {", ".join(others)} '
+              'on the same frames ...', flush=True)
+        result = evaluate_bags(recorded, bag, args.out / 'eval', depth_modes=others, checkpoint=args.checkpoint)
         reasons = ', '.join(f'{k} {v}' for k, v in sorted(result.node_dropped.items()) if v)
         print(f'frames: {result.frames} replayed, {result.received} got a depth image, {result.missing} '
               f'dropped' + (f' (node: {reasons})' if reasons else ''))

@@ -9,13 +9,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from ddl_core.depth_modes import DEFAULT_DEPTH_MODE, DEPTH_MODES
 from ddl_core.guidance import GUIDANCE_MODES
 from ddl_core.inference import NODE_DEFAULTS, DepthSettings
 from ddl_core.memory_format import MEMORY_FORMATS
 from ddl_core.postprocess import PostProcessing
 from ddl_ros.conversions import MAX_16UC1_DEPTH
 
-__all__ = ['CHOICES', 'PARAMETERS', 'ParameterSpec', 'ValueRange', 'check_parameters', 'settings_from_parameters']
+__all__ = ['CHOICES', 'MODE_PARAMETERS', 'PARAMETERS', 'ParameterSpec', 'ValueRange', 'check_parameters',
+           'mode_values', 'settings_from_parameters']
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,20 @@ def _int_range(low: int, high: int, step: int = 1) -> ValueRange:
     return ValueRange(low, high, step)
 
 
+#: The node's parameters a depth mode sets, and the estimator option each one is.
+MODE_PARAMETERS = {'input_scale': 'input_scale', 'guidance_phases': 'hint_phases',
+                   'guidance_full_size_disparities': 'hint_full_size_disparities'}
+
+
+def mode_values(mode: str) -> dict[str, Any]:
+    """The values ``mode`` gives the node's parameters in ``MODE_PARAMETERS``."""
+    preset = DEPTH_MODES[mode]
+    return {name: preset[option] for name, option in MODE_PARAMETERS.items()}
+
+
+_DEFAULT_MODE = mode_values(DEFAULT_DEPTH_MODE)
+_BY_MODE = ' (set by depth_mode unless given)'
+
 # name -> (default, description, read_only, range or None): ParameterSpec fields
 _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
     'checkpoint': ('', "DDL-Net checkpoint; '' = the shipped one", True, None),
@@ -53,8 +69,11 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
     'memory_format': ('auto', "the network's memory format: 'channels_last', 'contiguous' (NCHW) or 'auto' "
                       '(the first 6 sets alternate, then the faster on this CPU stays; ddl_core.memory_format)',
                       True, None),
-    'input_scale': (1.0, 'resize factor of both images before the network (aspect ratio kept, camera scaled exactly)',
-                    True, _float_range(0.1, 2.0)),
+    'depth_mode': (DEFAULT_DEPTH_MODE, "'fast', 'balanced' or 'accurate': sets input_scale, guidance_phases and "
+                   'guidance_full_size_disparities, except those given explicitly (ddl_core.depth_modes; '
+                   'docs/benchmarks.md, "Depth modes", has each one\'s time and error)', False, None),
+    'input_scale': (float(_DEFAULT_MODE['input_scale']), 'resize factor of both images before the network (aspect '
+                    'ratio kept, camera scaled exactly)' + _BY_MODE, False, _float_range(0.1, 2.0)),
     'min_depth': (1.0, 'nearest depth of the cost volume (m)', False, _float_range(0.05, 1000.0)),
     'max_depth': (80.0, 'farthest depth of the cost volume (m)', False, _float_range(0.1, 5000.0)),
     'num_planes': (0, "depth planes of the cost volume (0 = the checkpoint's)", False, _int_range(0, 512)),
@@ -95,17 +114,19 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
                            "robust smoothing of 'sgbm' hints (Gaussian sigma in px; edges kept; "
                            'ddl_core.baselines.smooth_disparity); 0 = off', False,
                            _float_range(0.0, 20.0)),
-    'guidance_full_size_disparities': (PostProcessing().hint_full_size_disparities,
-                                       "'sgbm' hints at full size, when the range's window is wider than twice this: "
+    'guidance_full_size_disparities': (int(_DEFAULT_MODE['guidance_full_size_disparities']),
+                                       "'sgbm' hints at full size, when the range's window is wider than twice this and "
+                                       "than 256: "
                                        'SGBM matches this many disparities at full size and the nearer part of the '
-                                       'range at half size (faster; a multiple of 16); 0 = the whole range at full size',
+                                       'range at half size (faster; a multiple of 16); 0 = the whole range at full size'
+                                       + _BY_MODE,
                                        False,
                                        _int_range(0, 1024, 16)),
-    'guidance_phases': (PostProcessing().hint_phases,
+    'guidance_phases': (int(_DEFAULT_MODE['guidance_phases']),
                         "'sgbm' hints: SGBM also matches the pair with the right image shifted by 1/n px, n-1 "
                         "times, and takes the mean, which cancels most of its sub-pixel bias (on the outside road "
                         "scenes 16 % less error on SGBM's pixels; one more SGBM per phase; "
-                        'ddl_core.baselines.sgbm_disparity); 1 = off',
+                        'ddl_core.baselines.sgbm_disparity); 1 = off' + _BY_MODE,
                         False, _int_range(1, 4)),
     'hint_agreement': (PostProcessing().hint_agreement,
                        "an unguided checkpoint keeps a hint's own value where its disparity is within this many px "
@@ -162,7 +183,7 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
     'point_cloud.max_depth': (0.0, 'drop points farther than this (m); 0 = max_depth', False,
                               _float_range(0.0, 5000.0)),
 }
-CHOICES = {'memory_format': MEMORY_FORMATS, 'output_resolution': ('input', 'network'),
+CHOICES = {'depth_mode': tuple(DEPTH_MODES), 'memory_format': MEMORY_FORMATS, 'output_resolution': ('input', 'network'),
            'depth_encoding': ('32FC1', '16UC1'), 'image_transport': ('raw', 'compressed'), 'guidance': GUIDANCE_MODES}
 PARAMETERS: dict[str, ParameterSpec] = {name: ParameterSpec(*entry) for name, entry in _TABLE.items()}
 
@@ -183,7 +204,7 @@ def settings_from_parameters(p: dict[str, Any], *, default_planes: int) -> Depth
     # num_planes 0 = the checkpoint's.
     return DepthSettings(min_depth=float(p['min_depth']), max_depth=float(p['max_depth']),
                          num_planes=int(p['num_planes']) or default_planes,
-                         output_resolution=p['output_resolution'], post=post)
+                         output_resolution=p['output_resolution'], post=post, input_scale=float(p['input_scale']))
 
 
 def check_parameters(p: dict[str, Any]) -> str | None:

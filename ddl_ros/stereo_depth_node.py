@@ -56,7 +56,15 @@ from ddl_ros.errors import CalibrationError, ConversionError, DDLRosError
 from ddl_ros.hint_buffer import HintBuffer
 from ddl_ros.live_adaptation import LiveAdaptation
 from ddl_ros.node_stats import NodeStats
-from ddl_ros.parameters import PARAMETERS, ParameterSpec, check_parameters, settings_from_parameters
+from ddl_ros.parameters import (
+    CHOICES,
+    MODE_PARAMETERS,
+    PARAMETERS,
+    ParameterSpec,
+    check_parameters,
+    mode_values,
+    settings_from_parameters,
+)
 from ddl_ros.sync import StereoSet, StereoSynchronizer
 
 __all__ = ['StereoDepthNode', 'main']
@@ -125,6 +133,7 @@ class _StereoDepth:
     destroy_timer: Any
     add_on_set_parameters_callback: Any
     add_post_set_parameters_callback: Any
+    add_pre_set_parameters_callback: Any
     has_parameter: Any
     resolve_topic_name: Any
     get_clock: Any
@@ -133,8 +142,17 @@ class _StereoDepth:
     estimator: DepthEstimator          # None while unconfigured (lifecycle)
 
     def _declare(self) -> None:
+        # depth_mode first: the parameters it sets take its values as their defaults, unless a
+        # params file or the command line gives them (explicit: they stay through mode changes).
+        mode = self.declare_parameter('depth_mode', PARAMETERS['depth_mode'].default,
+                                      _descriptor(PARAMETERS['depth_mode'])).value
+        by_mode = mode_values(mode if mode in CHOICES['depth_mode'] else PARAMETERS['depth_mode'].default)
         for name, spec in PARAMETERS.items():
-            self.declare_parameter(name, spec.default, _descriptor(spec))
+            if name != 'depth_mode':
+                self.declare_parameter(name, by_mode.get(name, spec.default), _descriptor(spec))
+        overrides = getattr(self, '_parameter_overrides', {})
+        self._explicit = {name for name in MODE_PARAMETERS if name in overrides}
+        self.add_pre_set_parameters_callback(self._expand_depth_mode)
         self.estimator = None      # type: ignore[assignment]
         self.adaptation: LiveAdaptation | None = None
         self._own_subscriptions: list[Any] = []
@@ -165,15 +183,15 @@ class _StereoDepth:
         if problem:
             raise ValueError(f'invalid parameter: {problem}')
         checkpoint = Path(p['checkpoint']) if p['checkpoint'] else DEFAULT_CHECKPOINT
-        options = dict(input_scale=p['input_scale'])
+        # The mode's settings come in through the parameters (settings_from_parameters below).
         if p['onnx_model']:
             checkpoint = Path(p['onnx_model'])
             self.estimator = DepthEstimator.from_onnx(checkpoint, num_threads=p['num_threads'] or None,
-                                                      **options)
+                                                      depth_mode=None)
         else:
             self.estimator = DepthEstimator.from_checkpoint(
                 checkpoint, device=p['device'], num_threads=p['num_threads'] or None,
-                memory_format=p['memory_format'], **options)
+                memory_format=p['memory_format'], depth_mode=None)
         self._params = p
         self._checkpoint = checkpoint
         self._default_planes = self.estimator.model.config.num_planes
@@ -249,7 +267,8 @@ class _StereoDepth:
         self._own_timer = self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'ready: {self._checkpoint.name}, depth {self.estimator.min_depth:g}-{self.estimator.max_depth:g} m, '
-            f'{self.estimator.num_planes} planes, input_scale {p["input_scale"]:g}, '
+            f'{self.estimator.num_planes} planes, depth_mode {p["depth_mode"]} (input_scale {p["input_scale"]:g}, '
+            f'{p["guidance_phases"]} SGBM phase(s), {p["guidance_full_size_disparities"]} disparities at full size), '
             f'{"approximate" if p["approximate_sync"] else "exact"} sync')
 
     def _deactivate(self) -> None:
@@ -276,6 +295,18 @@ class _StereoDepth:
         self.estimator = None      # type: ignore[assignment]
 
     # --- parameters ------------------------------------------------------------------------------
+
+    def _expand_depth_mode(self, changes: list[Parameter]) -> list[Parameter]:
+        """Pre-set: a new depth_mode brings its values for the parameters it sets that were never
+        given explicitly, in the same atomic change (so ``ros2 param get`` shows what runs)."""
+        names = {change.name for change in changes}
+        self._explicit |= names & set(MODE_PARAMETERS)
+        mode = next((change.value for change in changes if change.name == 'depth_mode'), None)
+        if mode not in CHOICES['depth_mode']:
+            return changes          # no mode change, or an invalid one: validation says why
+        added = [Parameter(name, value=value) for name, value in mode_values(mode).items()
+                 if name not in self._explicit and name not in names]
+        return [*changes, *added]
 
     def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
         """On-set: accept or reject the whole change set; nothing is applied here. Also while a
@@ -370,6 +401,17 @@ class _StereoDepth:
         if problem:
             raise CalibrationError(problem)
         self._say_unseen(camera)
+        fixed = self.estimator.fixed_input_size
+        if fixed is not None:
+            # An exported graph has one input size; a much smaller network input is padded up to it,
+            # costing the full size's time for the smaller image's depth.
+            network = self.estimator.network_camera(camera)
+            multiple = self.estimator.model.config.size_multiple
+            if network.height + multiple <= fixed[0] or network.width + multiple <= fixed[1]:
+                self._warn_throttled(f'onnx_model takes {fixed[1]}x{fixed[0]}, the network input at input_scale '
+                                     f'{self.estimator.input_scale:g} is {network.width}x{network.height} (padded): '
+                                     f'export it at that size (ddl-export --width {network.width} --height '
+                                     f'{network.height}) or set input_scale to match', key='onnx_size')
         hints = self._topic_hints(stereo_set.stamp, left_msg.header.frame_id, camera) \
             if self.estimator.guidance_mode() in ('topic', 'sgbm+topic') else None
         settled = self.estimator.formats.chosen
@@ -481,7 +523,9 @@ class _StereoDepth:
         values = [KeyValue(key=key, value=value) for key, value in self.stats.report(now, dropped=dropped)]
         values.append(KeyValue(key='time_jumps', value=str(self.sync.time_jumps)))
         ages = [age for age in (buffer.age(now) for buffer in self._hints.values()) if age is not None]
-        values += [KeyValue(key='guidance', value=self.estimator.guidance_mode()),
+        values += [KeyValue(key='depth_mode', value=str(self._params['depth_mode'])),
+                   *(KeyValue(key=name, value=str(self._params[name]).lower()) for name in MODE_PARAMETERS),
+                   KeyValue(key='guidance', value=self.estimator.guidance_mode()),
                    KeyValue(key='memory_format', value=self.estimator.memory_format_in_use),
                    KeyValue(key='hint_density', value=f'{self.last_hint_density:.3f}'),
                    KeyValue(key='hint_age_sec', value=f'{min(ages):.2f}' if ages else 'none'),

@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ddl_core.baselines import BAND_ABOVE
+from ddl_core.baselines import BAND_ABOVE, WHOLE_WINDOW
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, random_street_scene, render_pair
 from ddl_core.geometry import StereoCamera
 from ddl_core.guidance import (
@@ -108,7 +108,8 @@ def test_fuse_keeps_the_hint_where_the_network_agrees() -> None:
 
 
 def test_banded_sgbm_hints_are_coarser_only_beyond_the_band(sample) -> None:
-    hints = sgbm_hints(sample.left, sample.right, CAMERA, min_depth=1.5, max_depth=60.0, full_size_disparities=48)
+    # 1-60 m: a window of 288 disparities, wider than WHOLE_WINDOW, so banded.
+    hints = sgbm_hints(sample.left, sample.right, CAMERA, min_depth=1.0, max_depth=60.0, full_size_disparities=48)
     valid = hints.valid
     precision = hints.depth ** 2 / CAMERA.focal_baseline * SGBM_DISPARITY_SIGMA
     with np.errstate(invalid='ignore'):
@@ -176,7 +177,16 @@ def test_a_window_within_twice_the_band_is_matched_whole_at_full_size() -> None:
     assert inside.mean() > 0.9 and np.abs(default.depth[:, 120:300][inside] - 1.0).max() < 0.01
     full_size_sigma = 1.0 / camera.focal_baseline * SGBM_DISPARITY_SIGMA
     assert np.allclose(default.sigma[:, 120:300][inside], full_size_sigma, rtol=0.05)
-    # 160 > 2 x 64: banded, and 100 px lies beyond the 64-disparity band: matched at half size.
+    # A depth mode's narrower band (64, 48) leaves a window this narrow whole (WHOLE_WINDOW).
+    for band in (64, 48):
+        narrow = sgbm_hints(left, right, camera, min_depth=low, max_depth=high, full_size_disparities=band)
+        assert np.array_equal(narrow.depth, default.depth, equal_nan=True)
+    # A window wider than WHOLE_WINDOW (here 288) is banded, and 100 px lies beyond the 64-disparity
+    # band: matched at half size.
+    low = 100 / 290
+    assert search_window(camera, min_depth=low, max_depth=high).num_disparities > WHOLE_WINDOW
+    default = sgbm_hints(left, right, camera, min_depth=low, max_depth=high, full_size_disparities=0)
+    inside = default.valid[:, 120:300]
     banded = sgbm_hints(left, right, camera, min_depth=low, max_depth=high, full_size_disparities=64)
     both = banded.valid[:, 120:300] & inside
     assert both.mean() > 0.8 and np.allclose(banded.sigma[:, 120:300][both], 2 * full_size_sigma, rtol=0.05)

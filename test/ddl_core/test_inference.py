@@ -11,7 +11,7 @@ from ddl_core.checkpoint import save_checkpoint
 from ddl_core.config import preset
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.geometry import StereoCamera
-from ddl_core.inference import DepthEstimator, no_estimate_mask
+from ddl_core.inference import DepthEstimator, PostProcessing, no_estimate_mask
 from ddl_core.model import DDLNet
 
 TINY = preset('fast').replace(num_planes=8)
@@ -199,9 +199,31 @@ def test_bad_inputs_are_rejected(model: DDLNet, sample) -> None:
         DepthEstimator(model, min_depth=10.0, max_depth=5.0)
 
 
+def test_depth_modes_set_their_options_and_explicit_ones_win(model: DDLNet, tmp_path: Path) -> None:
+    from ddl_core.depth_modes import DEPTH_MODES
+    path = save_checkpoint(tmp_path / 'tiny.pt', model)
+    for mode, values in DEPTH_MODES.items():
+        estimator = DepthEstimator.from_checkpoint(path, depth_mode=mode)
+        assert (estimator.input_scale, estimator.post.hint_phases, estimator.post.hint_full_size_disparities) == \
+            (values['input_scale'], values['hint_phases'], values['hint_full_size_disparities'])
+    loaded = DepthEstimator.from_checkpoint(path)                        # the node's default: balanced
+    assert loaded.input_scale == DEPTH_MODES['balanced']['input_scale']
+    assert loaded.network_camera(CAMERA).width < CAMERA.width            # the network sees the smaller images
+    explicit = DepthEstimator.from_checkpoint(path, depth_mode='fast', input_scale=1.0, hint_phases=3)
+    assert (explicit.input_scale, explicit.post.hint_phases) == (1.0, 3)
+    assert explicit.post.hint_full_size_disparities == DEPTH_MODES['fast']['hint_full_size_disparities']
+    assert DepthEstimator(model).input_scale == 1.0 and DepthEstimator(model).post == PostProcessing()   # no mode
+    with pytest.raises(ValueError, match='depth_mode'):
+        DepthEstimator(model, depth_mode='turbo')
+    # input_scale is a setting like the others: swapped whole between frames.
+    estimator = DepthEstimator(model)
+    estimator.settings = estimator.with_changes(input_scale=0.5)
+    assert estimator.network_camera(CAMERA).width == DepthEstimator(model, input_scale=0.5).network_camera(CAMERA).width
+
+
 def test_from_checkpoint(model: DDLNet, sample, tmp_path: Path) -> None:
     path = save_checkpoint(tmp_path / 'tiny.pt', model)
-    loaded = DepthEstimator.from_checkpoint(path, num_threads=torch.get_num_threads())
+    loaded = DepthEstimator.from_checkpoint(path, num_threads=torch.get_num_threads(), depth_mode=None)
     direct = DepthEstimator(model).predict(sample.left, sample.right, CAMERA)
     again = loaded.predict(sample.left, sample.right, CAMERA)
     # Separate instances may pick different (equal) conv kernels: equal to float tolerance.

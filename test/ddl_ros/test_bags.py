@@ -1,6 +1,7 @@
 """rosbag2 tools: DrivingStereo conversion, replay/record round trip, and the end-to-end job."""
 from __future__ import annotations
 
+import csv
 import threading
 from pathlib import Path
 
@@ -10,9 +11,11 @@ import rclpy
 from drivingstereo_fixture import SEQ
 from rclpy.context import Context
 
+from ddl_core.metrics import depth_metrics
 from ddl_ros.bag_cli import main as bag_main
 from ddl_ros.bag_eval import evaluate_bags
-from ddl_ros.bagtools import decode, read_messages
+from ddl_ros.bagtools import decode, decode_image, header_stamp, read_messages
+from ddl_ros.conversions import camera_from_infos, depth_image_to_array, to_rgb8
 from ddl_ros.graph import Recorder, replay
 from ddl_ros.launching import run_pipeline
 
@@ -130,6 +133,26 @@ def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, node_chec
     assert result.ms_per_frame['OpenCV SGBM (strongest)'] > 0 and 'DDL-Net (recorded)' in result.ms_per_frame
     assert (tmp_path / 'eval' / 'metrics.csv').is_file() and (tmp_path / 'eval' / 'points.ply').is_file()
     assert (tmp_path / 'eval' / 'sheet.png').is_file()
+    # The demo's question for each depth mode: the mode run here on the same frames, timed, and
+    # the same depth as the estimator gives for that frame.
+    from ddl_core.inference import DepthEstimator
+    from ddl_ros.bag_eval import mode_name
+    moded = evaluate_bags(tmp_path / 'recorded', synthetic_bag, tmp_path / 'eval_modes', depth_modes=('fast',),
+                          checkpoint=node_checkpoint)
+    rows = {line.split('|')[1].strip(): line.split('|')[2:-1] for line in moded.table.splitlines()[2:]}
+    assert mode_name('fast') in rows and moded.ms_per_frame[mode_name('fast')] > 0
+    frames = list(csv.DictReader((tmp_path / 'eval_modes' / 'frames.csv').open()))
+    first = min(int(row['frame']) for row in frames if row['method'] == mode_name('fast'))
+    messages = {m.topic: m for m in read_messages(synthetic_bag, topics=['/left/image_rect', '/right/image_rect',
+                                                                           '/left/camera_info', '/right/camera_info',
+                                                                           '/depth_gt'])
+                if m.topic.endswith('info') or header_stamp(m) == first}
+    camera = camera_from_infos(decode(messages['/left/camera_info']), decode(messages['/right/camera_info']))
+    left, right = (to_rgb8(decode_image(messages[f'/{side}/image_rect'])) for side in ('left', 'right'))
+    depth = DepthEstimator.from_checkpoint(node_checkpoint, depth_mode='fast').predict(left, right, camera).depth
+    truth = depth_image_to_array(decode(messages['/depth_gt']))
+    scored = next(float(row['mae']) for row in frames if row['method'] == mode_name('fast') and int(row['frame']) == first)
+    assert scored == pytest.approx(depth_metrics(depth, truth, focal_baseline=camera.focal_baseline).mae, abs=1e-3)
 
 
 def test_record_matches_best_effort_publishers_and_names_silent_topics() -> None:

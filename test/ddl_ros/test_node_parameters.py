@@ -49,6 +49,39 @@ def test_16uc1_is_refused_where_it_would_turn_far_depth_into_none(context: Conte
         node.destroy_node()
 
 
+def test_depth_mode_sets_its_parameters_except_explicit_ones(context: Context, checkpoint: Path) -> None:
+    """A mode is a named set of parameters; one given explicitly (here at start-up, then at run
+    time) keeps its value through mode changes, and the parameters show what runs."""
+    from ddl_core.depth_modes import DEPTH_MODES
+    node = make_node(context, checkpoint, guidance_phases=3)
+    try:
+        def effective() -> tuple[object, ...]:
+            return tuple(node.get_parameter(name).value for name in
+                         ('depth_mode', 'input_scale', 'guidance_phases', 'guidance_full_size_disparities'))
+        balanced, accurate = DEPTH_MODES['balanced'], DEPTH_MODES['accurate']
+        assert effective() == ('balanced', balanced['input_scale'], 3, balanced['hint_full_size_disparities'])
+        assert node.estimator.input_scale == balanced['input_scale'] and node.estimator.post.hint_phases == 3
+        assert node.set_parameters([Parameter('depth_mode', value='accurate')])[0].successful
+        assert effective() == ('accurate', accurate['input_scale'], 3, accurate['hint_full_size_disparities'])
+        assert node.estimator.input_scale == accurate['input_scale']
+        assert node.estimator.post.hint_full_size_disparities == accurate['hint_full_size_disparities']
+        assert node.set_parameters([Parameter('input_scale', value=0.75)])[0].successful     # explicit from now on
+        assert node.set_parameters([Parameter('depth_mode', value='fast')])[0].successful
+        assert effective() == ('fast', 0.75, 3, DEPTH_MODES['fast']['hint_full_size_disparities'])
+        refused = node.set_parameters([Parameter('depth_mode', value='turbo')])[0]
+        assert not refused.successful and 'depth_mode' in refused.reason
+        assert node.get_parameter('depth_mode').value == 'fast'
+    finally:
+        node.shutdown()
+        node.destroy_node()
+    node = make_node(context, checkpoint, depth_mode='accurate')         # a start-up mode sets the defaults
+    try:
+        assert node.get_parameter('input_scale').value == 1.0 and node.estimator.post.hint_phases == 2
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
 def test_runtime_changes_are_validated_and_applied(context: Context, checkpoint: Path) -> None:
     node = make_node(context, checkpoint)
     try:
@@ -61,7 +94,7 @@ def test_runtime_changes_are_validated_and_applied(context: Context, checkpoint:
         assert all(r.successful for r in ok)
         assert (node.estimator.max_depth, node.estimator.num_planes) == (40.0, 16)
         assert node.estimator.post.max_scale_uncertainty == 2.5
-        read_only = node.set_parameters([Parameter('input_scale', value=0.5)])[0]
+        read_only = node.set_parameters([Parameter('memory_format', value='contiguous')])[0]
         assert not read_only.successful                 # needs a restart
         assert node.set_parameters([Parameter('num_planes', value=0)])[0].successful
         assert node.estimator.num_planes == 8           # 0 restores the checkpoint's
@@ -296,12 +329,17 @@ def test_out_of_the_box_no_phantom_on_plain_sky_or_a_blank_wall(context: Context
 def test_the_shipped_yaml_lists_every_parameter_with_its_default() -> None:
     import yaml
 
-    from ddl_ros.parameters import PARAMETERS
+    from ddl_ros.parameters import MODE_PARAMETERS, PARAMETERS
     root = Path(__file__).resolve().parents[2]
-    listed = yaml.safe_load((root / 'config' / 'stereo_depth.yaml').read_text())['/**']['ros__parameters']
-    assert sorted(listed) == sorted(PARAMETERS)
+    text = (root / 'config' / 'stereo_depth.yaml').read_text()
+    listed = yaml.safe_load(text)['/**']['ros__parameters']
+    # The parameters the depth mode sets are there commented out: listed, they would be explicit
+    # and override every mode.
+    assert sorted(listed) == sorted(set(PARAMETERS) - set(MODE_PARAMETERS))
+    for name in MODE_PARAMETERS:
+        assert f'    # {name}: {PARAMETERS[name].default}  ' in text or f'    # {name}: {PARAMETERS[name].default} ' in text
     wrong = {name: (listed[name], spec.default) for name, spec in PARAMETERS.items()
-             if listed[name] != spec.default or type(listed[name]) is not type(spec.default)}
+             if name in listed and (listed[name] != spec.default or type(listed[name]) is not type(spec.default))}
     assert wrong == {}
 
 
@@ -323,7 +361,7 @@ def test_guidance_switches_at_run_time_and_topic_hints_pair_by_stamp(context: Co
         assert (node.estimator.post.hint_smoothing, node.estimator.post.hint_full_size_disparities) == (1.5, 64)
         assert not node.set_parameters([Parameter('guidance_full_size_disparities', value=40)])[0].successful
         assert node.estimator.post.hint_full_size_disparities == 64             # refused: a multiple of 16
-        assert node.estimator.post.hint_phases == 2                              # the default: bias cancelled
+        assert node.estimator.post.hint_phases == 2                              # balanced's: bias cancelled
         assert node.set_parameters([Parameter('guidance_phases', value=1)])[0].successful
         assert node.estimator.post.hint_phases == 1
         assert not node.set_parameters([Parameter('guidance_phases', value=5)])[0].successful
