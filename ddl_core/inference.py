@@ -389,7 +389,7 @@ class DepthEstimator:
                                  else torch.contiguous_format)
         focal_baseline = torch.tensor([camera.focal_baseline], dtype=torch.float32, device=self.device)
         cx_offset = torch.tensor([camera.cx_offset], dtype=torch.float32, device=self.device)
-        guided = hints is not None and isinstance(self.model, DDLNet) and self.model.guided
+        guided = hints is not None and bool(getattr(self.model, 'guided', False))
         hint_inputs: tuple[torch.Tensor, ...] = ()
         if guided and hints is not None:
             hint_inputs = tuple(F.pad(torch.from_numpy(m)[None, None], (0, pad_w, 0, pad_h), value=fill).to(self.device)
@@ -402,8 +402,11 @@ class DepthEstimator:
             self.formats.record(memory_format, time.perf_counter() - started)
             if self.formats.chosen == 'channels_last':
                 self._contiguous_model = None          # auto settled: the NCHW copy is not needed
-            if hint_inputs and isinstance(self.model, DDLNet) and self.model.trust is not None:
+            if hint_inputs and (not isinstance(self.model, DDLNet) or self.model.trust is not None):
                 if settings.post.hint_trust > 0:
+                    if not isinstance(self.model, DDLNet):
+                        raise ValueError('hint_trust > 0 needs the trust head, which an ONNX export does not have: '
+                                         'use hint_trust 0 (every hint kept) or the PyTorch checkpoint')
                     trust = self.model.hint_trust(batch[0:1], out, hint_inputs[0], hint_inputs[1],
                                                   focal_baseline)[0, 0, :height, :width].float().cpu().numpy()
                 else:      # every hint is kept: the head's verdict is not needed (saves its full-size convs)

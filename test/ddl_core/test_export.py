@@ -59,3 +59,29 @@ def test_the_shipped_checkpoints_export_within_the_documented_figures(tmp_path: 
     differences = compare(model, path, height=128, width=256)
     assert differences['depth p99'] < 1e-3 and differences['depth relative'] < 5e-3, differences
     assert differences['coarse_depth relative'] < 1e-4 and differences['confidence'] < 1e-4, differences
+
+
+def test_a_guided_export_takes_the_hints_and_matches_pytorch(tmp_path: Path) -> None:
+    """The guided network exports with its hint inputs; as an estimator backend it publishes the
+    same depth as the PyTorch one from the same SGBM hints (every hint kept: no trust head)."""
+    torch.manual_seed(0)
+    model = DDLNet(preset('fast').replace(num_planes=16, guidance='hints'))
+    path = export_onnx(model, tmp_path / 'guided.onnx', height=64, width=128)
+    differences = compare(model, path, height=64, width=128)       # with sparse hints as inputs
+    assert max(differences.values()) < 1e-3, differences
+    camera = DRIVINGSTEREO_HALF.resized(128, 64)
+    sample = render_random_pair(5, camera)
+    onnx_estimator = DepthEstimator.from_onnx(path, guidance='sgbm')
+    assert onnx_estimator.model.guided
+    onnx_result = onnx_estimator.predict(sample.left, sample.right, camera)
+    torch_result = DepthEstimator(model, guidance='sgbm').predict(sample.left, sample.right, camera)
+    assert onnx_result.hint_density > 0.3 and onnx_result.hinted is not None and onnx_result.hinted.any()
+    np.testing.assert_array_equal(onnx_result.hinted, torch_result.hinted)
+    both = np.isfinite(onnx_result.depth) & np.isfinite(torch_result.depth)
+    assert both.mean() > 0.5
+    np.testing.assert_allclose(onnx_result.depth[both], torch_result.depth[both], rtol=1e-3, atol=1e-3)
+    # Without hints the guided graph still runs (an empty hint map); the trust head is not there.
+    assert np.isfinite(DepthEstimator.from_onnx(path, guidance='none').predict(
+        sample.left, sample.right, camera).coarse_depth).all()
+    with pytest.raises(ValueError, match='trust head'):
+        DepthEstimator.from_onnx(path, guidance='sgbm', hint_trust=0.5).predict(sample.left, sample.right, camera)
