@@ -18,11 +18,13 @@ from bench import (
     adapt,
     bench_inference,
     bench_interleaved,
+    depth_modes,
     error_sources,
     guided,
     lidar,
     matching_floor,
     outside_scenes,
+    runtimes,
     safety,
 )
 
@@ -73,6 +75,21 @@ def test_bench_interleaved(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     out = capsys.readouterr().out
     assert '| OpenCV SGBM 3-way, grey, 128 disp. (SGBM-128) |' in out and 'SGBM hints (full size) |' in out
     assert "the node's default at input_scale 0.5" in out
+
+
+def test_depth_modes(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(depth_modes, monkeypatch, '--sets', 'road-7300000', '--modes', 'fast', '--rounds', '1', '--threads', '1',
+        '--photos', str(photos))
+    out = capsys.readouterr().out
+    assert '| SGBM-128 | ' in out and '| fast | ' in out and '[held out] road-7300000' in out
+    assert "All the sets' frames together" in out and 'road-7300000 [held out] fast' in out
+
+
+def test_runtimes(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(runtimes, monkeypatch, '--modes', 'fast', '--rounds', '1', '--threads', '1')
+    out = capsys.readouterr().out
+    assert '| fast (352x160) | torch, NCHW |' in out and '| fast (352x160) | onnxruntime |' in out
+    assert '| OpenVINO |' in out        # timed where installed, else why not
 
 
 def test_error_sources(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
