@@ -70,9 +70,10 @@ def test_smooth_disparity_averages_noise_and_keeps_edges_and_holes() -> None:
 def test_banded_sgbm_matches_far_at_full_size_and_near_at_half() -> None:
     camera = DRIVINGSTEREO_HALF.resized(440, 200)                 # fB 273 px m
     sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
-    window = search_window(camera, min_depth=1.5, max_depth=80.0)      # 1 .. 192
+    # 1-80 m: 288 disparities, wider than WHOLE_WINDOW (256), so banded.
+    window = search_window(camera, min_depth=1.0, max_depth=80.0)
     full = sgbm_disparity(sample.left, sample.right, window)
-    banded, from_half, raw = banded_sgbm_disparity(sample.left, sample.right, camera, min_depth=1.5, max_depth=80.0,
+    banded, from_half, raw = banded_sgbm_disparity(sample.left, sample.right, camera, min_depth=1.0, max_depth=80.0,
                                                    full_size_disparities=48)
     truth = camera.depth_to_disparity(np.where(np.isfinite(sample.depth), sample.depth, np.nan))
     with np.errstate(invalid='ignore'):
@@ -135,8 +136,8 @@ def test_phases_cancel_sgbm_sub_pixel_bias() -> None:
 def test_banded_sgbm_cancels_the_bias_in_its_full_size_band() -> None:
     camera = DRIVINGSTEREO_HALF.resized(440, 200)
     sample = render_pair(random_street_scene(5), camera, noise_std=1.0, seed=5)
-    window = search_window(camera, min_depth=1.5, max_depth=80.0)      # 192: banded at 48
-    banded, from_half, raw = banded_sgbm_disparity(sample.left, sample.right, camera, min_depth=1.5,
+    window = search_window(camera, min_depth=1.0, max_depth=80.0)      # 288: banded at 48
+    banded, from_half, raw = banded_sgbm_disparity(sample.left, sample.right, camera, min_depth=1.0,
                                                    max_depth=80.0, full_size_disparities=48, phases=2)
     band = sgbm_disparity(sample.left, sample.right, window.band(48), phases=2)
     plain = sgbm_disparity(sample.left, sample.right, window.band(48))
