@@ -26,6 +26,7 @@ from bench import (
     outside_scenes,
     runtimes,
     safety,
+    temporal,
 )
 
 
@@ -155,3 +156,9 @@ def test_rss_trend_reports_a_slope_only_from_enough_samples() -> None:
     assert 'slope +100.0 MiB/hour' in rss_trend(growing)
     assert 'slope +0.0 MiB/hour' in rss_trend([(t, 700.0) for t in range(0, 120, 10)])
     assert 'no slope' in rss_trend(growing, warm_up=80)          # 4 samples after the warm-up
+
+
+def test_temporal(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run(temporal, monkeypatch, '--speeds', '10', '--frames', '2', '--threads', '1')
+    out = capsys.readouterr().out
+    assert '| 10 m/s (seed 9100000) |' in out and '| all |' in out and 'fusion step:' in out
