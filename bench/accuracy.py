@@ -231,7 +231,7 @@ def methods_for(checkpoints: list[Path], *, min_depth: float, max_depth: float, 
         label = path.stem if path.parent.name == 'weights' else f'{path.parent.name}/{path.stem}'
         for suffix, options in variants:
             estimator = DepthEstimator.from_checkpoint(path, num_threads=threads, min_depth=min_depth,
-                                                       post=PostProcessing.bare(),
+                                                       post=PostProcessing.bare(), depth_mode='accurate',
                                                        max_depth=max_depth, **options)
 
             def predict(left: np.ndarray, right: np.ndarray, camera: StereoCamera, index: int,

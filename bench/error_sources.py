@@ -80,7 +80,8 @@ def main() -> int:
         frames, (low, high), title = motorcycle_frames(), (2.0, 6.0), 'Middlebury 2014 Motorcycle'
     for path in args.checkpoint:
         estimator = DepthEstimator.from_checkpoint(path, num_threads=args.threads, min_depth=low, max_depth=high,
-                                                   guidance='sgbm', occlusion_fill=not args.no_occlusion_fill)
+                                                   depth_mode='accurate', guidance='sgbm',
+                                                   occlusion_fill=not args.no_occlusion_fill)
         rows = error_sources(estimator, frames, min_depth=low, max_depth=high)
         print(f"{path}: {title}, {low:g}-{high:g} m, the node's defaults; metres\n")
         print('| pixels | share | default | classical | contribution: default | classical |')

@@ -31,7 +31,7 @@ def main() -> int:
     args = parser.parse_args()
     scene_set = load_set(args.set, aloe=None, photos=args.photos)
     low, high = scene_set.depth_range
-    estimator = DepthEstimator.from_checkpoint(DEFAULT_CHECKPOINT, num_threads=args.threads,
+    estimator = DepthEstimator.from_checkpoint(DEFAULT_CHECKPOINT, num_threads=args.threads, depth_mode='accurate',
                                                min_depth=low, max_depth=high)
     print('| scene | bin | default / SGBM | ' + ' | '.join(
         f'{part} (px, default, SGBM)' for part in ('hinted', 'replaced', 'confirmed', 'network', 'hole')) + ' |')

@@ -116,13 +116,14 @@ def methods_for(checkpoints: list[Path], frames: list[Frame], *, min_depth: floa
                             named = f' trust {trust:g}' if guided and mode == 'sgbm' and len(trusts) > 1 else ''
                             named += f' smoothing {smoothing:g}' if mode == 'sgbm' and len(smoothings) > 1 else ''
                             named += phase_label(count) if mode == 'sgbm' else ''
-                            estimator = DepthEstimator.from_checkpoint(path, **{
+                            estimator = DepthEstimator.from_checkpoint(path, depth_mode='accurate', **{
                                 **options, 'guidance': mode, 'hint_scale': scale, 'hint_trust': trust,
                                 'hint_smoothing': smoothing, 'hint_phases': count})  # type: ignore[arg-type]
                             methods[f'{label} guidance {mode}{suffix}{named}'] = network(estimator)
     if lidar and first_guided is not None:
         for mode, named in (('topic', ''), ('sgbm+topic', ' + SGBM')):
-            estimator = DepthEstimator.from_checkpoint(first_guided, **{**options, 'guidance': mode})  # type: ignore[arg-type]
+            estimator = DepthEstimator.from_checkpoint(first_guided, depth_mode='accurate',
+                                                       **{**options, 'guidance': mode})  # type: ignore[arg-type]
             methods[f'{first_guided.parent.name}/{first_guided.stem} LiDAR {lidar:.0%}{named}'] = network(estimator, lidar)
     return methods
 

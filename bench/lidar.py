@@ -95,7 +95,8 @@ def main() -> int:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
-    options = dict(min_depth=1.0, max_depth=80.0, hint_completion=False)
+    # depth_mode accurate: the default these tables were measured with (docs/benchmarks.md, "LiDAR").
+    options = dict(min_depth=1.0, max_depth=80.0, hint_completion=False, depth_mode='accurate')
     estimators = {mode: DepthEstimator.from_checkpoint(args.checkpoint, guidance=mode, **options)  # type: ignore[arg-type]
                   for mode in ('sgbm', 'topic', 'sgbm+topic')}
     errors: dict[str, Errors] = {REFERENCE: Errors()}

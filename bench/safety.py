@@ -94,12 +94,12 @@ def main() -> int:
     parser.add_argument('--threads', type=int, default=None)
     args = parser.parse_args()
     road = network_maps(DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.0,
-                                                       post=PostProcessing.bare(),
+                                                       post=PostProcessing.bare(), depth_mode='accurate',
                                                        max_depth=80.0),
                         outside_road_frames(args.road, photos=args.photos, first_seed=args.road_seed,
                                             noise=args.noise))
     moto = [] if args.no_motorcycle else network_maps(
-        DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.5,
+        DepthEstimator.from_checkpoint(args.checkpoint, num_threads=args.threads, min_depth=1.5, depth_mode='accurate',
                                        post=PostProcessing.bare(), max_depth=6.0), motorcycle_frames())
     print(f'{args.checkpoint}: {args.road} road scenes (seeds {args.road_seed}+, noise {args.noise:g} grey levels), '
           'range 1-80 m; Motorcycle 1.5-6 m\n')

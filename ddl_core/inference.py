@@ -115,7 +115,8 @@ class DepthEstimator:
     across edges, and then post-processed with the images and hints at that resolution) or at the
     network's (post-processed there). ``depth_mode`` (``fast``, ``balanced``, ``accurate``;
     ``ddl_core.depth_modes``) sets ``input_scale``, ``hint_phases`` and
-    ``hint_full_size_disparities`` where they are not given; None (the constructor's default): each
+    ``hint_full_size_disparities`` where they are not given (a ``post`` given keeps its own two);
+    None (the constructor's default): each
     at its own default, which are ``accurate``'s. ``from_checkpoint`` defaults to ``balanced``, as
     the node does. ``min_depth``/``max_depth``/``num_planes`` override the
     checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
@@ -156,9 +157,9 @@ class DepthEstimator:
             preset = mode_settings(depth_mode)
             if input_scale is _KEEP:
                 input_scale = preset['input_scale']
-            if hint_phases is _KEEP:
+            if hint_phases is _KEEP and post is None:       # an explicit post keeps its own
                 hint_phases = preset['hint_phases']
-            if hint_full_size_disparities is _KEEP:
+            if hint_full_size_disparities is _KEEP and post is None:
                 hint_full_size_disparities = preset['hint_full_size_disparities']
         self.depth_mode = depth_mode
         options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes,

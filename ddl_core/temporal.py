@@ -99,41 +99,45 @@ def warp_depth(depth: npt.ArrayLike, sigma: npt.ArrayLike, camera: StereoCamera,
 
 def _fuse(depth_a: npt.NDArray[np.float32], sigma_a: npt.NDArray[np.float32], depth_b: npt.NDArray[np.float32],
           sigma_b: npt.NDArray[np.float32], gate_sigma_b: npt.NDArray[np.float32], *,
-          gate: float) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
-    """1-D: (depth, sigma, fused) of a fused with b in inverse depth by inverse variance, where the
-    two agree within ``gate`` sigmas (b's sigma for the gate: ``gate_sigma_b``); a's elsewhere."""
+          gate: float) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.bool_],
+                                npt.NDArray[np.bool_]]:
+    """1-D: (depth, sigma, fused, agree) of a fused with b in inverse depth by inverse variance
+    where the two agree within ``gate`` sigmas (b's sigma for the gate: ``gate_sigma_b``) and b has
+    a weight (a finite ``sigma_b``); a's elsewhere. ``agree``: the gate's verdict alone."""
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
         q_a, q_b = 1.0 / depth_a, 1.0 / depth_b
         s_a, s_b = sigma_a * q_a * q_a, sigma_b * q_b * q_b           # d(1/Z) = dZ / Z^2
         s_gate = gate_sigma_b * q_b * q_b
-        agree = (np.abs(q_a - q_b) <= gate * np.sqrt(s_a * s_a + s_gate * s_gate)) & np.isfinite(s_b) & (s_b > 0) \
-            & (s_a > 0)
+        agree = np.abs(q_a - q_b) <= gate * np.sqrt(s_a * s_a + s_gate * s_gate)
+        fused = agree & np.isfinite(s_b) & (s_b > 0) & (s_a > 0)
         w_a, w_b = 1.0 / (s_a * s_a), 1.0 / (s_b * s_b)
         q = (q_a * w_a + q_b * w_b) / (w_a + w_b)
-        depth = np.where(agree, 1.0 / q, depth_a).astype(np.float32)
-        sigma = np.where(agree, depth * depth / np.sqrt(w_a + w_b), sigma_a).astype(np.float32)
-    return depth, sigma, agree
+        depth = np.where(fused, 1.0 / q, depth_a).astype(np.float32)
+        sigma = np.where(fused, depth * depth / np.sqrt(w_a + w_b), sigma_a).astype(np.float32)
+    return depth, sigma, fused, agree
 
 
 def fuse_inverse_depth(depth_a: FloatMap, sigma_a: FloatMap, depth_b: FloatMap, sigma_b: FloatMap, *,
                        gate: float) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_]]:
     """Inverse-variance fusion of two depth estimates (metres, 1-sigma) in inverse depth, where both
     are finite and agree within ``gate`` combined sigmas: (depth, sigma, fused). Elsewhere ``a``'s."""
-    return _fuse_maps(depth_a, sigma_a, depth_b, sigma_b, sigma_b, gate=gate)
+    depth, sigma, fused, _ = _fuse_maps(depth_a, sigma_a, depth_b, sigma_b, sigma_b, gate=gate)
+    return depth, sigma, fused
 
 
 def _fuse_maps(depth_a: FloatMap, sigma_a: FloatMap, depth_b: FloatMap, sigma_b: FloatMap, gate_sigma_b: FloatMap, *,
-               gate: float) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_]]:
+               gate: float) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
     """``_fuse`` on the pixels where both depths and sigmas are finite and positive (the rest: a's)."""
     a, b = depth_a.ravel(), depth_b.ravel()
     with np.errstate(invalid='ignore'):
         both = np.flatnonzero(np.isfinite(a) & np.isfinite(b) & (a > 0) & (b > 0) & np.isfinite(sigma_a.ravel()))
     depth, sigma = a.astype(np.float32, copy=True), sigma_a.ravel().astype(np.float32, copy=True)
-    fused = np.zeros(a.shape, bool)
+    fused, agree = np.zeros(a.shape, bool), np.zeros(a.shape, bool)
     if both.size:
-        depth[both], sigma[both], fused[both] = _fuse(a[both], sigma_a.ravel()[both], b[both], sigma_b.ravel()[both],
-                                                      gate_sigma_b.ravel()[both], gate=gate)
-    return depth.reshape(depth_a.shape), sigma.reshape(depth_a.shape), fused.reshape(depth_a.shape)
+        depth[both], sigma[both], fused[both], agree[both] = _fuse(
+            a[both], sigma_a.ravel()[both], b[both], sigma_b.ravel()[both], gate_sigma_b.ravel()[both], gate=gate)
+    shape = depth_a.shape
+    return depth.reshape(shape), sigma.reshape(shape), fused.reshape(shape), agree.reshape(shape)
 
 
 @dataclass
@@ -195,9 +199,10 @@ class TemporalFusion:
                 # The gate sees the history's own sigma; its weight is capped at (max_frames - 1) x the new set's.
                 capped = np.maximum(grown, new_sigma / np.float32(np.sqrt(self.max_frames - 1.0))) \
                     if self.max_frames > 1 else np.full(grown.shape, np.inf, np.float32)
-            fused_depth, fused_sigma, fused = _fuse_maps(new_depth, new_sigma, old_depth, capped, grown, gate=self.gate)
+            fused_depth, fused_sigma, fused, agree = _fuse_maps(new_depth, new_sigma, old_depth, capped, grown,
+                                                                gate=self.gate)
             with np.errstate(invalid='ignore'):
                 had = np.isfinite(old_depth) & np.isfinite(new_depth) & np.isfinite(new_sigma)
-            result = FusedDepth(fused_depth, fused_sigma, fused, had & ~fused)
+            result = FusedDepth(fused_depth, fused_sigma, fused, had & ~agree)
         self._depth, self._sigma, self._camera = result.depth, result.sigma, camera
         return result

@@ -139,8 +139,9 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
                         "'sgbm' hints: where SGBM answered but its further tests (phases, band) kept no hint, the "
                         "network's depth stays only within its uncertainty (+1 px) of SGBM's answer, else SGBM's "
                         'answer is published (ddl_core.postprocess.check_against_classical)', False, None),
-    'max_input_pixels': (4_000_000, 'reject sets whose network input (width x height x input_scale^2) exceeds '
-                         'this many pixels, before decoding them (memory)', False,
+    'max_input_pixels': (4_000_000, 'reject sets larger than this many pixels, before decoding them (memory): '
+                         'the image (SGBM hints and the post-processing at output_resolution input work on it), '
+                         'else the network input (width x height x input_scale^2)', False,
                          _int_range(1024, 100_000_000)),
     'occlusion_fill': (PostProcessing().occlusion_fill,
                        "with hints: a run of the network's depth between two published hints, farther on the left "

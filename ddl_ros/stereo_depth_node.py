@@ -152,6 +152,7 @@ class _StereoDepth:
                 self.declare_parameter(name, by_mode.get(name, spec.default), _descriptor(spec))
         overrides = getattr(self, '_parameter_overrides', {})
         self._explicit = {name for name in MODE_PARAMETERS if name in overrides}
+        self._mode_added: set[str] = set()
         self.add_pre_set_parameters_callback(self._expand_depth_mode)
         self.estimator = None      # type: ignore[assignment]
         self.adaptation: LiveAdaptation | None = None
@@ -300,12 +301,13 @@ class _StereoDepth:
         """Pre-set: a new depth_mode brings its values for the parameters it sets that were never
         given explicitly, in the same atomic change (so ``ros2 param get`` shows what runs)."""
         names = {change.name for change in changes}
-        self._explicit |= names & set(MODE_PARAMETERS)
         mode = next((change.value for change in changes if change.name == 'depth_mode'), None)
         if mode not in CHOICES['depth_mode']:
             return changes          # no mode change, or an invalid one: validation says why
         added = [Parameter(name, value=value) for name, value in mode_values(mode).items()
                  if name not in self._explicit and name not in names]
+        # Not explicit: set by the mode (marked in _apply_parameters, which sees only accepted changes).
+        self._mode_added = {parameter.name for parameter in added}
         return [*changes, *added]
 
     def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
@@ -331,6 +333,9 @@ class _StereoDepth:
             else:
                 text = repr(change.value)
             self.get_logger().info(f'parameter {change.name}: {text}')
+        # A governed parameter the user set (not the mode's expansion) keeps its value from now on.
+        self._explicit |= {change.name for change in changes if change.name in MODE_PARAMETERS} - self._mode_added
+        self._mode_added = set()
         estimator = self.estimator
         if estimator is None:
             return
@@ -385,11 +390,17 @@ class _StereoDepth:
             size = (int(left_msg.width), int(left_msg.height))
         if min(size) < _MIN_SIDE:
             raise DDLRosError(f'image {size[0]}x{size[1]} is too small for stereo depth (at least {_MIN_SIDE} px a side)')
-        pixels = size[0] * size[1] * self._params['input_scale'] ** 2
+        # SGBM's hints and the post-processing at the input's resolution work on the whole image.
+        full_size = self.estimator.guidance_mode() in ('sgbm', 'sgbm+topic') or \
+            self._params['output_resolution'] == 'input'
+        scale = 1.0 if full_size else self._params['input_scale']
+        pixels = size[0] * size[1] * scale ** 2
         if pixels > self._params['max_input_pixels']:
-            raise DDLRosError(f'image {size[0]}x{size[1]} is {pixels / 1e6:.1f} Mpx at input_scale '
-                              f'{self._params["input_scale"]:g}, over max_input_pixels '
-                              f'({self._params["max_input_pixels"] / 1e6:.1f} Mpx): lower input_scale')
+            raise DDLRosError(f'image {size[0]}x{size[1]} is {pixels / 1e6:.1f} Mpx'
+                              + ('' if full_size else f' at input_scale {scale:g}')
+                              + f', over max_input_pixels ({self._params["max_input_pixels"] / 1e6:.1f} Mpx)'
+                              + (': SGBM hints and the post-processing run at full size' if full_size
+                                 else ': lower input_scale'))
         if not isinstance(left_msg, CompressedImage):
             left, right = image_to_array(left_msg), image_to_array(right_msg)
         if left.shape != right.shape or left.dtype != right.dtype:

@@ -213,6 +213,9 @@ def test_depth_modes_set_their_options_and_explicit_ones_win(model: DDLNet, tmp_
     assert (explicit.input_scale, explicit.post.hint_phases) == (1.0, 3)
     assert explicit.post.hint_full_size_disparities == DEPTH_MODES['fast']['hint_full_size_disparities']
     assert DepthEstimator(model).input_scale == 1.0 and DepthEstimator(model).post == PostProcessing()   # no mode
+    kept = DepthEstimator.from_checkpoint(path, post=PostProcessing(hint_phases=3, hint_full_size_disparities=32))
+    assert (kept.post.hint_phases, kept.post.hint_full_size_disparities) == (3, 32)      # an explicit post wins
+    assert kept.input_scale == DEPTH_MODES['balanced']['input_scale']
     with pytest.raises(ValueError, match='depth_mode'):
         DepthEstimator(model, depth_mode='turbo')
     # input_scale is a setting like the others: swapped whole between frames.

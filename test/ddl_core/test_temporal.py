@@ -89,6 +89,7 @@ def test_noise_averages_out_over_frames_of_a_static_camera() -> None:
     alone.update(truth, sigma, CAMERA, None)
     again = alone.update(truth + 1.0, sigma, CAMERA, Motion())
     assert np.allclose(again.depth, truth + 1.0) and not again.fused.any()
+    assert not again.reset.any()                         # they agree: nothing disagreed, nothing was reset
 
 
 def test_a_moving_object_resets_instead_of_smearing_and_unknown_stays_unknown() -> None:

@@ -65,6 +65,13 @@ def test_depth_mode_sets_its_parameters_except_explicit_ones(context: Context, c
         assert effective() == ('accurate', accurate['input_scale'], 3, accurate['hint_full_size_disparities'])
         assert node.estimator.input_scale == accurate['input_scale']
         assert node.estimator.post.hint_full_size_disparities == accurate['hint_full_size_disparities']
+        assert not node.set_parameters([Parameter('input_scale', value=3.0)])[0].successful  # refused: out of range
+        assert not node.set_parameters([Parameter('guidance_full_size_disparities', value=40),
+                                        Parameter('min_depth', value=1.5)])[0].successful    # refused: not x16
+        assert node.set_parameters([Parameter('depth_mode', value='balanced')])[0].successful
+        assert effective() == ('balanced', balanced['input_scale'], 3, balanced['hint_full_size_disparities'])
+        assert node.set_parameters([Parameter('depth_mode', value='accurate')])[0].successful  # refusals pin nothing
+        assert effective() == ('accurate', accurate['input_scale'], 3, accurate['hint_full_size_disparities'])
         assert node.set_parameters([Parameter('input_scale', value=0.75)])[0].successful     # explicit from now on
         assert node.set_parameters([Parameter('depth_mode', value='fast')])[0].successful
         assert effective() == ('fast', 0.75, 3, DEPTH_MODES['fast']['hint_full_size_disparities'])
