@@ -196,6 +196,10 @@ class _StereoDepth:
         self._params = p
         self._checkpoint = checkpoint
         self._default_planes = self.estimator.model.config.num_planes
+        self._last_camera: StereoCamera | None = None
+        problem = self._backend_problem(p)
+        if problem:
+            raise ValueError(f'invalid parameter: {problem}')
         self.estimator.settings = settings_from_parameters(p, default_planes=self._default_planes)
         if p['adaptation.enabled']:
             if p['onnx_model']:
@@ -315,8 +319,29 @@ class _StereoDepth:
         lifecycle node is unconfigured: a value configure would reject is rejected now."""
         current = self._params if self.estimator is not None else \
             {name: self.get_parameter(name).value for name in PARAMETERS}
-        problem = check_parameters({**current, **{change.name: change.value for change in changes}})
+        proposed = {**current, **{change.name: change.value for change in changes}}
+        problem = check_parameters(proposed) or self._backend_problem(proposed)
         return SetParametersResult(successful=problem is None, reason=problem or '')
+
+    def _backend_problem(self, p: dict[str, Any]) -> str | None:
+        """What an exported graph (onnx_model) cannot run of these values: a trust head it does not
+        have, or a network input larger than its one size for the last images seen."""
+        estimator = self.estimator
+        if estimator is None or estimator.fixed_input_size is None:
+            return None
+        if getattr(estimator.model, 'guided', False) and p['hint_trust'] > 0:
+            return 'hint_trust > 0 needs the trust head, which an onnx_model does not have: use hint_trust 0'
+        camera = getattr(self, '_last_camera', None)
+        if camera is not None:
+            network = estimator.network_camera(camera, estimator.with_changes(input_scale=float(p['input_scale'])))
+            multiple = estimator.model.config.size_multiple
+            height, width = -(-network.height // multiple) * multiple, -(-network.width // multiple) * multiple
+            fixed_height, fixed_width = estimator.fixed_input_size
+            if height > fixed_height or width > fixed_width:
+                return (f'input_scale {p["input_scale"]:g} gives a {network.width}x{network.height} network input for '
+                        f'the {camera.width}x{camera.height} images, larger than the onnx_model\'s '
+                        f'{fixed_width}x{fixed_height}: export it at that size or keep a smaller input_scale')
+        return None
 
     def _apply_parameters(self, changes: list[Parameter]) -> None:
         """Post-set: the accepted values take effect from the next set on, all at once (one
@@ -412,6 +437,7 @@ class _StereoDepth:
         if problem:
             raise CalibrationError(problem)
         self._say_unseen(camera)
+        self._last_camera = camera
         fixed = self.estimator.fixed_input_size
         if fixed is not None:
             # An exported graph has one input size; a much smaller network input is padded up to it,

@@ -543,3 +543,28 @@ def test_the_parameter_table_is_read_without_a_node() -> None:
     assert check_parameters(values) is None
     assert 'min_depth' in (check_parameters({**values, 'min_depth': 90.0}) or '')
     assert PARAMETERS['num_planes'].range is not None and PARAMETERS['num_planes'].range.high == 512
+
+
+def test_an_onnx_model_refuses_what_it_cannot_run(context: Context, tmp_path: Path) -> None:
+    """An exported graph has one input size and no trust head: a change it could not run is refused
+    at set time, not failed on every set."""
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF
+    from ddl_core.onnx_backend import export_onnx
+    torch.manual_seed(0)
+    path = export_onnx(DDLNet(preset('fast').replace(num_planes=8, guidance='hints')), tmp_path / 'guided.onnx',
+                       height=64, width=128)
+    node = StereoDepthNode(context=context, parameter_overrides=[Parameter('onnx_model', value=str(path))])
+    try:
+        refused = node.set_parameters([Parameter('hint_trust', value=0.5)])[0]
+        assert not refused.successful and 'trust head' in refused.reason
+        node._last_camera = DRIVINGSTEREO_HALF.resized(256, 128)      # balanced: 128x64, the export's size
+        refused = node.set_parameters([Parameter('input_scale', value=1.0)])[0]
+        assert not refused.successful and 'larger than the onnx_model' in refused.reason
+        assert not node.set_parameters([Parameter('depth_mode', value='accurate')])[0].successful   # its 1.0 too
+        assert node.set_parameters([Parameter('depth_mode', value='fast')])[0].successful           # 0.4: smaller
+    finally:
+        node.shutdown()
+        node.destroy_node()
+    with pytest.raises(ValueError, match='trust head'):
+        StereoDepthNode(context=context, parameter_overrides=[Parameter('onnx_model', value=str(path)),
+                                                             Parameter('hint_trust', value=0.5)])
