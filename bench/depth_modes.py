@@ -20,16 +20,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 import cv2
-import numpy as np
 import torch
 
-from bench.heldout import HELD_OUT, SELECTION, Method, Tally, goal_lines, load_set, run_set, set_table
+from bench.heldout import HELD_OUT, SELECTION, Tally, goal_lines, load_set, methods_for, run_set, set_table
 from bench.outside_scenes import DEFAULT_PHOTOS
 from ddl_core.baselines import sgbm_depth, sgbm_disparity
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.depth_modes import DEPTH_MODES
-from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
 from ddl_core.search_window import SearchWindow
 
@@ -61,24 +59,6 @@ def time_modes(checkpoint: Path, *, modes: list[str], rounds: int, threads: int 
     return {name: statistics.median(values) for name, values in seconds.items()}
 
 
-def mode_methods(checkpoint: Path, depth_range: tuple[float, float], *, modes: list[str],
-                 threads: int | None) -> dict[str, Method]:
-    low, high = depth_range
-
-    def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
-        return sgbm_depth(left, right, camera, min_depth=low, max_depth=high)
-    methods: dict[str, Method] = {'SGBM': sgbm}
-    for mode in modes:
-        estimator = DepthEstimator.from_checkpoint(checkpoint, depth_mode=mode, num_threads=threads,
-                                                   min_depth=low, max_depth=high)
-
-        def network(left: np.ndarray, right: np.ndarray, camera: StereoCamera,
-                    estimator: DepthEstimator = estimator) -> np.ndarray:
-            return estimator.predict(left, right, camera).depth
-        methods[mode] = network
-    return methods
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--checkpoint', type=Path, default=DEFAULT_CHECKPOINT)
@@ -103,7 +83,8 @@ def main() -> int:
     for name in args.sets:
         scene_set = load_set(name, aloe=args.aloe, photos=args.photos)
         role = 'selection' if name in SELECTION else 'held out'
-        methods = mode_methods(args.checkpoint, scene_set.depth_range, modes=args.modes, threads=args.threads)
+        methods = methods_for(args.checkpoint, scene_set.depth_range, threads=args.threads, with_default=False,
+                              variants=[(mode, {'depth_mode': mode}) for mode in args.modes])
         overall, bins, ms = run_set(scene_set, methods)
         print(set_table(scene_set, overall, ms).replace('### ', f'### [{role}] ', 1) + '\n', flush=True)
         for method, tally in overall.items():

@@ -226,7 +226,9 @@ def save_frames(scene_set: SceneSet, folder: Path) -> None:
 
 
 def methods_for(checkpoint: Path, depth_range: tuple[float, float], *, threads: int | None,
-                variants: list[tuple[str, dict[str, Any]]]) -> dict[str, Method]:
+                variants: list[tuple[str, dict[str, Any]]], with_default: bool = True) -> dict[str, Method]:
+    """SGBM (every table's reference), then with ``with_default`` the default's hints alone and the
+    default, then the variants: estimators with those options."""
     low, high = depth_range
 
     def sgbm(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
@@ -235,8 +237,10 @@ def methods_for(checkpoint: Path, depth_range: tuple[float, float], *, threads: 
     def hints_alone(left: np.ndarray, right: np.ndarray, camera: StereoCamera) -> np.ndarray:
         return sgbm_hints(left, right, camera, min_depth=low, max_depth=high).depth
 
-    methods: dict[str, Method] = {'SGBM': sgbm, 'SGBM in range, smoothed': hints_alone}
-    for label, options in [('default', {}), *variants]:
+    methods: dict[str, Method] = {'SGBM': sgbm}
+    if with_default:
+        methods['SGBM in range, smoothed'] = hints_alone
+    for label, options in [*([('default', {})] if with_default else []), *variants]:
         estimator = DepthEstimator.from_checkpoint(checkpoint, num_threads=threads, min_depth=low, max_depth=high,
                                                    **options)
 

@@ -25,10 +25,9 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
-__all__ = ['DEFAULT_DEPTH_MODE', 'DEPTH_MODES', 'MODE_SETTINGS', 'mode_settings']
+__all__ = ['DEFAULT_DEPTH_MODE', 'DEPTH_MODES', 'mode_settings']
 
-#: The estimator's keyword options a mode sets.
-MODE_SETTINGS = ('input_scale', 'hint_phases', 'hint_full_size_disparities')
+#: Per mode, the estimator's keyword options it sets (every mode the same ones).
 DEPTH_MODES: Mapping[str, Mapping[str, Any]] = MappingProxyType({
     'fast': MappingProxyType({'input_scale': 0.4, 'hint_phases': 1, 'hint_full_size_disparities': 48}),
     'balanced': MappingProxyType({'input_scale': 0.5, 'hint_phases': 2, 'hint_full_size_disparities': 64}),

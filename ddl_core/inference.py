@@ -146,7 +146,6 @@ class DepthEstimator:
                  subpixel_radius: int | object = _KEEP, guidance: str | object = _KEEP,
                  hint_scale: float | object = _KEEP, hint_smoothing: float | object = _KEEP,
                  hint_full_size_disparities: int | object = _KEEP, hint_phases: int | object = _KEEP,
-
                  hint_agreement: float | object = _KEEP, hint_trust: float | object = _KEEP,
                  classical_check: bool | object = _KEEP, classical_tolerance: float | object = _KEEP,
                  hint_texture_margin: int | object = _KEEP, hint_texture_colour: float | object = _KEEP,
@@ -161,14 +160,12 @@ class DepthEstimator:
                 hint_phases = preset['hint_phases']
             if hint_full_size_disparities is _KEEP and post is None:
                 hint_full_size_disparities = preset['hint_full_size_disparities']
-        self.depth_mode = depth_mode
         options = dict(max_scale_uncertainty=max_scale_uncertainty, fill_holes=fill_holes,
                        occlusion_fill=occlusion_fill, min_texture=min_texture,
                        texture_margin=texture_margin, texture_noise_ratio=texture_noise_ratio,
                        max_photometric_error=max_photometric_error, subpixel_radius=subpixel_radius,
                        guidance=guidance, hint_scale=hint_scale, hint_smoothing=hint_smoothing,
                        hint_full_size_disparities=hint_full_size_disparities, hint_phases=hint_phases,
-
                        hint_agreement=hint_agreement, hint_trust=hint_trust,
                        classical_check=classical_check, classical_tolerance=classical_tolerance,
                        hint_texture_margin=hint_texture_margin, hint_texture_colour=hint_texture_colour,
@@ -280,6 +277,13 @@ class DepthEstimator:
         width = max(multiple, int(round(camera.width * scale)))
         height = max(multiple, int(round(camera.height * scale)))
         return camera.resized(width, height)
+
+    def network_input_size(self, camera: StereoCamera, settings: DepthSettings | None = None) -> tuple[int, int]:
+        """(height, width) of the network's input for ``camera``'s images: after ``input_scale``,
+        padded up to the model's size multiple (not to an ONNX export's fixed size)."""
+        network = self.network_camera(camera, settings)
+        multiple = self.model.config.size_multiple
+        return -(-network.height // multiple) * multiple, -(-network.width // multiple) * multiple
 
     def depth_planes(self, camera: StereoCamera, settings: DepthSettings | None = None) -> torch.Tensor:
         """(1, D) plane depths for ``camera`` (the network's), from the settings' range and count."""

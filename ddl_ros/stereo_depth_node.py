@@ -333,12 +333,11 @@ class _StereoDepth:
             return 'hint_trust > 0 needs the trust head, which an onnx_model does not have: use hint_trust 0'
         camera = getattr(self, '_last_camera', None)
         if camera is not None:
-            network = estimator.network_camera(camera, estimator.with_changes(input_scale=float(p['input_scale'])))
-            multiple = estimator.model.config.size_multiple
-            height, width = -(-network.height // multiple) * multiple, -(-network.width // multiple) * multiple
+            height, width = estimator.network_input_size(
+                camera, estimator.with_changes(input_scale=float(p['input_scale'])))
             fixed_height, fixed_width = estimator.fixed_input_size
             if height > fixed_height or width > fixed_width:
-                return (f'input_scale {p["input_scale"]:g} gives a {network.width}x{network.height} network input for '
+                return (f'input_scale {p["input_scale"]:g} gives a {width}x{height} network input for '
                         f'the {camera.width}x{camera.height} images, larger than the onnx_model\'s '
                         f'{fixed_width}x{fixed_height}: export it at that size or keep a smaller input_scale')
         return None
@@ -442,13 +441,12 @@ class _StereoDepth:
         if fixed is not None:
             # An exported graph has one input size; a much smaller network input is padded up to it,
             # costing the full size's time for the smaller image's depth.
-            network = self.estimator.network_camera(camera)
-            multiple = self.estimator.model.config.size_multiple
-            if network.height + multiple <= fixed[0] or network.width + multiple <= fixed[1]:
+            height, width = self.estimator.network_input_size(camera)
+            if height < fixed[0] or width < fixed[1]:        # padded up by a whole size multiple or more
                 self._warn_throttled(f'onnx_model takes {fixed[1]}x{fixed[0]}, the network input at input_scale '
-                                     f'{self.estimator.input_scale:g} is {network.width}x{network.height} (padded): '
-                                     f'export it at that size (ddl-export --width {network.width} --height '
-                                     f'{network.height}) or set input_scale to match', key='onnx_size')
+                                     f'{self.estimator.input_scale:g} is {width}x{height} (padded): export it at '
+                                     f'that size (ddl-export --width {width} --height {height}) or set input_scale '
+                                     'to match', key='onnx_size')
         hints = self._topic_hints(stereo_set.stamp, left_msg.header.frame_id, camera) \
             if self.estimator.guidance_mode() in ('topic', 'sgbm+topic') else None
         settled = self.estimator.formats.chosen
@@ -561,7 +559,7 @@ class _StereoDepth:
         values.append(KeyValue(key='time_jumps', value=str(self.sync.time_jumps)))
         ages = [age for age in (buffer.age(now) for buffer in self._hints.values()) if age is not None]
         values += [KeyValue(key='depth_mode', value=str(self._params['depth_mode'])),
-                   *(KeyValue(key=name, value=str(self._params[name]).lower()) for name in MODE_PARAMETERS),
+                   *(KeyValue(key=name, value=str(self._params[name])) for name in MODE_PARAMETERS),
                    KeyValue(key='guidance', value=self.estimator.guidance_mode()),
                    KeyValue(key='memory_format', value=self.estimator.memory_format_in_use),
                    KeyValue(key='hint_density', value=f'{self.last_hint_density:.3f}'),
