@@ -8,7 +8,7 @@ from ddl_ros.parameters import PARAMETERS
 
 __all__ = ['parameter_table']
 
-_TYPES = {'str': 'string', 'float': 'double', 'int': 'integer', 'bool': 'bool'}
+_TYPES = {'str': 'string', 'float': 'double', 'int': 'integer', 'bool': 'bool', 'list': 'double array'}
 
 
 def _shown(value: object) -> str:

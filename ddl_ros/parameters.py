@@ -6,6 +6,7 @@
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,6 +16,7 @@ from ddl_core.inference import NODE_DEFAULTS, DepthSettings
 from ddl_core.memory_format import MEMORY_FORMATS
 from ddl_core.postprocess import PostProcessing
 from ddl_ros.conversions import MAX_16UC1_DEPTH
+from ddl_ros.odometry import OPTICAL_IN_BASE, TEMPORAL_MODES
 
 __all__ = ['CHOICES', 'MODE_PARAMETERS', 'PARAMETERS', 'ParameterSpec', 'ValueRange', 'check_parameters',
            'mode_values', 'settings_from_parameters']
@@ -155,6 +157,21 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
     'hint_max_age_sec': (0.05, 'a hint message is paired with the set of the nearest stamp within this many '
                          'seconds; one farther off is stale: not used, counted in the diagnostics', False,
                          _float_range(0.0, 10.0)),
+    'temporal.mode': ('off', "depth over time: 'off'; 'static' (a camera that does not move); 'odometry' "
+                      '(nav_msgs/Odometry on odom, the camera at temporal.camera_pose in its child frame): each '
+                      'set is fused with the last ones, moved by the motion, by uncertainty; where they disagree '
+                      '(a moving object) the new set wins; a hole is never filled from history (ddl_core.temporal)',
+                      False, None),
+    'temporal.max_frames': (10, 'history strength: the most sets of history that count (1 = the set alone; '
+                            "ZED's depth_stabilization as a frame count)", False, _int_range(1, 100)),
+    'temporal.camera_pose': (list(OPTICAL_IN_BASE), 'x y z qx qy qz qw of the left camera optical frame in the '
+                             "odometry's child frame (base_link; REP 103); the default: at its origin, looking "
+                             'along its x axis', False, None),
+    'temporal.odom_max_age_sec': (0.1, 'odometry farther than this from a set\'s stamp is not used: the history '
+                                  'restarts (a throttled warning); messages around the stamp are interpolated',
+                                  False, _float_range(0.0, 10.0)),
+    'temporal.max_speed': (60.0, 'm/s; a faster motion between two sets is an odometry jump: the history restarts',
+                           False, _float_range(0.1, 1000.0)),
     'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
                    'their uncertainty is +inf', False, None),
     'adaptation.enabled': (False, 'adapt the network to this camera while running (SGBM proxy labels); '
@@ -185,7 +202,8 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
                               _float_range(0.0, 5000.0)),
 }
 CHOICES = {'depth_mode': tuple(DEPTH_MODES), 'memory_format': MEMORY_FORMATS, 'output_resolution': ('input', 'network'),
-           'depth_encoding': ('32FC1', '16UC1'), 'image_transport': ('raw', 'compressed'), 'guidance': GUIDANCE_MODES}
+           'depth_encoding': ('32FC1', '16UC1'), 'image_transport': ('raw', 'compressed'), 'guidance': GUIDANCE_MODES,
+           'temporal.mode': TEMPORAL_MODES}
 PARAMETERS: dict[str, ParameterSpec] = {name: ParameterSpec(*entry) for name, entry in _TABLE.items()}
 
 
@@ -221,4 +239,9 @@ def check_parameters(p: dict[str, Any]) -> str | None:
         # Refused, not clipped: 0 means "no estimate" in 16UC1, so far depth would vanish.
         return (f'depth_encoding 16UC1 (uint16 millimetres) holds depth up to {MAX_16UC1_DEPTH} m, '
                 f'but max_depth is {p["max_depth"]:g}: set max_depth <= {MAX_16UC1_DEPTH} or use 32FC1')
+    pose = list(p['temporal.camera_pose'])
+    if len(pose) != 7 or not all(math.isfinite(value) for value in pose):
+        return f'temporal.camera_pose must be 7 finite numbers (x y z qx qy qz qw), got {pose}'
+    if math.sqrt(sum(value * value for value in pose[3:])) < 1e-6:
+        return f'temporal.camera_pose has a zero quaternion {pose[3:]}: the identity is 0 0 0 1'
     return None

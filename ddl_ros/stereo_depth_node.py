@@ -20,6 +20,7 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -38,6 +39,7 @@ from ddl_core.geometry import StereoCamera, range_problem
 from ddl_core.guidance import Hints, depth_hints, points_to_hints
 from ddl_core.inference import DepthEstimator
 from ddl_core.search_window import search_window
+from ddl_core.temporal import TemporalFusion
 from ddl_ros.conversions import (
     camera_from_infos,
     camera_info_from_camera,
@@ -56,6 +58,7 @@ from ddl_ros.errors import CalibrationError, ConversionError, DDLRosError
 from ddl_ros.hint_buffer import HintBuffer
 from ddl_ros.live_adaptation import LiveAdaptation
 from ddl_ros.node_stats import NodeStats
+from ddl_ros.odometry import MotionSource, OdometryBuffer, pose_matrix
 from ddl_ros.parameters import (
     CHOICES,
     MODE_PARAMETERS,
@@ -80,6 +83,16 @@ def _hint_tolerance_ns(p: dict[str, Any]) -> int:
     tolerance where that is wider."""
     sync = p['sync_tolerance_sec'] if p['approximate_sync'] else 0.0
     return int(round(max(p['hint_max_age_sec'], sync) * 1e9))
+
+
+def _temporal_from(p: dict[str, Any], odometry: OdometryBuffer) -> tuple[MotionSource, TemporalFusion] | None:
+    """The motion source and the fusion of the temporal.* parameters (a new history), or None when off."""
+    if p['temporal.mode'] == 'off':
+        return None
+    source = MotionSource(mode=p['temporal.mode'], camera_in_base=[float(v) for v in p['temporal.camera_pose']],
+                          max_age_sec=p['temporal.odom_max_age_sec'], max_speed=p['temporal.max_speed'],
+                          odometry=odometry)
+    return source, TemporalFusion(max_frames=p['temporal.max_frames'])
 
 
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -242,6 +255,13 @@ class _StereoDepth:
         self.last_hint_density = 0.0
         self.last_hint_completed = 0.0        # the share of pixels whose depth came from, or was fused with, the topic's hints
         self.last_hint_outliers = 0
+        # Depth over time: one odometry buffer for the node's life; the source and the fusion are
+        # rebuilt (the history restarts) when a temporal.* parameter changes.
+        self._odometry = OdometryBuffer()
+        self._temporal = _temporal_from(p, self._odometry)
+        self.temporal_restarts = 0         # sets whose history restarted for want of a motion
+        self.last_temporal_fused = 0.0     # the share of the last set's pixels fused with history
+        self.last_temporal_reset = 0.0     # ... where history disagreed and restarted (a moving object)
 
     def _activate(self) -> None:
         """Subscribe and start the inference worker and the diagnostics timer."""
@@ -263,6 +283,9 @@ class _StereoDepth:
             self._own_subscriptions.append(self.create_subscription(
                 kind, f'hints/{name}', lambda msg, buffer=buffer: buffer.add(stamp_ns(msg.header.stamp), msg),
                 qos_in, qos_overriding_options=overridable))
+        qos_odometry = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self._own_subscriptions.append(self.create_subscription(
+            Odometry, 'odom', self._odometry_received, qos_odometry, qos_overriding_options=overridable))
         self._stop.clear()
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker.start()
@@ -367,6 +390,8 @@ class _StereoDepth:
         estimator.settings = settings_from_parameters(proposed, default_planes=self._default_planes)
         for buffer in self._hints.values():
             buffer.tolerance_ns = _hint_tolerance_ns(proposed)
+        if any(proposed[name] != self._params[name] for name in proposed if name.startswith('temporal.')):
+            self._temporal = _temporal_from(proposed, self._odometry)      # one assignment: the worker's next set
         self._params = proposed
 
     # --- input -----------------------------------------------------------------------------------
@@ -390,6 +415,14 @@ class _StereoDepth:
                 self.stats.count_set_in()
                 self._latest.put(stereo_set)
         return receive
+
+    def _odometry_received(self, msg: Odometry) -> None:
+        pose = msg.pose.pose
+        try:
+            self._odometry.add(stamp_ns(msg.header.stamp), _pose_matrix(pose))
+        except ValueError as error:           # a zero quaternion: no pose, said, not a crash
+            self.errors['odometry_ValueError'] += 1
+            self._error_throttled(f'odometry at {stamp_ns(msg.header.stamp)} not used: {error}', key='odometry')
 
     # --- inference -------------------------------------------------------------------------------
     def _work(self) -> None:
@@ -451,6 +484,18 @@ class _StereoDepth:
             if self.estimator.guidance_mode() in ('topic', 'sgbm+topic') else None
         settled = self.estimator.formats.chosen
         result = self.estimator.predict(left, right, camera, hints=hints)
+        depth, uncertainty = result.depth, result.scale_uncertainty
+        temporal = self._temporal        # read once: a parameter change swaps it whole
+        if temporal is not None:
+            source, fusion = temporal
+            motion, reason = source.motion_for(stereo_set.stamp)
+            if reason is not None:
+                self.temporal_restarts += 1
+                self._warn_throttled(f'depth over time: the set at {stereo_set.stamp * 1e-9:.3f} s is single-frame, '
+                                     f'history restarts: {reason}', key='temporal')
+            fused = fusion.update(depth, uncertainty, result.camera, motion)
+            depth, uncertainty = fused.depth, fused.sigma
+            self.last_temporal_fused, self.last_temporal_reset = float(fused.fused.mean()), float(fused.reset.mean())
         if settled is None and self.estimator.formats.chosen is not None:      # once, when auto decides
             self.get_logger().info(f'memory format: {self.estimator.formats.chosen} (network ms on this CPU: '
                                    + ', '.join(f'{name} {seconds * 1000:.0f}' for name, seconds
@@ -462,18 +507,18 @@ class _StereoDepth:
             self.adaptation.offer(to_rgb8(left), to_rgb8(right), camera)
         header = left_msg.header
         p = self._params
-        self.depth_pub.publish(depth_to_image(result.depth, header, encoding=p['depth_encoding']))
+        self.depth_pub.publish(depth_to_image(depth, header, encoding=p['depth_encoding']))
         self.depth_info_pub.publish(camera_info_from_camera(result.camera, header))
         if self.uncertainty_pub.get_subscription_count():
-            self.uncertainty_pub.publish(depth_to_image(result.scale_uncertainty, header))
+            self.uncertainty_pub.publish(depth_to_image(uncertainty, header))
         if self.points_pub.get_subscription_count():
             colour = cloud_colours(left, result.camera) if p['point_cloud.use_color'] else None
             self.points_pub.publish(depth_to_pointcloud(
-                result.depth, result.camera, header, rgb=colour, stride=p['point_cloud.stride'],
+                depth, result.camera, header, rgb=colour, stride=p['point_cloud.stride'],
                 max_depth=p['point_cloud.max_depth'] or result.max_depth))
         if self.disparity_pub.get_subscription_count():
             self.disparity_pub.publish(depth_to_disparity_image(
-                result.depth, result.camera, header, min_depth=result.min_depth, max_depth=result.max_depth))
+                depth, result.camera, header, min_depth=result.min_depth, max_depth=result.max_depth))
         self.stats.count_published(time.perf_counter() - started)
 
     def _adaptation_verdict(self, kept: bool, current: float, candidate: float) -> None:
@@ -567,7 +612,11 @@ class _StereoDepth:
                    KeyValue(key='hints_missing', value=str(self.hints_missing)),
                    KeyValue(key='hints_stale', value=str(self.hints_stale)),
                    KeyValue(key='hint_completed_share', value=f'{self.last_hint_completed:.3f}'),
-                   KeyValue(key='hint_outliers', value=str(self.last_hint_outliers))]
+                   KeyValue(key='hint_outliers', value=str(self.last_hint_outliers)),
+                   KeyValue(key='temporal_mode', value=str(self._params['temporal.mode'])),
+                   KeyValue(key='temporal_fused_share', value=f'{self.last_temporal_fused:.3f}'),
+                   KeyValue(key='temporal_reset_share', value=f'{self.last_temporal_reset:.3f}'),
+                   KeyValue(key='temporal_restarts', value=str(self.temporal_restarts))]
         if self.adaptation is not None:
             values += [KeyValue(key='adaptation_steps', value=str(self.adaptation.steps)),
                        KeyValue(key='adaptation_loss', value=f'{self.adaptation.last_loss:.4f}'),
@@ -618,6 +667,12 @@ class _StereoDepth:
         if self.adaptation is not None:
             self.adaptation.stop()
             self.adaptation = None
+
+
+def _pose_matrix(pose: Any) -> Any:
+    """4x4 of a geometry_msgs/Pose."""
+    return pose_matrix((pose.position.x, pose.position.y, pose.position.z),
+                       (pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w))
 
 
 class StereoDepthNode(_StereoDepth, Node):

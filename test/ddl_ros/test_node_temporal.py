@@ -1,0 +1,129 @@
+"""Depth over time through the node (issue 29): odometry in, fused depth out, single-frame when the motion is unknown."""
+from __future__ import annotations
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from ddl_core.checkpoint import DEFAULT_CHECKPOINT
+from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, StereoSample, render_sequence
+from ddl_core.temporal import Motion, TemporalFusion
+from ddl_ros.bagtools import StereoFrame, _stereo_messages
+from ddl_ros.conversions import depth_image_to_array, stamp_msg
+from ddl_ros.stereo_depth_node import StereoDepthNode
+from ddl_ros.sync import StereoSet
+
+CAMERA = DRIVINGSTEREO_HALF.resized(220, 100)
+PERIOD = 100_000_000        # 10 Hz
+START = 7_000_000_000
+
+
+def _set(sample: StereoSample, stamp: int) -> StereoSet:
+    messages = dict(_stereo_messages(StereoFrame(stamp_ns=stamp, left=sample.left, right=sample.right, camera=CAMERA)))
+    return StereoSet(stamp=stamp, left=messages['/left/image_rect'], right=messages['/right/image_rect'],
+                     left_info=messages['/left/camera_info'], right_info=messages['/right/camera_info'])
+
+
+def _odometry(stamp: int, forward: float) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = stamp_msg(stamp)
+    msg.header.frame_id, msg.child_frame_id = 'odom', 'base_link'
+    msg.pose.pose.position.x = forward
+    msg.pose.pose.orientation.w = 1.0
+    return msg
+
+
+def _node(context: Context, mode: str) -> tuple[StereoDepthNode, list[np.ndarray], list[np.ndarray], list[str]]:
+    node = StereoDepthNode(context=context, parameter_overrides=[
+        Parameter('checkpoint', value=str(DEFAULT_CHECKPOINT)), Parameter('num_threads', value=1),
+        Parameter('memory_format', value='contiguous'), Parameter('temporal.mode', value=mode)])
+    depths: list[np.ndarray] = []
+    sigmas: list[np.ndarray] = []
+    warnings: list[str] = []
+    node.depth_pub.publish = lambda msg: depths.append(depth_image_to_array(msg))          # type: ignore[method-assign]
+    node.uncertainty_pub.get_subscription_count = lambda: 1                                # type: ignore[method-assign]
+    node.uncertainty_pub.publish = lambda msg: sigmas.append(depth_image_to_array(msg))    # type: ignore[method-assign]
+    node._warn_throttled = lambda text, *, key: warnings.append(text)                      # type: ignore[method-assign]
+    return node, depths, sigmas, warnings
+
+
+def test_odometry_moves_the_history_and_a_missing_or_late_one_falls_back_to_single_frame(context: Context) -> None:
+    speed = 10.0
+    samples = list(render_sequence(5, seed=9_200_000, camera=CAMERA, speed=speed, frame_rate=10.0))
+    node, depths, sigmas, warnings = _node(context, 'odometry')
+    try:
+        assert node.set_parameters([Parameter('temporal.odom_max_age_sec', value=0.05)])[0].successful
+        for stamp in range(START, START + 2 * PERIOD + 1, PERIOD // 5):      # 50 Hz up to the third set
+            node._odometry_received(_odometry(stamp, speed * (stamp - START) * 1e-9))
+        for index in range(3):
+            node._process(_set(samples[index], START + index * PERIOD))
+        assert not warnings and node.temporal_restarts == 0
+        assert node.last_temporal_fused > 0.3
+        single = node.estimator.predict(samples[2].left, samples[2].right, CAMERA)
+        both = np.isfinite(depths[2]) & np.isfinite(single.depth)
+        fused = both & (sigmas[2] < single.scale_uncertainty * 0.99)       # history lowered the uncertainty there
+        assert fused.mean() > 0.3
+        truth = samples[2].depth
+        # History makes the depth better where it was fused in.
+        assert np.nanmean(np.abs(depths[2] - truth)[fused]) < np.nanmean(np.abs(single.depth - truth)[fused])
+        # Moved by the odometry's motion: 1 m forward a set (the library's fusion with that motion
+        # gives the same depth; the opposite motion does not).
+        def fused_with(step: float) -> np.ndarray:
+            fusion = TemporalFusion(max_frames=10)
+            for index in range(3):
+                result = node.estimator.predict(samples[index].left, samples[index].right, CAMERA)
+                motion = Motion(translation=np.array([0.0, 0.0, step])) if index else None
+                out = fusion.update(result.depth, result.scale_uncertainty, CAMERA, motion)
+            return out.depth
+
+        def differ(a: np.ndarray, b: np.ndarray) -> float:
+            return float((~np.isclose(a, b, rtol=1e-4, equal_nan=True)).mean())
+
+        assert differ(depths[2], fused_with(-1.0)) < 0.002 and differ(depths[2], fused_with(1.0)) > 0.05
+        # A jump (odometry reset 50 m back while the car went on): single-frame, said, counted; not a smear.
+        node._odometry_received(_odometry(START + 3 * PERIOD, -50.0))
+        node._process(_set(samples[3], START + 3 * PERIOD))
+        assert node.temporal_restarts == 1 and node.last_temporal_fused == 0.0
+        assert len(warnings) == 1 and 'single-frame' in warnings[0] and 'faster than temporal.max_speed' in warnings[0]
+        alone = node.estimator.predict(samples[3].left, samples[3].right, CAMERA).depth
+        np.testing.assert_allclose(depths[3], alone, rtol=1e-5)       # (the memory format alternates: float noise)
+        # The fifth set has no odometry near it (the last is 0.1 s old, beyond 0.05): single-frame again.
+        node._process(_set(samples[4], START + 4 * PERIOD))
+        assert node.temporal_restarts == 2 and node.last_temporal_fused == 0.0
+        assert 'odom_max_age_sec' in warnings[-1]
+        np.testing.assert_allclose(depths[4], node.estimator.predict(samples[4].left, samples[4].right, CAMERA).depth,
+                                   rtol=1e-5)
+        node._publish_diagnostics()
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_a_static_camera_averages_and_the_mode_changes_at_run_time(context: Context) -> None:
+    samples = list(render_sequence(3, seed=9_200_001, camera=CAMERA, speed=0.0, frame_rate=10.0))   # noise differs
+    node, depths, sigmas, warnings = _node(context, 'off')
+    diagnostics: list = []
+    node.diagnostics_pub.publish = diagnostics.append                                    # type: ignore[method-assign]
+    try:
+        node._process(_set(samples[0], START))
+        node._process(_set(samples[1], START + PERIOD))
+        assert node.last_temporal_fused == 0.0           # off: each set alone
+        assert node.set_parameters([Parameter('temporal.mode', value='static')])[0].successful
+        for index in range(3):
+            node._process(_set(samples[index], START + (2 + index) * PERIOD))
+        assert node.last_temporal_fused > 0.5 and not warnings
+        # Three sets of a still camera: sigma about 1/sqrt(3) of one set's where all three agree.
+        single = node.estimator.predict(samples[2].left, samples[2].right, CAMERA).scale_uncertainty
+        with np.errstate(invalid='ignore'):
+            ratio = np.nanmedian(sigmas[-1] / single)
+        assert 0.45 < ratio < 0.75
+        node._publish_diagnostics()
+        values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+        assert values['temporal_mode'] == 'static' and float(values['temporal_fused_share']) > 0.5
+        assert not node.set_parameters([Parameter('temporal.mode', value='sometimes')])[0].successful
+        assert not node.set_parameters([Parameter('temporal.camera_pose', value=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+                                        ])[0].successful
+    finally:
+        node.shutdown()
+        node.destroy_node()
