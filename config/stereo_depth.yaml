@@ -41,10 +41,10 @@
     hint_completion: true       # topic hints (a LiDAR's) carried along surfaces, fused with stereo by uncertainty
     hint_max_age_sec: 0.05      # a hint farther than this from its set's stamp is stale: not used, counted
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
-    # Depth over time (changeable at run time; docs/node.md "Depth over time"): off, static (a fixed
+    # Depth over time (changeable at run time; docs/node.md "Depth over time"): none, static (a fixed
     # camera) or odometry (nav_msgs/Odometry on odom). Each set is fused with the last ones, moved by
     # the motion, by uncertainty; a moving object restarts its pixels' history; holes stay holes.
-    temporal.mode: "off"
+    temporal.mode: none
     temporal.max_frames: 10             # history strength: at most this many sets count (1 = the set alone)
     temporal.camera_pose: [0.0, 0.0, 0.0, -0.5, 0.5, -0.5, 0.5]   # left optical frame in odometry's child frame: x y z qx qy qz qw (write 0.0, not 0)
     temporal.odom_max_age_sec: 0.1      # odometry farther than this from a set's stamp: single-frame, history restarts

@@ -2,10 +2,11 @@
 
     ddl-bag convert-drivingstereo ROOT --sequence SEQ --out BAG [--size half|full] [--storage sqlite3|mcap]
                                        [--limit N] [--skip-bad] [--calibration FILE] [--with-disparity]
-    ddl-bag synth --frames N --out BAG [--seed S] [--width W --height H]
+    ddl-bag synth --frames N --out BAG [--seed S] [--width W --height H] [--speed M/S] [--crossing]
     ddl-bag replay BAG [--rate R] [--loop] [--topics T ...]
     ddl-bag record OUT --topics T ... [--duration S]
     ddl-bag eval --recorded BAG --gt BAG [--out DIR] [--min-depth M --max-depth M]   # beside SGBM
+                 [--also NAME=BAG ...] [--bins M]
 """
 from __future__ import annotations
 
@@ -42,8 +43,10 @@ def convert_command(args: argparse.Namespace) -> int:
 def synth(args: argparse.Namespace) -> int:
     from ddl_ros.bagtools import write_synthetic_bag
     written = write_synthetic_bag(args.out, frames=args.frames, width=args.width, height=args.height, rate=args.rate,
-                                  seed=args.seed, storage=args.storage, compressed=args.compressed, show_progress=True)
-    print(f'wrote {written} synthetic frames ({args.width}x{args.height}, {args.rate:g} Hz) to {args.out}')
+                                  seed=args.seed, storage=args.storage, compressed=args.compressed, speed=args.speed,
+                                  crossing=args.crossing, show_progress=True)
+    print(f'wrote {written} synthetic frames ({args.width}x{args.height}, {args.rate:g} Hz, {args.speed:g} m/s'
+          + (', a vehicle crossing' if args.crossing else '') + f', odometry on /odom) to {args.out}')
     return 0
 
 
@@ -83,11 +86,20 @@ def record_command(args: argparse.Namespace) -> int:
 
 def eval_command(args: argparse.Namespace) -> int:
     from ddl_ros.bag_eval import evaluate_bags
-    result = evaluate_bags(args.recorded, args.gt, args.out, min_depth=args.min_depth, max_depth=args.max_depth)
+    also = {}
+    for item in args.also:
+        name, separator, path = item.partition('=')
+        if not separator or not name or not path:
+            raise DDLRosError(f'--also takes NAME=BAG, got {item!r}')
+        also[name] = Path(path)
+    result = evaluate_bags(args.recorded, args.gt, args.out, min_depth=args.min_depth, max_depth=args.max_depth,
+                           also=also, bin_width=args.bins)
     print(f'frames: {result.frames} in ground truth, {result.received} with depth, {result.missing} without')
     if result.node_dropped:
         print('node dropped: ' + ', '.join(f'{k} {v}' for k, v in sorted(result.node_dropped.items())))
     print(result.table)
+    if result.bin_table:
+        print(f'\ndense MAE (m) per ground-truth bin, holes row-filled alike:\n{result.bin_table}')
     if result.ms_per_frame:
         print(result.speed_line())
     for path in result.paths:
@@ -122,6 +134,9 @@ def _parser() -> argparse.ArgumentParser:
     synthetic.add_argument('--width', type=int, default=881)
     synthetic.add_argument('--height', type=int, default=400)
     synthetic.add_argument('--rate', type=float, default=10.0, help='frames per second')
+    synthetic.add_argument('--speed', type=float, default=8.0, help='m/s forward (0: a static camera)')
+    synthetic.add_argument('--crossing', action='store_true',
+                           help='a vehicle drives across the street ahead (its pixels on /moving_gt)')
     synthetic.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
     synthetic.add_argument('--compressed', choices=('png', 'jpeg'), default=None,
                            help='write the images as CompressedImage on <topic>/compressed')
@@ -147,6 +162,10 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument('--out', type=Path, default=Path('out/bag_eval'))
     evaluate.add_argument('--min-depth', type=float, default=1.0, help="SGBM's range: the node's (default 1)")
     evaluate.add_argument('--max-depth', type=float, default=80.0, help="SGBM's range: the node's (default 80)")
+    evaluate.add_argument('--also', nargs='+', default=[], metavar='NAME=BAG',
+                          help='other recordings of the same bag, scored beside it on the frames all have')
+    evaluate.add_argument('--bins', type=float, default=0.0, metavar='M',
+                          help='also the dense error per ground-truth bin this wide (and on /moving_gt)')
     evaluate.set_defaults(run=eval_command)
     return parser
 

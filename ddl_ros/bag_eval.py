@@ -6,13 +6,17 @@ row fill, and the recorded depth is scored with the fill too: the question a use
 stereo_image_proc asks ("is it better than SGBM?") is answered densely and as published.
 With ``depth_modes`` each named mode of the checkpoint (``ddl_core.depth_modes``) is also run here,
 in this process, on the same frames and timed beside SGBM: the recorded depth is the node's mode,
-the others are what the node would publish in theirs.
+the others are what the node would publish in theirs. ``also`` scores other recordings of the same
+bag beside it (the node with ``temporal.mode`` off and on, say), and ``bin_width`` adds each
+method's dense error per ground-truth depth bin and, where the bag has ``/moving_gt``, on the
+moving object's pixels.
 """
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +54,8 @@ class BagEvaluation:
     node_counts: dict[str, int] = field(default_factory=dict)
     #: ms per frame: the node's inference p50 (its diagnostics), SGBM's here on the same frames.
     ms_per_frame: dict[str, float] = field(default_factory=dict)
+    #: Markdown: each method's dense MAE per ground-truth bin (and on /moving_gt); '' without bins.
+    bin_table: str = ''
 
     @property
     def missing(self) -> int:
@@ -70,6 +76,41 @@ RECORDED, RECORDED_FILLED = 'DDL-Net (recorded)', 'DDL-Net (recorded) + fill'
 SGBM, SGBM_FILLED = 'OpenCV SGBM (strongest)', 'OpenCV SGBM + fill'
 
 
+def _filled_name(name: str) -> str:
+    return f'{name} + fill'
+
+
+class _BinErrors:
+    """Per method: absolute error sums and pixel counts per ground-truth bin and on the moving object."""
+
+    def __init__(self, edges: Sequence[float]):
+        self.edges = list(edges)
+        self.sums: dict[str, np.ndarray] = {}
+        self.counts: dict[str, np.ndarray] = {}
+
+    def update(self, name: str, depth: np.ndarray, truth: np.ndarray, moving: np.ndarray | None) -> None:
+        error = np.abs(np.nan_to_num(depth, nan=0.0, posinf=0.0) - truth)
+        with np.errstate(invalid='ignore'):
+            scopes = [np.isfinite(truth) & (truth >= low) & (truth < high)
+                      for low, high in pairwise(self.edges)]
+        scopes.append(np.isfinite(truth) & (moving if moving is not None else np.zeros(truth.shape, bool)))
+        sums = np.array([float(error[scope].sum()) for scope in scopes])
+        counts = np.array([int(scope.sum()) for scope in scopes])
+        self.sums[name] = self.sums.get(name, 0.0) + sums
+        self.counts[name] = self.counts.get(name, 0) + counts
+
+    def table(self) -> str:
+        moving = any(counts[-1] for counts in self.counts.values())
+        heads = [f'[{low:g}, {high:g}) m' for low, high in pairwise(self.edges)] + \
+            (['moving object'] if moving else [])
+        lines = ['| method | ' + ' | '.join(heads) + ' |', '|---|' + '---|' * len(heads)]
+        for name, sums in self.sums.items():
+            counts = self.counts[name]
+            cells = [f'{total / count:.3f}' if count else '' for total, count in zip(sums, counts, strict=True)]
+            lines.append(f'| {name} | ' + ' | '.join(cells[:len(heads)]) + ' |')
+        return '\n'.join(lines)
+
+
 def mode_name(mode: str) -> str:
     """The row of a depth mode run in-process."""
     return f'DDL-Net {mode} (here)'
@@ -78,11 +119,18 @@ def mode_name(mode: str) -> str:
 def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Path, *,
                   depth_topic: str = '/depth/image', gt_topic: str = '/depth_gt', baselines: bool = True,
                   min_depth: float = 1.0, max_depth: float = 80.0, depth_modes: Sequence[str] = (),
-                  checkpoint: str | Path | None = None) -> BagEvaluation:
+                  checkpoint: str | Path | None = None, also: Mapping[str, str | Path] | None = None,
+                  bin_width: float = 0.0) -> BagEvaluation:
     """``baselines``: also SGBM and SGBM + fill on the same frames, over ``min_depth``-``max_depth``
     (the node's range). ``depth_modes``: also each of these modes of ``checkpoint`` (default: the
-    shipped one) on the same frames, in this process, timed."""
+    shipped one) on the same frames, in this process, timed. ``also``: name -> another recording's
+    bag, scored on the frames all recordings have. ``bin_width`` > 0: the dense (row-filled) error
+    per ground-truth bin of that width up to ``max_depth``, and on ``/moving_gt`` where present."""
     out = Path(out)
+    others: dict[str, dict[int, np.ndarray]] = {}
+    for name, path in (also or {}).items():
+        others[name] = {_stamp(msg): depth_image_to_array(msg) for msg in
+                        (decode(message) for message in read_messages(path, topics=[depth_topic]))}
     estimators: dict[str, Any] = {}
     if depth_modes:
         from ddl_core.checkpoint import DEFAULT_CHECKPOINT
@@ -108,10 +156,14 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     pairs: dict[int, dict[str, BagMessage]] = {}        # the recorded frames' images, for the baselines
     gt: dict[int, np.ndarray] = {}
     infos: dict[str, object] = {}
+    moving: dict[int, np.ndarray] = {}
     for message in read_messages(ground_truth):
         if message.topic == gt_topic:
             msg = decode(message)
             gt[_stamp(msg)] = depth_image_to_array(msg)
+        elif message.topic == '/moving_gt' and bin_width > 0:
+            msg = decode(message)
+            moving[_stamp(msg)] = decode_image(message) > 0
         elif message.topic in ('/left/camera_info', '/right/camera_info') and message.topic not in infos:
             infos[message.topic] = decode(message)
         elif message.topic in _LEFT_TOPICS + _RIGHT_TOPICS:
@@ -127,19 +179,22 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
         camera = camera_from_infos(infos['/left/camera_info'], infos['/right/camera_info'])
     fb = camera.focal_baseline if camera is not None else None
     with_baselines = baselines and camera is not None
-    names = [RECORDED, RECORDED_FILLED, *((SGBM, SGBM_FILLED) if with_baselines else ()),
-             *(estimators if camera is not None else ())]
+    names = [RECORDED, RECORDED_FILLED, *(label for name in others for label in (name, _filled_name(name))),
+             *((SGBM, SGBM_FILLED) if with_baselines else ()), *(estimators if camera is not None else ())]
     accumulators = {name: DepthErrorAccumulator() for name in names}
     rows: list[dict[str, object]] = []
     seconds: dict[str, list[float]] = {name: [] for name in (SGBM, *estimators)}
     shown_maps_at: dict[str, dict[int, np.ndarray]] = {name: {} for name in (SGBM, *estimators)}
-    matched = sorted(set(gt) & set(predictions))
+    matched = sorted(set(gt) & set(predictions).intersection(*(set(depths) for depths in others.values())))
+    bins = _BinErrors(list(np.arange(0.0, max_depth + 1e-9, bin_width)) if bin_width > 0 else [])
     for stamp in matched:
         prediction, truth = predictions[stamp], gt[stamp]
         if prediction.shape != truth.shape:
             raise DDLRosError(f'recorded depth {prediction.shape} and ground truth {truth.shape} differ in size '
                               '(record at output_resolution: input)')
         maps = {RECORDED: prediction, RECORDED_FILLED: background_fill(prediction)[0]}
+        for name, depths in others.items():
+            maps.update({name: depths[stamp], _filled_name(name): background_fill(depths[stamp])[0]})
         pair = pairs.get(stamp, {})
         if camera is not None and len(pair) == 2:
             left_rgb, right_rgb = (to_rgb8(decode_image(pair[side])) for side in ('left', 'right'))
@@ -154,6 +209,13 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
                 maps[name] = estimator.predict(left_rgb, right_rgb, camera).depth
                 seconds[name].append(time.perf_counter() - started)
                 shown_maps_at[name][stamp] = maps[name]
+        if bin_width > 0:          # dense: every method's holes row-filled alike
+            filled = {RECORDED_FILLED: maps[RECORDED_FILLED],
+                      **{_filled_name(other): maps[_filled_name(other)] for other in others},
+                      **({SGBM_FILLED: maps[SGBM_FILLED]} if SGBM_FILLED in maps else {}),
+                      **{_filled_name(name): background_fill(maps[name])[0] for name in estimators if name in maps}}
+            for name, depth in filled.items():
+                bins.update(name, depth, truth, moving.get(stamp))
         for name, depth in maps.items():
             accumulators[name].update(depth, truth, focal_baseline=fb)
             single = depth_metrics(depth, truth, focal_baseline=fb)
@@ -198,4 +260,5 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     elif camera is not None:
         paths.append(write_ply(out / 'points.ply', camera.backproject(predictions[sample]).reshape(-1, 3)))
     return BagEvaluation(frames=len(gt), received=len(matched), table=format_pmae_table(evaluation.metrics),
-                         paths=paths, node_dropped=node_dropped, node_counts=node_counts, ms_per_frame=ms_per_frame)
+                         paths=paths, node_dropped=node_dropped, node_counts=node_counts, ms_per_frame=ms_per_frame,
+                         bin_table=bins.table() if bin_width > 0 else '')

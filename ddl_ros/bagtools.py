@@ -50,6 +50,8 @@ STEREO_TOPICS = {
     '/right/camera_info': 'sensor_msgs/msg/CameraInfo',
     '/depth_gt': 'sensor_msgs/msg/Image',
     '/disparity_gt': 'sensor_msgs/msg/Image',
+    '/moving_gt': 'sensor_msgs/msg/Image',
+    '/odom': 'nav_msgs/msg/Odometry',
 }
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _STORAGE = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}
@@ -160,6 +162,10 @@ class StereoFrame:
     depth: np.ndarray | None = None
     disparity: np.ndarray | None = None     # px, NaN = none (written as /disparity_gt 32FC1)
     frame_id: str = 'left_camera_optical_frame'
+    #: bool (H, W): where a moving object is seen (written as /moving_gt mono8, 255 = moving)
+    moving: np.ndarray | None = None
+    #: 4x4 odom from base_link (REP 103), written as /odom nav_msgs/Odometry at the frame's stamp
+    base_pose: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -203,6 +209,22 @@ def _stereo_messages(frame: StereoFrame, compressed: str | None = None) -> Itera
         yield '/depth_gt', depth_to_image(frame.depth.astype(np.float32), header)
     if frame.disparity is not None:
         yield '/disparity_gt', depth_to_image(frame.disparity.astype(np.float32), header)
+    if frame.moving is not None:
+        yield '/moving_gt', array_to_image(np.where(frame.moving, 255, 0).astype(np.uint8), 'mono8', header)
+    if frame.base_pose is not None:
+        yield '/odom', _odometry(frame.base_pose, frame.stamp_ns)
+
+
+def _odometry(base_pose: np.ndarray, stamp: int) -> Any:
+    """nav_msgs/Odometry of a 4x4 odom-from-base_link pose (no twist, no covariance)."""
+    from nav_msgs.msg import Odometry
+
+    from ddl_ros.odometry import quaternion_of
+    msg = Odometry(header=_header(stamp, 'odom'), child_frame_id='base_link')
+    position, orientation = msg.pose.pose.position, msg.pose.pose.orientation
+    position.x, position.y, position.z = (float(value) for value in base_pose[:3, 3])
+    orientation.x, orientation.y, orientation.z, orientation.w = (float(value) for value in quaternion_of(base_pose[:3, :3]))
+    return msg
 
 
 def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage: str = 'sqlite3',
@@ -224,17 +246,27 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], *, storage
 
 def write_synthetic_bag(path: str | Path, *, frames: int, width: int = 881, height: int = 400,
                         rate: float = 10.0, seed: int = 0, storage: str = 'sqlite3', compressed: str | None = None,
-                        show_progress: bool = False) -> int:
-    """A rendered drive down one street (DrivingStereo-like camera resized to width x height) with
-    ``/depth_gt``, at ``rate`` Hz; returns the frame count. ``show_progress``: a bar on stderr."""
-    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
+                        speed: float = 8.0, crossing: bool = False, show_progress: bool = False) -> int:
+    """A rendered drive down one street (DrivingStereo-like camera resized to width x height) at
+    ``speed`` m/s (0: a static camera) with ``/depth_gt`` and the ground-truth motion as ``/odom``
+    (base_link with the left optical frame at its origin: the node's default ``temporal.camera_pose``),
+    at ``rate`` Hz; ``crossing``: a vehicle drives across the street ahead, its pixels on ``/moving_gt``.
+    Returns the frame count. ``show_progress``: a bar on stderr."""
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, CrossingVehicle, render_drive
+    from ddl_ros.odometry import OPTICAL_IN_BASE, pose_matrix
     camera = DRIVINGSTEREO_HALF.resized(width, height)
     period_ns = int(round(1e9 / rate))
     start_ns = 1_700_000_000 * 1_000_000_000
-    samples = tqdm(render_sequence(frames, seed=seed, camera=camera, frame_rate=rate), total=frames,
-                   desc='rendering', unit='frame', disable=not show_progress)
-    stream = (StereoFrame(stamp_ns=start_ns + index * period_ns, left=sample.left, right=sample.right,
-                          camera=sample.camera, depth=sample.depth) for index, sample in enumerate(samples))
+    drive = tqdm(render_drive(frames, seed=seed, camera=camera, speed=speed, frame_rate=rate,
+                              crossing=CrossingVehicle() if crossing else None), total=frames,
+                 desc='rendering', unit='frame', disable=not show_progress)
+    # The world is the first camera's optical frame, odom the first base_link (REP 103), the camera
+    # at base_link's origin: odom from base = odom from world @ world from camera @ camera from base.
+    optical_in_base = pose_matrix(OPTICAL_IN_BASE[:3], OPTICAL_IN_BASE[3:])
+    stream = (StereoFrame(stamp_ns=start_ns + index * period_ns, left=frame.sample.left, right=frame.sample.right,
+                          camera=frame.sample.camera, depth=frame.sample.depth, moving=frame.moving,
+                          base_pose=optical_in_base @ frame.pose @ np.linalg.inv(optical_in_base))
+              for index, frame in enumerate(drive))
     return write_stereo_bag(path, stream, storage=storage, compressed=compressed)
 
 

@@ -70,9 +70,10 @@ def node_command(parameters: Sequence[str] = (), *, params_file: Path | None = N
 
 
 def reliable_inputs(namespace: str = '', *, depth: int = 100) -> list[str]:
-    """``-p`` arguments overriding the node's four input subscriptions to reliable, ``depth`` deep."""
+    """``-p`` arguments overriding the node's input subscriptions (images, infos, odometry) to
+    reliable, ``depth`` deep."""
     arguments = []
-    for topic in ('left/image_rect', 'right/image_rect', 'left/camera_info', 'right/camera_info'):
+    for topic in ('left/image_rect', 'right/image_rect', 'left/camera_info', 'right/camera_info', 'odom'):
         name = f'{namespace}/{topic}'
         arguments += ['-p', f'qos_overrides.{name}.subscription.reliability:=reliable',
                       '-p', f'qos_overrides.{name}.subscription.depth:={depth}']

@@ -22,10 +22,11 @@ import numpy.typing as npt
 from ddl_core.temporal import Motion
 
 __all__ = ['OPTICAL_IN_BASE', 'TEMPORAL_MODES', 'MotionSource', 'OdometryBuffer', 'interpolate_pose', 'pose_matrix',
-           'quaternion_matrix']
+           'quaternion_matrix', 'quaternion_of']
 
-#: The node's ``temporal.mode`` values: no fusion, a camera that does not move, or odometry.
-TEMPORAL_MODES = ('off', 'static', 'odometry')
+#: The node's ``temporal.mode`` values: no fusion, a camera that does not move, or odometry ('none', not
+#: 'off': YAML, and so a params file or ``-p name:=off``, reads off as false).
+TEMPORAL_MODES = ('none', 'static', 'odometry')
 #: x, y, z, qx, qy, qz, qw of an optical frame at a REP 103 base's origin (z forward = base x,
 #: x right = base -y, y down = base -z): the usual base_link -> camera_optical_frame rotation.
 OPTICAL_IN_BASE = (0.0, 0.0, 0.0, -0.5, 0.5, -0.5, 0.5)
@@ -53,7 +54,7 @@ def pose_matrix(position: Sequence[float], quaternion: Sequence[float]) -> Pose:
     return pose
 
 
-def _quaternion_of(rotation: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+def quaternion_of(rotation: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """(x, y, z, w) of a rotation matrix (Shepperd's method: the largest diagonal term first)."""
     m = rotation
     trace = m[0, 0] + m[1, 1] + m[2, 2]
@@ -71,7 +72,7 @@ def _quaternion_of(rotation: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]
 
 def interpolate_pose(first: Pose, second: Pose, fraction: float) -> Pose:
     """The pose ``fraction`` of the way from ``first`` to ``second`` (translation linear, rotation slerp)."""
-    q0, q1 = _quaternion_of(first[:3, :3]), _quaternion_of(second[:3, :3])
+    q0, q1 = quaternion_of(first[:3, :3]), quaternion_of(second[:3, :3])
     dot = float(np.dot(q0, q1))
     if dot < 0:                       # the shorter way round
         q1, dot = -q1, -dot

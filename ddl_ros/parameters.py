@@ -157,7 +157,7 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
     'hint_max_age_sec': (0.05, 'a hint message is paired with the set of the nearest stamp within this many '
                          'seconds; one farther off is stale: not used, counted in the diagnostics', False,
                          _float_range(0.0, 10.0)),
-    'temporal.mode': ('off', "depth over time: 'off'; 'static' (a camera that does not move); 'odometry' "
+    'temporal.mode': ('none', "depth over time: 'none'; 'static' (a camera that does not move); 'odometry' "
                       '(nav_msgs/Odometry on odom, the camera at temporal.camera_pose in its child frame): each '
                       'set is fused with the last ones, moved by the motion, by uncertainty; where they disagree '
                       '(a moving object) the new set wins; a hole is never filled from history (ddl_core.temporal)',

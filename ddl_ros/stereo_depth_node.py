@@ -87,7 +87,7 @@ def _hint_tolerance_ns(p: dict[str, Any]) -> int:
 
 def _temporal_from(p: dict[str, Any], odometry: OdometryBuffer) -> tuple[MotionSource, TemporalFusion] | None:
     """The motion source and the fusion of the temporal.* parameters (a new history), or None when off."""
-    if p['temporal.mode'] == 'off':
+    if p['temporal.mode'] == 'none':
         return None
     source = MotionSource(mode=p['temporal.mode'], camera_in_base=[float(v) for v in p['temporal.camera_pose']],
                           max_age_sec=p['temporal.odom_max_age_sec'], max_speed=p['temporal.max_speed'],

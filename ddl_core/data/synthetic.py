@@ -27,11 +27,14 @@ Array = npt.NDArray[Any]
 __all__ = [
     'CAMERAS',
     'DRIVINGSTEREO_HALF',
+    'CrossingVehicle',
+    'DriveFrame',
     'SCENEFLOW',
     'Scene',
     'StereoSample',
     'random_street_scene',
     'render_pair',
+    'render_drive',
     'render_random_pair',
     'render_sequence',
 ]
@@ -528,3 +531,64 @@ def render_sequence(num_frames: int, *, seed: int = 0, camera: StereoCamera = DR
     for frame in range(num_frames):
         yield render_pair(scene, camera, position=(0.0, 0.0, frame * step), noise_std=noise_std,
                           seed=seed * 100003 + frame)
+
+
+@dataclass(frozen=True)
+class CrossingVehicle:
+    """A vehicle crossing the street ahead of the camera (across the image: where ghosting shows).
+
+    ``distance``: m ahead of the camera's first position (its near side); ``speed``: m/s along x
+    (positive: left to right in the image); ``start``: its centre's x at the first frame (m, from
+    the camera); ``size``: length along x, height, width along z (m)."""
+
+    distance: float = 25.0
+    speed: float = 8.0
+    start: float = -6.0
+    size: tuple[float, float, float] = (4.6, 1.6, 1.9)
+    colour: tuple[float, float, float] = (0.75, 0.2, 0.15)
+    seed: int = 424_242
+
+
+@dataclass(frozen=True)
+class DriveFrame:
+    """One frame of ``render_drive``: the pair, the left camera's pose (4x4 world from its optical
+    frame; world = the first frame's camera) and where the crossing vehicle is seen (bool (H, W),
+    None without one)."""
+
+    sample: StereoSample
+    pose: Array
+    moving: Array | None = None
+
+
+def render_drive(num_frames: int, *, seed: int = 0, camera: StereoCamera = DRIVINGSTEREO_HALF, speed: float = 8.0,
+                 frame_rate: float = 10.0, noise_std: float = 1.0,
+                 crossing: CrossingVehicle | None = None) -> Iterator[DriveFrame]:
+    """``render_sequence`` with the camera's pose per frame (``speed`` 0: a static camera, each
+    frame's noise its own) and, with ``crossing``, a vehicle driving across the street, whose
+    visible pixels are ``DriveFrame.moving``."""
+    step = speed / frame_rate
+    street = random_street_scene(seed, length=160.0 + step * num_frames)
+    base = street.plain() if isinstance(street, _PhotoScene) else street
+    for frame in range(num_frames):
+        position = np.array([0.0, 0.0, frame * step])
+        pose = np.eye(4)
+        pose[:3, 3] = position
+        scene, moving = base, None
+        if crossing is not None:
+            length, tall, width = crossing.size
+            centre = crossing.start + crossing.speed * frame / frame_rate
+            lower = (centre - length / 2, _CAMERA_HEIGHT - tall, crossing.distance)
+            upper = (centre + length / 2, _CAMERA_HEIGHT, crossing.distance + width)
+            vehicle = Scene()
+            vehicle.add_box(lower, upper, kind=VEHICLE, colour=crossing.colour, scale=0.6, seed=crossing.seed)
+            scene = Scene(*(list(getattr(base, name)) + list(getattr(vehicle, name)) for name in _SCENE_LISTS),
+                          sky=base.sky)
+            alone = render_pair(vehicle, camera, position=position).depth
+        sample = render_pair(scene, camera, position=position, noise_std=noise_std, seed=seed * 100003 + frame)
+        if crossing is not None:
+            with np.errstate(invalid='ignore'):
+                moving = np.isfinite(alone) & (np.abs(alone - sample.depth) < 1e-3)
+        yield DriveFrame(sample=sample, pose=pose, moving=moving)
+
+
+_SCENE_LISTS = ('origins', 'u_axes', 'v_axes', 'extents', 'two_sided', 'kinds', 'colours', 'scales', 'seeds', 'photos')

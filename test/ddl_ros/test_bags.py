@@ -155,6 +155,42 @@ def test_end_to_end_synth_node_replay_record_eval(synthetic_bag: Path, node_chec
     assert scored == pytest.approx(depth_metrics(depth, truth, focal_baseline=camera.focal_baseline).mae, abs=1e-3)
 
 
+def test_a_bag_with_odometry_replays_through_the_node_fused_and_is_scored_beside_single_frame(
+        node_checkpoint: Path, tmp_path: Path, capsys) -> None:
+    bag = tmp_path / 'crossing'
+    assert bag_main(['synth', '--frames', '4', '--out', str(bag), '--width', '220', '--height', '100', '--speed', '10',
+                     '--crossing']) == 0
+    for mode in ('none', 'odometry'):
+        run_pipeline(bag, tmp_path / mode, checkpoint=node_checkpoint, rate=0.5, node_log=tmp_path / f'{mode}.log',
+                     extra_parameters=('num_threads:=1', f'temporal.mode:={mode}'))
+    result = evaluate_bags(tmp_path / 'odometry', bag, tmp_path / 'eval', also={'single frame': tmp_path / 'none'},
+                           bin_width=10.0)
+    node = result.node_counts
+    # Every set published, none of them single-frame for want of odometry (the bag's /odom arrived).
+    assert node['published'] == node['sets_in'] == result.received == 4 and node['temporal_restarts'] == 0, node
+    fused = {header_stamp(m): depth_image_to_array(decode(m)) for m in read_messages(tmp_path / 'odometry',
+                                                                                     topics=['/depth/image'])}
+    single = {header_stamp(m): depth_image_to_array(decode(m)) for m in read_messages(tmp_path / 'none',
+                                                                                      topics=['/depth/image'])}
+    last = max(fused)
+    assert not np.allclose(fused[last], single[last], equal_nan=True)        # history changed the last set's depth
+    # The bin table: each recording's dense error per 10 m bin and on the moving vehicle, as computed here.
+    lines = result.bin_table.splitlines()
+    assert lines[0].split('|')[1:-1][-1].strip() == 'moving object'
+    rows = {line.split('|')[1].strip(): line.split('|')[2:-1] for line in lines[2:]}
+    assert set(rows) >= {'DDL-Net (recorded) + fill', 'single frame + fill', 'OpenCV SGBM + fill'}
+    from ddl_core.fill import background_fill
+    moving = {header_stamp(m): decode_image(m) > 0 for m in read_messages(bag, topics=['/moving_gt'])}
+    truth = {header_stamp(m): depth_image_to_array(decode(m)) for m in read_messages(bag, topics=['/depth_gt'])}
+    errors = [np.abs(np.nan_to_num(background_fill(single[stamp])[0]) - truth[stamp])[moving[stamp] & np.isfinite(truth[stamp])]
+              for stamp in sorted(single)]
+    assert float(rows['single frame + fill'][-1]) == pytest.approx(np.concatenate(errors).mean(), abs=1e-3)
+    assert bag_main(['eval', '--recorded', str(tmp_path / 'odometry'), '--gt', str(bag), '--out', str(tmp_path / 'cli'),
+                     '--also', f'single frame={tmp_path / "none"}', '--bins', '10']) == 0
+    assert 'per ground-truth bin' in capsys.readouterr().out
+    assert bag_main(['eval', '--recorded', str(tmp_path / 'odometry'), '--gt', str(bag), '--also', 'nobag']) == 1
+
+
 def test_record_matches_best_effort_publishers_and_names_silent_topics() -> None:
     import time
 

@@ -102,13 +102,13 @@ def test_odometry_moves_the_history_and_a_missing_or_late_one_falls_back_to_sing
 
 def test_a_static_camera_averages_and_the_mode_changes_at_run_time(context: Context) -> None:
     samples = list(render_sequence(3, seed=9_200_001, camera=CAMERA, speed=0.0, frame_rate=10.0))   # noise differs
-    node, depths, sigmas, warnings = _node(context, 'off')
+    node, depths, sigmas, warnings = _node(context, 'none')
     diagnostics: list = []
     node.diagnostics_pub.publish = diagnostics.append                                    # type: ignore[method-assign]
     try:
         node._process(_set(samples[0], START))
         node._process(_set(samples[1], START + PERIOD))
-        assert node.last_temporal_fused == 0.0           # off: each set alone
+        assert node.last_temporal_fused == 0.0           # none: each set alone
         assert node.set_parameters([Parameter('temporal.mode', value='static')])[0].successful
         for index in range(3):
             node._process(_set(samples[index], START + (2 + index) * PERIOD))

@@ -95,6 +95,6 @@ def test_a_static_camera_has_no_motion() -> None:
     motion, reason = source.motion_for(100 * MS)
     assert reason is None and motion is not None and motion.distance == 0.0
     with pytest.raises(ValueError, match='mode must be one of'):
-        MotionSource(mode='off')
+        MotionSource(mode='none')
     with pytest.raises(ValueError, match='no rotation'):
         pose_matrix((0, 0, 0), (0, 0, 0, 0))

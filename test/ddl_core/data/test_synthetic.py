@@ -72,3 +72,21 @@ def test_sequence_moves_the_camera_forward() -> None:
     road_rows = change[-10:]
     assert np.nanmax(np.abs(road_rows)) < 1e-3
     assert not np.array_equal(first.left, second.left)
+
+
+def test_a_drive_is_the_sequence_with_its_poses_and_a_crossing_vehicle_in_front() -> None:
+    from ddl_core.data.synthetic import CrossingVehicle, render_drive
+    camera = DRIVINGSTEREO_HALF.resized(220, 100)
+    plain = list(render_drive(2, seed=3, camera=camera, speed=10.0))
+    for frame, sample in zip(plain, render_sequence(2, seed=3, camera=camera, speed=10.0), strict=True):
+        np.testing.assert_array_equal(frame.sample.left, sample.left)
+        assert frame.moving is None
+    np.testing.assert_allclose(plain[1].pose[:3, 3], [0, 0, 1.0])
+    crossing = CrossingVehicle(distance=12.0, start=-2.0)
+    with_vehicle = list(render_drive(2, seed=3, camera=camera, speed=10.0, crossing=crossing))
+    first = with_vehicle[0]
+    assert first.moving is not None and first.moving.mean() > 0.02
+    # Its front face is 12 m ahead of the first camera; the rest of the street is unchanged.
+    assert np.nanmin(first.sample.depth[first.moving]) == np.float32(12.0)
+    unchanged = ~first.moving & np.isfinite(plain[0].sample.depth)
+    assert (first.sample.depth[unchanged] == plain[0].sample.depth[unchanged]).mean() > 0.95
