@@ -581,8 +581,10 @@ def render_drive(num_frames: int, *, seed: int = 0, camera: StereoCamera = DRIVI
             upper = (centre + length / 2, _CAMERA_HEIGHT, crossing.distance + width)
             vehicle = Scene()
             vehicle.add_box(lower, upper, kind=VEHICLE, colour=crossing.colour, scale=0.6, seed=crossing.seed)
-            scene = Scene(*(list(getattr(base, name)) + list(getattr(vehicle, name)) for name in _SCENE_LISTS),
-                          sky=base.sky)
+            scene = Scene(sky=base.sky)
+            for part in (base, vehicle):
+                for name in _SCENE_LISTS:
+                    getattr(scene, name).extend(getattr(part, name))
             alone = render_pair(vehicle, camera, position=position).depth
         sample = render_pair(scene, camera, position=position, noise_std=noise_std, seed=seed * 100003 + frame)
         if crossing is not None:
