@@ -20,6 +20,7 @@ y down, z forward); ``Motion.between`` makes it from two world poses (4x4, world
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
@@ -60,6 +61,14 @@ class Motion:
         return float(np.linalg.norm(self.translation))
 
 
+@lru_cache(maxsize=8)
+def _rays(camera: StereoCamera) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """x / z of each column's ray (1, W) and y / z of each row's (H, 1), in the left optical frame."""
+    columns = (np.arange(camera.width, dtype=np.float32) - np.float32(camera.cx_left)) / np.float32(camera.fx)
+    rows = (np.arange(camera.height, dtype=np.float32) - np.float32(camera.cy)) / np.float32(camera.fy)
+    return columns[None, :], rows[:, None]
+
+
 def warp_depth(depth: npt.ArrayLike, sigma: npt.ArrayLike, camera: StereoCamera,
                motion: Motion) -> tuple[FloatMap, FloatMap]:
     """(depth, sigma) of the previous view seen from the new one: each pixel with a finite depth and
@@ -69,75 +78,119 @@ def warp_depth(depth: npt.ArrayLike, sigma: npt.ArrayLike, camera: StereoCamera,
     z = np.asarray(depth, np.float32)
     s = np.asarray(sigma, np.float32)
     height, width = z.shape
-    source = np.flatnonzero(np.isfinite(z).ravel() & np.isfinite(s).ravel() & (z.ravel() > 0))
-    warped_depth = np.full(height * width, np.nan, np.float32)
-    warped_sigma = np.full(height * width, np.inf, np.float32)
-    if source.size:
-        rows, columns = np.divmod(source, width)
-        zs = z.ravel()[source]
-        x = (columns.astype(np.float32) - np.float32(camera.cx_left)) * zs / np.float32(camera.fx)
-        y = (rows.astype(np.float32) - np.float32(camera.cy)) * zs / np.float32(camera.fy)
-        r, t = motion.rotation.astype(np.float32), motion.translation.astype(np.float32)
-        moved_x = r[0, 0] * x + r[0, 1] * y + r[0, 2] * zs + t[0]
-        moved_y = r[1, 0] * x + r[1, 1] * y + r[1, 2] * zs + t[1]
-        moved_z = r[2, 0] * x + r[2, 1] * y + r[2, 2] * zs + t[2]
-        ahead = moved_z > 1e-6
-        with np.errstate(divide='ignore', invalid='ignore'):
-            u = np.rint(moved_x * np.float32(camera.fx) / moved_z + np.float32(camera.cx_left))
-            v = np.rint(moved_y * np.float32(camera.fy) / moved_z + np.float32(camera.cy))
-        inside = ahead & (u >= 0) & (u < width) & (v >= 0) & (v < height)
-        target = v[inside].astype(np.intp) * width + u[inside].astype(np.intp)
-        new_z = moved_z[inside]
-        # z-buffer: the nearest per target pixel (ties: one of them).
-        nearest = np.full(height * width, np.inf, np.float32)
-        np.minimum.at(nearest, target, new_z)
-        winner = new_z == nearest[target]
-        warped_depth[target[winner]] = new_z[winner]
-        warped_sigma[target[winner]] = s.ravel()[source][inside][winner]
-    return warped_depth.reshape(height, width), warped_sigma.reshape(height, width)
+    if (height, width) != (camera.height, camera.width):
+        raise ValueError(f'depth {z.shape} is not the camera\'s ({camera.height}, {camera.width})')
+    pixels = height * width
+    ray_x, ray_y = _rays(camera)
+    r, t = motion.rotation.astype(np.float32), motion.translation.astype(np.float32)
+    with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
+        # A point is z * ray: after the motion, z * (R @ ray) + t. R @ ray's components are a sum
+        # of a row term and a column term, so each is one broadcast add (no per-pixel matrix).
+        moved = []
+        for axis in range(3):
+            direction = (r[axis, 0] * ray_x + r[axis, 2]) + r[axis, 1] * ray_y
+            direction *= z
+            direction += t[axis]
+            moved.append(direction)
+        moved_x, moved_y, moved_z = moved
+        inverse = np.reciprocal(moved_z)
+        u = moved_x
+        u *= inverse
+        u *= np.float32(camera.fx)
+        u += np.float32(camera.cx_left + 0.5)       # nearest pixel: floor(u + 0.5), u >= 0 below
+        v = moved_y
+        v *= inverse
+        v *= np.float32(camera.fy)
+        v += np.float32(camera.cy + 0.5)
+        # (An infinite depth projects to NaN: outside.)
+        inside = (s < np.inf) & (z > 0) & (moved_z > 1e-6) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    np.copyto(u, 0, where=~inside)
+    np.copyto(v, 0, where=~inside)
+    target = v.astype(np.intp).ravel()
+    target *= width
+    target += u.astype(np.intp).ravel()
+    np.copyto(target, pixels, where=~inside.ravel())        # one spare bin takes what lands nowhere
+    flat_z, flat_s = moved_z.ravel(), s.ravel()
+    warped_depth = np.full(pixels + 1, np.nan, np.float32)
+    warped_sigma = np.full(pixels + 1, np.inf, np.float32)
+    # Every pixel written where it lands; where several land on one (the counts say so) the
+    # nearest is written again below (z-buffer), whichever the first write left.
+    warped_depth[target] = flat_z
+    warped_sigma[target] = flat_s
+    counts = np.bincount(target, minlength=pixels + 1)
+    counts[pixels] = 0
+    crowded = np.flatnonzero(counts[target] > 1)
+    if crowded.size:
+        crowd_target, crowd_z = target[crowded], flat_z[crowded]
+        nearest = np.full(pixels, np.inf, np.float32)
+        np.minimum.at(nearest, crowd_target, crowd_z)
+        winner = crowd_z == nearest[crowd_target]
+        warped_depth[crowd_target[winner]] = crowd_z[winner]
+        warped_sigma[crowd_target[winner]] = flat_s[crowded[winner]]
+    return warped_depth[:pixels].reshape(height, width), warped_sigma[:pixels].reshape(height, width)
 
 
-def _fuse(depth_a: npt.NDArray[np.float32], sigma_a: npt.NDArray[np.float32], depth_b: npt.NDArray[np.float32],
-          sigma_b: npt.NDArray[np.float32], gate_sigma_b: npt.NDArray[np.float32], *,
-          gate: float) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.bool_],
-                                npt.NDArray[np.bool_]]:
-    """1-D: (depth, sigma, fused, agree) of a fused with b in inverse depth by inverse variance
-    where the two agree within ``gate`` sigmas (b's sigma for the gate: ``gate_sigma_b``) and b has
-    a weight (a finite ``sigma_b``); a's elsewhere. ``agree``: the gate's verdict alone."""
+#: A variance that stands for "no weight" (an infinite sigma) and still multiplies without overflow.
+_NO_WEIGHT = np.float32(1e30)
+
+
+def _fuse(new: FloatMap, new_variance: FloatMap, history: FloatMap, history_variance: FloatMap,
+          gate_variance: FloatMap, *, gate: float) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_],
+                                                           npt.NDArray[np.bool_]]:
+    """(depth, sigma, fused, disagree): ``new`` fused with ``history`` in inverse depth by inverse
+    variance (variances in metres squared) where the two agree within ``gate`` sigmas (history's
+    ``gate_variance`` for the gate) and both have a weight; ``new`` elsewhere, also where either
+    depth is missing (NaN). ``sigma`` is the fused one where fused (the caller's elsewhere).
+    ``disagree``: where both depths and a finite new variance are there and the gate says no.
+    Whole arrays, float32, in place on temporaries: this runs every set."""
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-        q_a, q_b = 1.0 / depth_a, 1.0 / depth_b
-        s_a, s_b = sigma_a * q_a * q_a, sigma_b * q_b * q_b           # d(1/Z) = dZ / Z^2
-        s_gate = gate_sigma_b * q_b * q_b
-        agree = np.abs(q_a - q_b) <= gate * np.sqrt(s_a * s_a + s_gate * s_gate)
-        fused = agree & np.isfinite(s_b) & (s_b > 0) & (s_a > 0)
-        w_a, w_b = 1.0 / (s_a * s_a), 1.0 / (s_b * s_b)
-        q = (q_a * w_a + q_b * w_b) / (w_a + w_b)
-        depth = np.where(fused, 1.0 / q, depth_a).astype(np.float32)
-        sigma = np.where(fused, depth * depth / np.sqrt(w_a + w_b), sigma_a).astype(np.float32)
-    return depth, sigma, fused, agree
+        q_new = np.reciprocal(new)
+        q_history = np.reciprocal(history)
+        # Inverse-depth variance = depth variance / Z^4 (d(1/Z) = dZ / Z^2).
+        fourth = q_new * q_new
+        fourth *= fourth
+        var_new = new_variance * fourth
+        np.multiply(q_history, q_history, out=fourth)
+        fourth *= fourth
+        var_history = history_variance * fourth
+        var_gate = gate_variance * fourth
+        var_gate += var_new
+        var_gate *= np.float32(gate * gate)
+        difference = q_new - q_history
+        difference *= difference
+        disagree = difference > var_gate        # False wherever a value is NaN
+        fused = (difference <= var_gate) & (var_history > 0) & (var_history < np.inf) & (var_new > 0)
+        np.minimum(var_new, _NO_WEIGHT, out=var_new)          # an infinite sigma: history's value alone
+        total = var_new + var_history
+        # q = (q_new / var_new + q_history / var_history) / (1 / var_new + 1 / var_history), without reciprocals.
+        q_new *= var_history
+        q_history *= var_new
+        q_new += q_history
+        q_new /= total
+        depth = np.reciprocal(q_new)
+        var_new *= var_history
+        var_new /= total                                     # the fused inverse-depth variance
+        sigma = np.sqrt(var_new)
+        sigma *= depth
+        sigma *= depth
+        np.copyto(depth, new, where=~fused)
+    return depth, sigma, fused, disagree
 
 
 def fuse_inverse_depth(depth_a: FloatMap, sigma_a: FloatMap, depth_b: FloatMap, sigma_b: FloatMap, *,
                        gate: float) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_]]:
     """Inverse-variance fusion of two depth estimates (metres, 1-sigma) in inverse depth, where both
     are finite and agree within ``gate`` combined sigmas: (depth, sigma, fused). Elsewhere ``a``'s."""
-    depth, sigma, fused, _ = _fuse_maps(depth_a, sigma_a, depth_b, sigma_b, sigma_b, gate=gate)
-    return depth, sigma, fused
-
-
-def _fuse_maps(depth_a: FloatMap, sigma_a: FloatMap, depth_b: FloatMap, sigma_b: FloatMap, gate_sigma_b: FloatMap, *,
-               gate: float) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
-    """``_fuse`` on the pixels where both depths and sigmas are finite and positive (the rest: a's)."""
-    a, b = depth_a.ravel(), depth_b.ravel()
+    a, b = np.asarray(depth_a, np.float32), np.asarray(depth_b, np.float32)
     with np.errstate(invalid='ignore'):
-        both = np.flatnonzero(np.isfinite(a) & np.isfinite(b) & (a > 0) & (b > 0) & np.isfinite(sigma_a.ravel()))
-    depth, sigma = a.astype(np.float32, copy=True), sigma_a.ravel().astype(np.float32, copy=True)
-    fused, agree = np.zeros(a.shape, bool), np.zeros(a.shape, bool)
-    if both.size:
-        depth[both], sigma[both], fused[both], agree[both] = _fuse(
-            a[both], sigma_a.ravel()[both], b[both], sigma_b.ravel()[both], gate_sigma_b.ravel()[both], gate=gate)
-    shape = depth_a.shape
-    return depth.reshape(shape), sigma.reshape(shape), fused.reshape(shape), agree.reshape(shape)
+        a = np.where(a > 0, a, np.float32(np.nan)).astype(np.float32)
+        b = np.where(b > 0, b, np.float32(np.nan)).astype(np.float32)
+    variance_a = np.square(np.asarray(sigma_a, np.float32))
+    variance_b = np.square(np.asarray(sigma_b, np.float32))
+    depth, sigma, fused, _ = _fuse(a, variance_a, b, variance_b, variance_b, gate=gate)
+    np.copyto(depth, np.asarray(depth_a, np.float32), where=~fused)
+    np.copyto(sigma, np.asarray(sigma_a, np.float32), where=~fused)
+    return depth, sigma, fused
 
 
 @dataclass
@@ -194,15 +247,24 @@ class TemporalFusion:
         else:
             old_depth, old_sigma = warp_depth(self._depth, self._sigma, camera, motion)
             with np.errstate(invalid='ignore', over='ignore'):
-                grown = np.sqrt(old_sigma * old_sigma + np.float32(self.odometry_sigma * motion.distance) ** 2
-                                * old_depth * old_depth + np.float32(self.time_sigma) ** 2).astype(np.float32)
-                # The gate sees the history's own sigma; its weight is capped at (max_frames - 1) x the new set's.
-                capped = np.maximum(grown, new_sigma / np.float32(np.sqrt(self.max_frames - 1.0))) \
-                    if self.max_frames > 1 else np.full(grown.shape, np.inf, np.float32)
-            fused_depth, fused_sigma, fused, agree = _fuse_maps(new_depth, new_sigma, old_depth, capped, grown,
-                                                                gate=self.gate)
-            with np.errstate(invalid='ignore'):
-                had = np.isfinite(old_depth) & np.isfinite(new_depth) & np.isfinite(new_sigma)
-            result = FusedDepth(fused_depth, fused_sigma, fused, had & ~agree)
+                # History's variance grows with the motion (relative: odometry_sigma x distance x Z)
+                # and with time; the gate sees that, the weight is capped at (max_frames - 1) x the new set's.
+                grown = np.square(old_sigma)
+                if self.odometry_sigma * motion.distance > 0:
+                    drift = np.square(old_depth)
+                    drift *= np.float32((self.odometry_sigma * motion.distance) ** 2)
+                    grown += drift
+                if self.time_sigma > 0:
+                    grown += np.float32(self.time_sigma ** 2)
+                new_variance = np.square(new_sigma)
+                if self.max_frames > 1:
+                    capped = np.maximum(grown, new_variance * np.float32(1.0 / (self.max_frames - 1.0)))
+                else:
+                    capped = np.full(grown.shape, np.inf, np.float32)
+            fused_depth, fused_sigma, fused, disagree = _fuse(new_depth, new_variance, old_depth, capped, grown,
+                                                              gate=self.gate)
+            # Where the new set has no depth there is none (NaN stays NaN; its own sigma stays).
+            np.copyto(fused_sigma, new_sigma, where=~fused)
+            result = FusedDepth(fused_depth, fused_sigma, fused, disagree)
         self._depth, self._sigma, self._camera = result.depth, result.sigma, camera
         return result

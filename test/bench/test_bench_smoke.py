@@ -161,4 +161,5 @@ def test_rss_trend_reports_a_slope_only_from_enough_samples() -> None:
 def test_temporal(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     run(temporal, monkeypatch, '--speeds', '10', '--frames', '2', '--threads', '1')
     out = capsys.readouterr().out
-    assert '| 10 m/s (seed 9100000) |' in out and '| all |' in out and 'fusion step:' in out
+    assert '| 10 m/s (seed 9300000) |' in out and '| all (fused / single) |' in out and 'fusion step:' in out
+    assert 'moving vehicle' in out and 'on the single frame' in out
