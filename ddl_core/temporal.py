@@ -134,15 +134,17 @@ def warp_depth(depth: npt.ArrayLike, sigma: npt.ArrayLike, camera: StereoCamera,
 _NO_WEIGHT = np.float32(1e30)
 
 
-def _fuse(new: FloatMap, new_variance: FloatMap, history: FloatMap, history_variance: FloatMap,
-          gate_variance: FloatMap, *, gate: float) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_],
-                                                           npt.NDArray[np.bool_]]:
+def _fuse(new: FloatMap, new_variance: FloatMap, history: FloatMap, history_variance: FloatMap, *, gate: float,
+          max_history_weight: float = np.inf,
+          max_relative_sigma: float = np.inf) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
     """(depth, sigma, fused, disagree): ``new`` fused with ``history`` in inverse depth by inverse
-    variance (variances in metres squared) where the two agree within ``gate`` sigmas (history's
-    ``gate_variance`` for the gate) and both have a weight; ``new`` elsewhere, also where either
-    depth is missing (NaN). ``sigma`` is the fused one where fused (the caller's elsewhere).
-    ``disagree``: where both depths and a finite new variance are there and the gate says no.
-    Whole arrays, float32, in place on temporaries: this runs every set."""
+    variance (variances in metres squared) where the two agree within ``gate`` sigmas and both have
+    a weight; ``new`` elsewhere, also where either depth is missing (NaN). The history's weight is
+    at most ``max_history_weight`` times the new value's (in inverse depth, where they are fused);
+    a new value whose sigma is more than ``max_relative_sigma`` of its depth is not fused (the gate
+    cannot check history against it). ``sigma`` is the fused one where fused (the caller's
+    elsewhere). ``disagree``: where both depths and a finite new variance are there and the gate
+    says no. Whole arrays, float32, in place on temporaries: this runs every set."""
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
         q_new = np.reciprocal(new)
         q_history = np.reciprocal(history)
@@ -153,13 +155,18 @@ def _fuse(new: FloatMap, new_variance: FloatMap, history: FloatMap, history_vari
         np.multiply(q_history, q_history, out=fourth)
         fourth *= fourth
         var_history = history_variance * fourth
-        var_gate = gate_variance * fourth
-        var_gate += var_new
+        var_gate = var_history + var_new
         var_gate *= np.float32(gate * gate)
         difference = q_new - q_history
         difference *= difference
         disagree = difference > var_gate        # False wherever a value is NaN
-        fused = (difference <= var_gate) & (var_history > 0) & (var_history < np.inf) & (var_new > 0)
+        fused = (difference <= var_gate) & (var_new > 0)
+        if max_relative_sigma < np.inf:          # sigma / Z = sqrt(var_new) / q
+            fused &= var_new <= np.float32(max_relative_sigma ** 2) * q_new * q_new
+        if max_history_weight < np.inf:
+            np.maximum(var_history, var_new * np.float32(1.0 / max_history_weight) if max_history_weight > 0
+                       else np.float32(np.inf), out=var_history)
+        fused &= (var_history > 0) & (var_history < np.inf)
         np.minimum(var_new, _NO_WEIGHT, out=var_new)          # an infinite sigma: history's value alone
         total = var_new + var_history
         # q = (q_new / var_new + q_history / var_history) / (1 / var_new + 1 / var_history), without reciprocals.
@@ -187,7 +194,7 @@ def fuse_inverse_depth(depth_a: FloatMap, sigma_a: FloatMap, depth_b: FloatMap, 
         b = np.where(b > 0, b, np.float32(np.nan)).astype(np.float32)
     variance_a = np.square(np.asarray(sigma_a, np.float32))
     variance_b = np.square(np.asarray(sigma_b, np.float32))
-    depth, sigma, fused, _ = _fuse(a, variance_a, b, variance_b, variance_b, gate=gate)
+    depth, sigma, fused, _ = _fuse(a, variance_a, b, variance_b, gate=gate)
     np.copyto(depth, np.asarray(depth_a, np.float32), where=~fused)
     np.copyto(sigma, np.asarray(sigma_a, np.float32), where=~fused)
     return depth, sigma, fused
@@ -209,13 +216,16 @@ class TemporalFusion:
     ``gate``: sigmas within which history and the new set agree. ``max_frames``: the most frames of
     history that count (>= 1; 1 = the new set alone). ``odometry_sigma``: the motion's error per
     metre travelled (relative), added to the warped history's depth sigma; ``time_sigma``: metres
-    of depth sigma added per update regardless (a slow drift of the scene)."""
+    of depth sigma added per update regardless (a slow drift of the scene). ``max_relative_sigma``:
+    a new value whose sigma is more than this share of its depth is taken alone (a wide sigma lets
+    any history through the gate, and a confidently wrong one would then win)."""
 
     def __init__(self, *, gate: float = 3.0, max_frames: int = 10, odometry_sigma: float = 0.02,
-                 time_sigma: float = 0.0):
-        if not gate > 0 or max_frames < 1 or odometry_sigma < 0 or time_sigma < 0:
-            raise ValueError(f'need gate > 0, max_frames >= 1 and sigmas >= 0, got {gate}, {max_frames}, '
-                             f'{odometry_sigma}, {time_sigma}')
+                 time_sigma: float = 0.0, max_relative_sigma: float = 0.1):
+        if not gate > 0 or max_frames < 1 or odometry_sigma < 0 or time_sigma < 0 or not max_relative_sigma > 0:
+            raise ValueError(f'need gate > 0, max_frames >= 1, sigmas >= 0 and max_relative_sigma > 0, got {gate}, '
+                             f'{max_frames}, {odometry_sigma}, {time_sigma}, {max_relative_sigma}')
+        self.max_relative_sigma = float(max_relative_sigma)
         self.gate, self.max_frames = float(gate), int(max_frames)
         self.odometry_sigma, self.time_sigma = float(odometry_sigma), float(time_sigma)
         self._depth: FloatMap | None = None
@@ -248,7 +258,7 @@ class TemporalFusion:
             old_depth, old_sigma = warp_depth(self._depth, self._sigma, camera, motion)
             with np.errstate(invalid='ignore', over='ignore'):
                 # History's variance grows with the motion (relative: odometry_sigma x distance x Z)
-                # and with time; the gate sees that, the weight is capped at (max_frames - 1) x the new set's.
+                # and with time; its weight is capped at (max_frames - 1) x the new set's.
                 grown = np.square(old_sigma)
                 if self.odometry_sigma * motion.distance > 0:
                     drift = np.square(old_depth)
@@ -257,12 +267,9 @@ class TemporalFusion:
                 if self.time_sigma > 0:
                     grown += np.float32(self.time_sigma ** 2)
                 new_variance = np.square(new_sigma)
-                if self.max_frames > 1:
-                    capped = np.maximum(grown, new_variance * np.float32(1.0 / (self.max_frames - 1.0)))
-                else:
-                    capped = np.full(grown.shape, np.inf, np.float32)
-            fused_depth, fused_sigma, fused, disagree = _fuse(new_depth, new_variance, old_depth, capped, grown,
-                                                              gate=self.gate)
+            fused_depth, fused_sigma, fused, disagree = _fuse(
+                new_depth, new_variance, old_depth, grown, gate=self.gate, max_history_weight=self.max_frames - 1.0,
+                max_relative_sigma=self.max_relative_sigma)
             # Where the new set has no depth there is none (NaN stays NaN; its own sigma stays).
             np.copyto(fused_sigma, new_sigma, where=~fused)
             result = FusedDepth(fused_depth, fused_sigma, fused, disagree)

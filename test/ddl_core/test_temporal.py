@@ -112,3 +112,21 @@ def test_a_moving_object_resets_instead_of_smearing_and_unknown_stays_unknown() 
     other = StereoCamera(fx=200.0, fy=200.0, cx_left=160.0, cx_right=160.0, cy=60.0, baseline=0.5, width=320,
                          height=120)
     assert not fusion.update(background, sigma, other, Motion()).fused.any()
+
+
+def test_history_weighs_at_most_max_frames_minus_one_in_inverse_depth_and_a_vague_new_value_stands_alone() -> None:
+    still = Motion()
+    shape = (CAMERA.height, CAMERA.width)
+
+    def fused_with(new_sigma: float) -> float:
+        fusion = TemporalFusion(max_frames=10, odometry_sigma=0.0)
+        fusion.update(np.full(shape, 8.0, np.float32), np.full(shape, 0.05, np.float32), CAMERA, None)
+        result = fusion.update(np.full(shape, 6.0, np.float32), np.full(shape, new_sigma, np.float32), CAMERA, still)
+        return float(result.depth[60, 160])
+
+    # A confident history at 8 m, a vaguer new value at 6 m (inside the gate): in inverse depth the
+    # history's weight is capped at 9 x the new value's, so 1 / Z = (1/6 + 9/8) / 10, not ~8 m.
+    assert fused_with(0.55) == pytest.approx(1.0 / ((1.0 / 6.0 + 9.0 / 8.0) / 10.0), rel=1e-5)
+    # A new value whose sigma is 13 % of its depth cannot check history (anything passes its gate):
+    # it stands alone.
+    assert fused_with(0.8) == pytest.approx(6.0)
