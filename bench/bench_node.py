@@ -1,10 +1,13 @@
 """The node under a steady camera stream: output rate, end-to-end latency over time, drops, peak RSS.
 
-    python -m bench.bench_node [--seconds 120] [--rate 10] [--width 881 --height 400]
+    python -m bench.bench_node [--seconds 120] [--rate 10] [--width 881 --height 400] [--odometry]
 
 Publishes rendered pairs (restamped with the current time) at --rate Hz to a stereo_depth_node
 process with the shipped checkpoint, for --seconds, on loopback; measures left-stamp -> depth-received
 latency per 30 s window (bounded = no backlog), rates, the node's drop counters and its peak RSS.
+With --odometry each pair's ground-truth camera motion goes out on odom too (nav_msgs/Odometry,
+base_link with the camera at the node's default temporal.camera_pose): for temporal.mode odometry;
+the rendered drive restarts every --frames pairs, which the node sees as an odometry jump.
 """
 from __future__ import annotations
 
@@ -33,21 +36,29 @@ def main() -> int:
     parser.add_argument('--checkpoint', type=Path, default=None, help='default: the shipped one')
     parser.add_argument('--param', action='append', default=[], help='extra node parameter NAME:=VALUE')
     parser.add_argument('--window', type=float, default=30.0, help='seconds per row of the table')
+    parser.add_argument('--odometry', action='store_true', help="also publish each pair's motion on odom")
     args = parser.parse_args()
     os.environ.update(loopback_environment(int(os.environ.get('ROS_DOMAIN_ID', '89'))))
 
+    import numpy as np
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image
     from std_msgs.msg import Header
 
     from ddl_core.checkpoint import DEFAULT_CHECKPOINT
-    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_drive
+    from ddl_ros.bagtools import odometry_message
     from ddl_ros.conversions import array_to_image, camera_info_from_camera
+    from ddl_ros.odometry import OPTICAL_IN_BASE, pose_matrix
 
     camera = DRIVINGSTEREO_HALF.resized(args.width, args.height)
-    samples = list(render_sequence(args.frames, seed=77, camera=camera))
+    drive = list(render_drive(args.frames, seed=77, camera=camera))
+    samples = [frame.sample for frame in drive]
+    optical_in_base = pose_matrix(OPTICAL_IN_BASE[:3], OPTICAL_IN_BASE[3:])
+    base_poses = [optical_in_base @ frame.pose @ np.linalg.inv(optical_in_base) for frame in drive]
     command = node_command([f'checkpoint:={args.checkpoint or DEFAULT_CHECKPOINT}', *args.param])
     node_process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()
@@ -55,6 +66,7 @@ def main() -> int:
     pubs = {name: driver.create_publisher(kind, name, qos_profile_sensor_data) for name, kind in
             (('left/image_rect', Image), ('right/image_rect', Image), ('left/camera_info', CameraInfo),
              ('right/camera_info', CameraInfo))}
+    odometry_pub = driver.create_publisher(Odometry, 'odom', 10) if args.odometry else None
     received: list[tuple[float, float]] = []     # (receive time, latency s)
     diagnostics: list[DiagnosticArray] = []
 
@@ -94,6 +106,9 @@ def main() -> int:
                 pubs['right/image_rect'].publish(array_to_image(sample.right, 'rgb8', header))
                 pubs['left/camera_info'].publish(left_info)
                 pubs['right/camera_info'].publish(right_info)
+                if odometry_pub is not None:
+                    stamp = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+                    odometry_pub.publish(odometry_message(base_poses[sent % len(samples)], stamp))
                 sent += 1
                 next_send += period
             rclpy.spin_once(driver, timeout_sec=max(0.0, min(0.01, next_send - time.monotonic())))

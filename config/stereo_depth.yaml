@@ -47,6 +47,7 @@
     temporal.mode: none
     temporal.max_frames: 10             # history strength: at most this many sets count (1 = the set alone)
     temporal.camera_pose: [0.0, 0.0, 0.0, -0.5, 0.5, -0.5, 0.5]   # left optical frame in odometry's child frame: x y z qx qy qz qw (write 0.0, not 0)
+    temporal.camera_pose_from_tf: true  # where tf2_ros is importable (a system ROS): the camera's pose from TF, this one only where TF has none
     temporal.odom_max_age_sec: 0.1      # odometry farther than this from a set's stamp: single-frame, history restarts
     temporal.max_speed: 60.0            # m/s; a faster motion between two sets is an odometry jump: history restarts
     point_cloud.use_color: true # packed rgb from the left image

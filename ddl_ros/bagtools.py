@@ -36,8 +36,8 @@ from ddl_ros.conversions import (
 from ddl_ros.errors import DDLRosError
 
 __all__ = ['ROS_DISTRO', 'STEREO_TOPICS', 'BagMessage', 'BagWriter', 'StereoFrame', 'bag_qos', 'decode_image', 'header_stamp',
-           'message_class', 'profile_from_bag', 'profile_to_bag', 'read_messages', 'topic_qos', 'write_raw_bag',
-           'write_stereo_bag', 'write_synthetic_bag']
+           'message_class', 'odometry_message', 'profile_from_bag', 'profile_to_bag', 'read_messages', 'topic_qos',
+           'write_raw_bag', 'write_stereo_bag', 'write_synthetic_bag']
 
 #: Topic -> type of the bags this package writes (absolute names; the node's relative inputs
 #: resolve to these in the root namespace).
@@ -212,10 +212,10 @@ def _stereo_messages(frame: StereoFrame, compressed: str | None = None) -> Itera
     if frame.moving is not None:
         yield '/moving_gt', array_to_image(np.where(frame.moving, 255, 0).astype(np.uint8), 'mono8', header)
     if frame.base_pose is not None:
-        yield '/odom', _odometry(frame.base_pose, frame.stamp_ns)
+        yield '/odom', odometry_message(frame.base_pose, frame.stamp_ns)
 
 
-def _odometry(base_pose: np.ndarray, stamp: int) -> Any:
+def odometry_message(base_pose: np.ndarray, stamp: int) -> Any:
     """nav_msgs/Odometry of a 4x4 odom-from-base_link pose (no twist, no covariance)."""
     from nav_msgs.msg import Odometry
 

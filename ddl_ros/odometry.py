@@ -157,6 +157,14 @@ class MotionSource:
         self.odometry = odometry if odometry is not None else OdometryBuffer()
         self._last: tuple[int, Pose] | None = None       # the last set's stamp and world-from-camera pose
 
+    def set_camera_in_base(self, camera_in_base: Pose) -> None:
+        """A new mount of the camera (from TF): the history restarts when it differs (its motions
+        were computed with the old one)."""
+        camera_in_base = np.asarray(camera_in_base, np.float64)
+        if not np.allclose(camera_in_base, self.camera_in_base, atol=1e-9):
+            self.camera_in_base = camera_in_base
+            self.forget()
+
     def add_odometry(self, stamp_ns: int, position: Sequence[float], orientation: Sequence[float]) -> None:
         """One odometry message's pose (the child frame in the odometry frame)."""
         self.odometry.add(stamp_ns, pose_matrix(position, orientation))

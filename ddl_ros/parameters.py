@@ -167,6 +167,10 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
     'temporal.camera_pose': (list(OPTICAL_IN_BASE), 'x y z qx qy qz qw of the left camera optical frame in the '
                              "odometry's child frame (base_link; REP 103); the default: at its origin, looking "
                              'along its x axis', False, None),
+    'temporal.camera_pose_from_tf': (True, "where tf2_ros is importable (a system ROS), the camera's pose in the "
+                                     "odometry's child frame comes from TF (the left image's frame_id in the "
+                                     "odometry's child_frame_id), and temporal.camera_pose only when TF has none",
+                                     False, None),
     'temporal.odom_max_age_sec': (0.1, 'odometry farther than this from a set\'s stamp is not used: the history '
                                   'restarts (a throttled warning); messages around the stamp are interpolated',
                                   False, _float_range(0.0, 10.0)),

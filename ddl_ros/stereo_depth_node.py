@@ -30,6 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from stereo_msgs.msg import DisparityImage
 
@@ -93,6 +94,21 @@ def _temporal_from(p: dict[str, Any], odometry: OdometryBuffer) -> tuple[MotionS
                           max_age_sec=p['temporal.odom_max_age_sec'], max_speed=p['temporal.max_speed'],
                           odometry=odometry)
     return source, TemporalFusion(max_frames=p['temporal.max_frames'])
+
+
+def _transform_listener(node: Any) -> tuple[Any, Any]:
+    """(tf2_ros Buffer, TransformListener) for ``node`` where tf2_ros is importable (a system ROS;
+    the pip wheels have none), else (None, None). Said once in the log, either way."""
+    try:
+        import tf2_ros
+    except ImportError:
+        node.get_logger().info('tf2_ros is not importable: the camera\'s pose for depth over time is '
+                               'temporal.camera_pose')
+        return None, None
+    buffer = tf2_ros.Buffer()
+    node.get_logger().info('tf2_ros found: the camera\'s pose for depth over time comes from TF '
+                           '(temporal.camera_pose where TF has none)')
+    return buffer, tf2_ros.TransformListener(buffer, node)
 
 
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -262,6 +278,10 @@ class _StereoDepth:
         self.temporal_restarts = 0         # sets whose history restarted for want of a motion
         self.last_temporal_fused = 0.0     # the share of the last set's pixels fused with history
         self.last_temporal_reset = 0.0     # ... where history disagreed and restarted (a moving object)
+        self._odometry_child_frame = ''
+        self.camera_pose_source = 'parameter'     # or 'tf': where the camera's mount came from, last set
+        self._tf_buffer: Any = None                # tf2_ros's, where it is importable (activate)
+        self._tf_listener: Any = None
 
     def _activate(self) -> None:
         """Subscribe and start the inference worker and the diagnostics timer."""
@@ -286,6 +306,7 @@ class _StereoDepth:
         qos_odometry = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._own_subscriptions.append(self.create_subscription(
             Odometry, 'odom', self._odometry_received, qos_odometry, qos_overriding_options=overridable))
+        self._tf_buffer, self._tf_listener = _transform_listener(self)
         self._stop.clear()
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker.start()
@@ -301,6 +322,9 @@ class _StereoDepth:
 
     def _deactivate(self) -> None:
         """Unsubscribe and stop the worker (the frame in flight finishes)."""
+        listener, self._tf_listener = getattr(self, '_tf_listener', None), None
+        if listener is not None and hasattr(listener, 'unregister'):
+            listener.unregister()
         for subscription in self._own_subscriptions:
             self.destroy_subscription(subscription)
         self._own_subscriptions.clear()
@@ -417,6 +441,7 @@ class _StereoDepth:
         return receive
 
     def _odometry_received(self, msg: Odometry) -> None:
+        self._odometry_child_frame = msg.child_frame_id
         pose = msg.pose.pose
         try:
             self._odometry.add(stamp_ns(msg.header.stamp), _pose_matrix(pose))
@@ -488,6 +513,8 @@ class _StereoDepth:
         temporal = self._temporal        # read once: a parameter change swaps it whole
         if temporal is not None:
             source, fusion = temporal
+            if source.mode == 'odometry':
+                self._mount_camera(source, left_msg.header.frame_id)
             motion, reason = source.motion_for(stereo_set.stamp)
             if reason is not None:
                 self.temporal_restarts += 1
@@ -577,6 +604,28 @@ class _StereoDepth:
         self.hints_missing += 1
         return None
 
+    def _mount_camera(self, source: MotionSource, camera_frame: str) -> None:
+        """The camera's pose in odometry's child frame: from TF where there is one (and it has the
+        transform), else temporal.camera_pose."""
+        p = self._params
+        pose, origin = None, 'parameter'
+        if self._tf_buffer is not None and p['temporal.camera_pose_from_tf'] and self._odometry_child_frame:
+            try:
+                found = self._tf_buffer.lookup_transform(self._odometry_child_frame, camera_frame, Time())
+                translation, rotation = found.transform.translation, found.transform.rotation
+                pose = pose_matrix((translation.x, translation.y, translation.z),
+                                   (rotation.x, rotation.y, rotation.z, rotation.w))
+                origin = 'tf'
+            except Exception as error:         # tf2's Lookup/Connectivity/Extrapolation errors, a bad quaternion
+                self._warn_throttled(f'depth over time: no transform {self._odometry_child_frame} <- {camera_frame} '
+                                     f'in TF ({type(error).__name__}: {error}); temporal.camera_pose used',
+                                     key='temporal:tf')
+        if pose is None:
+            values = [float(value) for value in p['temporal.camera_pose']]
+            pose = pose_matrix(values[:3], values[3:])
+        self.camera_pose_source = origin
+        source.set_camera_in_base(pose)
+
     def _error_throttled(self, text: str, *, key: str) -> None:
         """Log an error at most once per _THROTTLE_SEC *per kind*, so one bad stream cannot hide another."""
         if self._due(key):
@@ -616,7 +665,8 @@ class _StereoDepth:
                    KeyValue(key='temporal_mode', value=str(self._params['temporal.mode'])),
                    KeyValue(key='temporal_fused_share', value=f'{self.last_temporal_fused:.3f}'),
                    KeyValue(key='temporal_reset_share', value=f'{self.last_temporal_reset:.3f}'),
-                   KeyValue(key='temporal_restarts', value=str(self.temporal_restarts))]
+                   KeyValue(key='temporal_restarts', value=str(self.temporal_restarts)),
+                   KeyValue(key='temporal_camera_pose', value=self.camera_pose_source)]
         if self.adaptation is not None:
             values += [KeyValue(key='adaptation_steps', value=str(self.adaptation.steps)),
                        KeyValue(key='adaptation_loss', value=f'{self.adaptation.last_loss:.4f}'),

@@ -127,3 +127,74 @@ def test_a_static_camera_averages_and_the_mode_changes_at_run_time(context: Cont
     finally:
         node.shutdown()
         node.destroy_node()
+
+
+class _FakeTf:
+    """A stand-in for tf2_ros (not in the pip wheels): a Buffer that knows one transform."""
+
+    class TransformException(Exception):
+        pass
+
+    def __init__(self, known: dict[tuple[str, str], tuple[tuple[float, ...], tuple[float, ...]]]):
+        fake = self
+
+        class Buffer:
+            def lookup_transform(self, target: str, source: str, _time: object) -> object:
+                if (target, source) not in known:
+                    raise fake.TransformException(f'"{target}" -> "{source}" not found')
+                (x, y, z), (qx, qy, qz, qw) = known[(target, source)]
+                from geometry_msgs.msg import TransformStamped
+                found = TransformStamped()
+                found.transform.translation.x, found.transform.translation.y, found.transform.translation.z = x, y, z
+                rotation = found.transform.rotation
+                rotation.x, rotation.y, rotation.z, rotation.w = qx, qy, qz, qw
+                return found
+
+        class TransformListener:
+            unregistered = 0
+
+            def __init__(self, buffer: object, node: object) -> None:
+                pass
+
+            def unregister(self) -> None:
+                TransformListener.unregistered += 1
+
+        self.Buffer, self.TransformListener = Buffer, TransformListener
+
+
+def test_with_tf2_ros_the_camera_mount_comes_from_tf_and_the_parameter_stands_in(context: Context, monkeypatch) -> None:
+    import sys
+
+    # The camera 1.5 m up and 2 m forward of base_link, looking backwards (a rear camera).
+    rear = ((2.0, 0.0, 1.5), (0.5, 0.5, -0.5, -0.5))
+    monkeypatch.setitem(sys.modules, 'tf2_ros', _FakeTf({('base_link', 'left_camera_optical_frame'): rear}))
+    samples = list(render_sequence(2, seed=9_200_002, camera=CAMERA, speed=10.0, frame_rate=10.0))
+    node, depths, sigmas, warnings = _node(context, 'odometry')
+    diagnostics: list = []
+    node.diagnostics_pub.publish = diagnostics.append                                    # type: ignore[method-assign]
+    try:
+        for index in range(2):
+            node._odometry_received(_odometry(START + index * PERIOD, 1.0 * index))
+        node._process(_set(samples[0], START))
+        node._process(_set(samples[1], START + PERIOD))
+        source = node._temporal[0]
+        from ddl_ros.odometry import pose_matrix
+        np.testing.assert_allclose(source.camera_in_base, pose_matrix(*rear), atol=1e-12)
+        # Base 1 m forward: the rear camera moves 1 m along its own -z (the scene recedes).
+        motion = Motion.between(pose_matrix((0, 0, 0), (0, 0, 0, 1)) @ source.camera_in_base,
+                                pose_matrix((1, 0, 0), (0, 0, 0, 1)) @ source.camera_in_base)
+        np.testing.assert_allclose(motion.translation, [0, 0, 1.0], atol=1e-12)
+        assert node.camera_pose_source == 'tf' and not warnings
+        node._publish_diagnostics()
+        assert {kv.key: kv.value for kv in diagnostics[-1].status[0].values}['temporal_camera_pose'] == 'tf'
+        # A frame TF does not know: the parameter's pose, with a warning, and the history restarts.
+        left = _set(samples[1], START + 2 * PERIOD)
+        left.left.header.frame_id = 'other_optical_frame'
+        node._odometry_received(_odometry(START + 2 * PERIOD, 2.0))
+        node._process(left)
+        assert node.camera_pose_source == 'parameter' and 'no transform base_link <- other_optical_frame' in warnings[0]
+        assert node.last_temporal_fused == 0.0
+    finally:
+        node.shutdown()
+        node.destroy_node()
+    assert sys.modules['tf2_ros'].TransformListener.unregistered == 1
