@@ -125,7 +125,8 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     (the node's range). ``depth_modes``: also each of these modes of ``checkpoint`` (default: the
     shipped one) on the same frames, in this process, timed. ``also``: name -> another recording's
     bag, scored on the frames all recordings have. ``bin_width`` > 0: the dense (row-filled) error
-    per ground-truth bin of that width up to ``max_depth``, and on ``/moving_gt`` where present."""
+    per ground-truth bin of that width from ``min_depth`` to ``max_depth`` ([1, 10), [10, 20), ...
+    for 1-80 m and 10), and on ``/moving_gt`` where present."""
     out = Path(out)
     others: dict[str, dict[int, np.ndarray]] = {}
     for name, path in (also or {}).items():
@@ -186,7 +187,10 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     seconds: dict[str, list[float]] = {name: [] for name in (SGBM, *estimators)}
     shown_maps_at: dict[str, dict[int, np.ndarray]] = {name: {} for name in (SGBM, *estimators)}
     matched = sorted(set(gt) & set(predictions).intersection(*(set(depths) for depths in others.values())))
-    bins = _BinErrors(list(np.arange(0.0, max_depth + 1e-9, bin_width)) if bin_width > 0 else [])
+    # Bins from the range's near end, then at multiples of bin_width: [1, 10), [10, 20), ...
+    edges = [min_depth, *np.arange((min_depth // bin_width + 1) * bin_width, max_depth, bin_width), max_depth] \
+        if bin_width > 0 else []
+    bins = _BinErrors([float(edge) for edge in edges])
     for stamp in matched:
         prediction, truth = predictions[stamp], gt[stamp]
         if prediction.shape != truth.shape:
@@ -228,7 +232,8 @@ def evaluate_bags(recorded: str | Path, ground_truth: str | Path, out: str | Pat
     if not matched:
         return BagEvaluation(frames=len(gt), received=0, table='(no depth frame matched the ground truth)',
                              node_dropped=node_dropped, node_counts=node_counts)
-    shown = [name for name in accumulators if name in (RECORDED, RECORDED_FILLED) or seconds.get(name)
+    recordings = {RECORDED, RECORDED_FILLED, *(label for name in others for label in (name, _filled_name(name)))}
+    shown = [name for name in accumulators if name in recordings or seconds.get(name)
              or (name == SGBM_FILLED and seconds[SGBM])]
     evaluation = Evaluation({name: accumulators[name].result() for name in shown}, rows)
     ms_per_frame: dict[str, float] = {}
