@@ -6,8 +6,8 @@ Publishes rendered pairs (restamped with the current time) at --rate Hz to a ste
 process with the shipped checkpoint, for --seconds, on loopback; measures left-stamp -> depth-received
 latency per 30 s window (bounded = no backlog), rates, the node's drop counters and its peak RSS.
 With --odometry each pair's ground-truth camera motion goes out on odom too (nav_msgs/Odometry,
-base_link with the camera at the node's default temporal.camera_pose): for temporal.mode odometry;
-the rendered drive restarts every --frames pairs, which the node sees as an odometry jump.
+base_link with the camera at the node's default temporal.camera_pose): for temporal.mode odometry.
+The rendered drive restarts every --frames pairs, its poses with it (images and odometry agree).
 """
 from __future__ import annotations
 

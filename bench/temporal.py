@@ -11,7 +11,7 @@ mode) and ``ddl_core.temporal.TemporalFusion`` fuses it with the history. The la
 sequence is scored per ground-truth bin: dense MAE (holes row-filled alike, ``ddl_core.fill``) and
 the MAE on the pixels the single frame publishes (the fused depth has the same pixels: history
 never fills a hole), single frame against fused; the crossing vehicle's pixels on their own. The
-fusion step's time is the median over all frames.
+fusion step's time is the median over the frames that have a history.
 """
 from __future__ import annotations
 
@@ -87,8 +87,10 @@ def main() -> int:
             motion = Motion.between(previous_pose, frame.pose) if previous_pose is not None else None
             previous_pose = frame.pose
             started = time.perf_counter()
-            fused = fusion.update(result.depth, result.scale_uncertainty, sample.camera, motion)
-            step_seconds.append(time.perf_counter() - started)
+            fused = fusion.update(result.depth, result.scale_uncertainty, sample.camera, motion,
+                                  depth_range=(estimator.min_depth, estimator.max_depth))
+            if motion is not None:         # the first frame has no history to fuse
+                step_seconds.append(time.perf_counter() - started)
         assert frame is not None
         shares.append(float(fused.fused.mean()))
         published = np.isfinite(result.depth)

@@ -242,10 +242,11 @@ class TemporalFusion:
         return self._depth is not None
 
     def update(self, depth: npt.ArrayLike, sigma: npt.ArrayLike, camera: StereoCamera,
-               motion: Motion | None) -> FusedDepth:
+               motion: Motion | None, *, depth_range: tuple[float, float] | None = None) -> FusedDepth:
         """Fuse a new set (depth NaN = none, sigma its SU) with the history moved by ``motion`` (the
         new camera relative to the previous set's). ``motion`` None, or another camera than the
-        history's: the history restarts from this set."""
+        history's: the history restarts from this set. ``depth_range``: history that the motion
+        takes outside it (a camera backing away) is not used, so the fused depth stays inside."""
         new_depth = np.asarray(depth, np.float32)
         new_sigma = np.asarray(sigma, np.float32)
         if new_depth.shape != new_sigma.shape or new_depth.shape != (camera.height, camera.width):
@@ -256,6 +257,10 @@ class TemporalFusion:
             result = FusedDepth(new_depth.copy(), new_sigma.copy(), nothing, nothing.copy())
         else:
             old_depth, old_sigma = warp_depth(self._depth, self._sigma, camera, motion)
+            if depth_range is not None:           # fused depth lies between its two values: both in range
+                with np.errstate(invalid='ignore'):
+                    np.copyto(old_depth, np.float32(np.nan),
+                              where=(old_depth < depth_range[0]) | (old_depth > depth_range[1]))
             with np.errstate(invalid='ignore', over='ignore'):
                 # History's variance grows with the motion (relative: odometry_sigma x distance x Z)
                 # and with time; its weight is capped at (max_frames - 1) x the new set's.

@@ -4,7 +4,8 @@
 y left, z up) in its ``header.frame_id`` (odom). The left camera's optical frame (x right, y down,
 z forward) sits at a fixed pose in that child frame (``camera_in_base``, the node's
 ``temporal.camera_pose``); the camera's pose at a set's stamp is the base's, interpolated between
-the two odometry messages around it, times that fixed pose. ``MotionSource.motion_for`` turns
+the two odometry messages around it (past the newest, extrapolated at its last velocity for at
+most ``max_age_sec``), times that fixed pose. ``MotionSource.motion_for`` turns
 consecutive sets into ``ddl_core.temporal.Motion`` and says, in words, why there is none when there
 is none (no odometry near the set, a jump faster than ``max_speed``): the caller then restarts the
 history, never guesses.
@@ -71,7 +72,8 @@ def quaternion_of(rotation: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
 
 
 def interpolate_pose(first: Pose, second: Pose, fraction: float) -> Pose:
-    """The pose ``fraction`` of the way from ``first`` to ``second`` (translation linear, rotation slerp)."""
+    """The pose ``fraction`` of the way from ``first`` to ``second`` (translation linear, rotation slerp;
+    a fraction above 1 goes on past ``second`` at the same rate)."""
     q0, q1 = quaternion_of(first[:3, :3]), quaternion_of(second[:3, :3])
     dot = float(np.dot(q0, q1))
     if dot < 0:                       # the shorter way round
@@ -87,19 +89,36 @@ def interpolate_pose(first: Pose, second: Pose, fraction: float) -> Pose:
     return pose
 
 
-class OdometryBuffer:
-    """Odometry poses by stamp (thread-safe: the executor adds, the inference worker looks up)."""
+#: ns of odometry kept behind the newest message: the inference of a set on a CPU takes about a
+#: second, and its pose is looked up after it, at any odometry rate.
+_HORIZON_NS = 10_000_000_000
+#: ns a message may come out of order before it counts as time going back (a bag looped, a clock reset).
+_JUMP_NS = 1_000_000_000
 
-    def __init__(self, *, capacity: int = 200):
-        self._items: deque[tuple[int, Pose]] = deque(maxlen=capacity)
+
+class OdometryBuffer:
+    """Odometry poses by stamp, the last ``horizon_ns`` of them (thread-safe: the executor adds,
+    the inference worker looks up)."""
+
+    def __init__(self, *, horizon_ns: int = _HORIZON_NS):
+        self._items: deque[tuple[int, Pose]] = deque()
+        self._horizon = int(horizon_ns)
         self._lock = threading.Lock()
 
     def add(self, stamp_ns: int, pose: Pose) -> None:
-        """A pose (4x4 odom-from-base); one older than the newest kept is a time jump: start over."""
+        """A pose (4x4 odom-from-base). One a little out of order is put in its place; one more
+        than a second older than the newest is a time jump: the buffer starts over."""
+        item = (int(stamp_ns), np.asarray(pose, np.float64))
         with self._lock:
-            if self._items and stamp_ns < self._items[-1][0]:
+            if self._items and stamp_ns < self._items[-1][0] - _JUMP_NS:
                 self._items.clear()
-            self._items.append((int(stamp_ns), np.asarray(pose, np.float64)))
+            if self._items and stamp_ns < self._items[-1][0]:
+                stamps = [stamp for stamp, _ in self._items]
+                self._items.insert(bisect_left(stamps, stamp_ns), item)
+            else:
+                self._items.append(item)
+            while self._items and self._items[0][0] < self._items[-1][0] - self._horizon:
+                self._items.popleft()
 
     def __len__(self) -> int:
         with self._lock:
@@ -107,8 +126,10 @@ class OdometryBuffer:
 
     def pose_at(self, stamp_ns: int, *, max_age_ns: int) -> tuple[Pose | None, int | None]:
         """(pose at ``stamp_ns``, ns to the nearest message). Interpolated between the messages
-        around the stamp when both are within ``max_age_ns`` of it; the nearest one's pose when only
-        it is (never extrapolated); None when none is, or the buffer is empty (gap None)."""
+        around the stamp when both are within ``max_age_ns`` of it. Past the newest message (the set
+        is processed before the next one came) and within ``max_age_ns`` of it: extrapolated at the
+        velocity of the last two messages (held, with only one). None otherwise: before the oldest,
+        too far from any, or an empty buffer (gap None)."""
         with self._lock:
             items = list(self._items)
         if not items:
@@ -126,8 +147,11 @@ class OdometryBuffer:
         if len(within) == 2:
             fraction = (stamp_ns - stamps[before]) / (stamps[after] - stamps[before])
             return interpolate_pose(items[before][1], items[after][1], fraction), nearest_gap
-        if len(within) == 1:
-            return items[within[0]][1].copy(), nearest_gap
+        if within == [before] and after == len(items):          # past the newest
+            if before == 0:
+                return items[before][1].copy(), nearest_gap
+            fraction = (stamp_ns - stamps[before - 1]) / (stamps[before] - stamps[before - 1])
+            return interpolate_pose(items[before - 1][1], items[before][1], fraction), nearest_gap
         return None, nearest_gap
 
 

@@ -15,6 +15,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -86,19 +87,37 @@ def _hint_tolerance_ns(p: dict[str, Any]) -> int:
     return int(round(max(p['hint_max_age_sec'], sync) * 1e9))
 
 
-def _temporal_from(p: dict[str, Any], odometry: OdometryBuffer) -> tuple[MotionSource, TemporalFusion] | None:
+@dataclass(frozen=True)
+class _Temporal:
+    """What the worker needs of the temporal.* parameters, swapped whole when one changes."""
+
+    source: MotionSource
+    fusion: TemporalFusion
+    parameter_pose: Any                 # 4x4: temporal.camera_pose
+    pose_from_tf: bool                  # temporal.camera_pose_from_tf
+
+
+def _temporal_from(p: dict[str, Any], odometry: OdometryBuffer) -> _Temporal | None:
     """The motion source and the fusion of the temporal.* parameters (a new history), or None when off."""
     if p['temporal.mode'] == 'none':
         return None
-    source = MotionSource(mode=p['temporal.mode'], camera_in_base=[float(v) for v in p['temporal.camera_pose']],
-                          max_age_sec=p['temporal.odom_max_age_sec'], max_speed=p['temporal.max_speed'],
-                          odometry=odometry)
-    return source, TemporalFusion(max_frames=p['temporal.max_frames'])
+    pose = [float(v) for v in p['temporal.camera_pose']]
+    source = MotionSource(mode=p['temporal.mode'], camera_in_base=pose, max_age_sec=p['temporal.odom_max_age_sec'],
+                          max_speed=p['temporal.max_speed'], odometry=odometry)
+    return _Temporal(source, TemporalFusion(max_frames=p['temporal.max_frames']), pose_matrix(pose[:3], pose[3:]),
+                     bool(p['temporal.camera_pose_from_tf']))
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Parameter values equal (an array.array from the parameter service equals the list it holds)."""
+    if hasattr(a, '__len__') and hasattr(b, '__len__') and not isinstance(a, str) and not isinstance(b, str):
+        return list(a) == list(b)
+    return bool(a == b)
 
 
 def _transform_listener(node: Any) -> tuple[Any, Any]:
     """(tf2_ros Buffer, TransformListener) for ``node`` where tf2_ros is importable (a system ROS;
-    the pip wheels have none), else (None, None). Said once in the log, either way."""
+    the pip wheels have none), else (None, None). Said in the log, either way."""
     try:
         import tf2_ros
     except ImportError:
@@ -306,7 +325,9 @@ class _StereoDepth:
         qos_odometry = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._own_subscriptions.append(self.create_subscription(
             Odometry, 'odom', self._odometry_received, qos_odometry, qos_overriding_options=overridable))
-        self._tf_buffer, self._tf_listener = _transform_listener(self)
+        # A pause ends the history: the first set after it starts a new one.
+        self._temporal = _temporal_from(p, self._odometry)
+        self._update_tf_listener(p)
         self._stop.clear()
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker.start()
@@ -322,9 +343,7 @@ class _StereoDepth:
 
     def _deactivate(self) -> None:
         """Unsubscribe and stop the worker (the frame in flight finishes)."""
-        listener, self._tf_listener = getattr(self, '_tf_listener', None), None
-        if listener is not None and hasattr(listener, 'unregister'):
-            listener.unregister()
+        self._update_tf_listener(None)
         for subscription in self._own_subscriptions:
             self.destroy_subscription(subscription)
         self._own_subscriptions.clear()
@@ -398,7 +417,7 @@ class _StereoDepth:
             if change.name not in PARAMETERS:       # rclpy's own, and the QoS overrides declared later
                 continue
             if before is not None and change.name in before:
-                if before[change.name] == change.value:
+                if _same(before[change.name], change.value):
                     continue
                 text = f'{before[change.name]!r} -> {change.value!r}'
             else:
@@ -414,8 +433,10 @@ class _StereoDepth:
         estimator.settings = settings_from_parameters(proposed, default_planes=self._default_planes)
         for buffer in self._hints.values():
             buffer.tolerance_ns = _hint_tolerance_ns(proposed)
-        if any(proposed[name] != self._params[name] for name in proposed if name.startswith('temporal.')):
+        if any(not _same(proposed[name], self._params[name]) for name in proposed if name.startswith('temporal.')):
             self._temporal = _temporal_from(proposed, self._odometry)      # one assignment: the worker's next set
+            if self._own_timer is not None:                                # active: TF only while it is wanted
+                self._update_tf_listener(proposed)
         self._params = proposed
 
     # --- input -----------------------------------------------------------------------------------
@@ -439,6 +460,16 @@ class _StereoDepth:
                 self.stats.count_set_in()
                 self._latest.put(stereo_set)
         return receive
+
+    def _update_tf_listener(self, p: dict[str, Any] | None) -> None:
+        """Listen to TF only while a mode wants the camera's mount from it (``p`` None: stop)."""
+        wanted = p is not None and p['temporal.mode'] == 'odometry' and p['temporal.camera_pose_from_tf']
+        if wanted and self._tf_buffer is None:
+            self._tf_buffer, self._tf_listener = _transform_listener(self)
+        elif not wanted and getattr(self, '_tf_buffer', None) is not None:
+            listener, self._tf_buffer, self._tf_listener = self._tf_listener, None, None
+            if listener is not None and hasattr(listener, 'unregister'):
+                listener.unregister()
 
     def _odometry_received(self, msg: Odometry) -> None:
         self._odometry_child_frame = msg.child_frame_id
@@ -511,16 +542,19 @@ class _StereoDepth:
         result = self.estimator.predict(left, right, camera, hints=hints)
         depth, uncertainty = result.depth, result.scale_uncertainty
         temporal = self._temporal        # read once: a parameter change swaps it whole
-        if temporal is not None:
-            source, fusion = temporal
+        if temporal is None:
+            self.last_temporal_fused = self.last_temporal_reset = 0.0
+        else:
+            source, fusion = temporal.source, temporal.fusion
             if source.mode == 'odometry':
-                self._mount_camera(source, left_msg.header.frame_id)
+                self._mount_camera(temporal, left_msg.header.frame_id)
             motion, reason = source.motion_for(stereo_set.stamp)
             if reason is not None:
                 self.temporal_restarts += 1
                 self._warn_throttled(f'depth over time: the set at {stereo_set.stamp * 1e-9:.3f} s is single-frame, '
                                      f'history restarts: {reason}', key='temporal')
-            fused = fusion.update(depth, uncertainty, result.camera, motion)
+            fused = fusion.update(depth, uncertainty, result.camera, motion,
+                                  depth_range=(result.min_depth, result.max_depth))
             depth, uncertainty = fused.depth, fused.sigma
             self.last_temporal_fused, self.last_temporal_reset = float(fused.fused.mean()), float(fused.reset.mean())
         if settled is None and self.estimator.formats.chosen is not None:      # once, when auto decides
@@ -604,27 +638,24 @@ class _StereoDepth:
         self.hints_missing += 1
         return None
 
-    def _mount_camera(self, source: MotionSource, camera_frame: str) -> None:
+    def _mount_camera(self, temporal: _Temporal, camera_frame: str) -> None:
         """The camera's pose in odometry's child frame: from TF where there is one (and it has the
         transform), else temporal.camera_pose."""
-        p = self._params
         pose, origin = None, 'parameter'
-        if self._tf_buffer is not None and p['temporal.camera_pose_from_tf'] and self._odometry_child_frame:
+        buffer, child_frame = self._tf_buffer, self._odometry_child_frame
+        if buffer is not None and temporal.pose_from_tf and child_frame:
             try:
-                found = self._tf_buffer.lookup_transform(self._odometry_child_frame, camera_frame, Time())
+                found = buffer.lookup_transform(child_frame, camera_frame, Time())
                 translation, rotation = found.transform.translation, found.transform.rotation
                 pose = pose_matrix((translation.x, translation.y, translation.z),
                                    (rotation.x, rotation.y, rotation.z, rotation.w))
                 origin = 'tf'
             except Exception as error:         # tf2's Lookup/Connectivity/Extrapolation errors, a bad quaternion
-                self._warn_throttled(f'depth over time: no transform {self._odometry_child_frame} <- {camera_frame} '
+                self._warn_throttled(f'depth over time: no transform {child_frame} <- {camera_frame} '
                                      f'in TF ({type(error).__name__}: {error}); temporal.camera_pose used',
                                      key='temporal:tf')
-        if pose is None:
-            values = [float(value) for value in p['temporal.camera_pose']]
-            pose = pose_matrix(values[:3], values[3:])
         self.camera_pose_source = origin
-        source.set_camera_in_base(pose)
+        temporal.source.set_camera_in_base(temporal.parameter_pose if pose is None else pose)
 
     def _error_throttled(self, text: str, *, key: str) -> None:
         """Log an error at most once per _THROTTLE_SEC *per kind*, so one bad stream cannot hide another."""

@@ -130,3 +130,13 @@ def test_history_weighs_at_most_max_frames_minus_one_in_inverse_depth_and_a_vagu
     # A new value whose sigma is 13 % of its depth cannot check history (anything passes its gate):
     # it stands alone.
     assert fused_with(0.8) == pytest.approx(6.0)
+
+
+def test_history_the_motion_takes_out_of_the_depth_range_is_not_used() -> None:
+    shape = (CAMERA.height, CAMERA.width)
+    fusion = TemporalFusion(odometry_sigma=0.0)
+    fusion.update(np.full(shape, 79.5, np.float32), np.full(shape, 0.5, np.float32), CAMERA, None)
+    back = Motion(translation=np.array([0.0, 0.0, 1.0]))            # the camera backs away 1 m: 80.5 m
+    result = fusion.update(np.full(shape, 79.9, np.float32), np.full(shape, 0.5, np.float32), CAMERA, back,
+                           depth_range=(1.0, 80.0))
+    assert not result.fused.any() and np.nanmax(result.depth) <= 80.0

@@ -54,7 +54,8 @@ def test_odometry_moves_the_history_and_a_missing_or_late_one_falls_back_to_sing
     node, depths, sigmas, warnings = _node(context, 'odometry')
     try:
         assert node.set_parameters([Parameter('temporal.odom_max_age_sec', value=0.05)])[0].successful
-        for stamp in range(START, START + 2 * PERIOD + 1, PERIOD // 5):      # 50 Hz up to the third set
+        # 50 Hz, 10 ms off the sets' stamps (each set's pose interpolated), up to the third set.
+        for stamp in range(START - PERIOD // 10, START + 2 * PERIOD + PERIOD // 5, PERIOD // 5):
             node._odometry_received(_odometry(stamp, speed * (stamp - START) * 1e-9))
         for index in range(3):
             node._process(_set(samples[index], START + index * PERIOD))
@@ -121,6 +122,16 @@ def test_a_static_camera_averages_and_the_mode_changes_at_run_time(context: Cont
         node._publish_diagnostics()
         values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
         assert values['temporal_mode'] == 'static' and float(values['temporal_fused_share']) > 0.5
+        # A pause (deactivate, activate) ends the history; switching off clears the fused share.
+        node._deactivate()
+        node._activate()
+        node._process(_set(samples[0], START + 5 * PERIOD))
+        assert node.last_temporal_fused == 0.0
+        node._process(_set(samples[1], START + 6 * PERIOD))
+        assert node.last_temporal_fused > 0.5
+        assert node.set_parameters([Parameter('temporal.mode', value='none')])[0].successful
+        node._process(_set(samples[2], START + 7 * PERIOD))
+        assert node.last_temporal_fused == 0.0
         assert not node.set_parameters([Parameter('temporal.mode', value='sometimes')])[0].successful
         assert not node.set_parameters([Parameter('temporal.camera_pose', value=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
                                         ])[0].successful
@@ -169,7 +180,10 @@ def test_with_tf2_ros_the_camera_mount_comes_from_tf_and_the_parameter_stands_in
     rear = ((2.0, 0.0, 1.5), (0.5, 0.5, -0.5, -0.5))
     monkeypatch.setitem(sys.modules, 'tf2_ros', _FakeTf({('base_link', 'left_camera_optical_frame'): rear}))
     samples = list(render_sequence(2, seed=9_200_002, camera=CAMERA, speed=10.0, frame_rate=10.0))
-    node, depths, sigmas, warnings = _node(context, 'odometry')
+    node, depths, sigmas, warnings = _node(context, 'none')
+    assert node._tf_buffer is None                      # no TF subscriptions while nothing wants them
+    assert node.set_parameters([Parameter('temporal.mode', value='odometry')])[0].successful
+    assert node._tf_buffer is not None
     diagnostics: list = []
     node.diagnostics_pub.publish = diagnostics.append                                    # type: ignore[method-assign]
     try:
@@ -177,7 +191,7 @@ def test_with_tf2_ros_the_camera_mount_comes_from_tf_and_the_parameter_stands_in
             node._odometry_received(_odometry(START + index * PERIOD, 1.0 * index))
         node._process(_set(samples[0], START))
         node._process(_set(samples[1], START + PERIOD))
-        source = node._temporal[0]
+        source = node._temporal.source
         from ddl_ros.odometry import pose_matrix
         np.testing.assert_allclose(source.camera_in_base, pose_matrix(*rear), atol=1e-12)
         # Base 1 m forward: the rear camera moves 1 m along its own -z (the scene recedes).

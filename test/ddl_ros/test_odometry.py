@@ -39,12 +39,26 @@ def test_the_buffer_interpolates_between_neighbours_and_never_extrapolates() -> 
     pose, gap = buffer.pose_at(1005 * MS, max_age_ns=50 * MS)
     assert pose is not None and gap == 5 * MS
     np.testing.assert_allclose(pose[:3, 3], [0.25, 0, 0])
-    pose, gap = buffer.pose_at(1060 * MS, max_age_ns=50 * MS)      # only the last is near: held, not extrapolated
+    pose, gap = buffer.pose_at(1060 * MS, max_age_ns=50 * MS)      # past the newest: at its last velocity
     assert pose is not None and gap == 40 * MS
-    np.testing.assert_allclose(pose[:3, 3], [1, 0, 0])
+    np.testing.assert_allclose(pose[:3, 3], [3, 0, 0])
     assert buffer.pose_at(1200 * MS, max_age_ns=50 * MS) == (None, 180 * MS)
-    buffer.add(10 * MS, pose_matrix((5, 0, 0), _yaw(0)))             # older than the newest: time went back
+    assert buffer.pose_at(990 * MS, max_age_ns=50 * MS)[0] is None      # before the oldest: never guessed
+    buffer.add(1010 * MS, pose_matrix((0.4, 0, 0), _yaw(0)))           # a little out of order: put in its place
+    pose, _ = buffer.pose_at(1005 * MS, max_age_ns=50 * MS)
+    assert pose is not None
+    np.testing.assert_allclose(pose[:3, 3], [0.2, 0, 0])
+    buffer.add(10 * MS, pose_matrix((5, 0, 0), _yaw(0)))             # a second older than the newest: time went back
     assert len(buffer) == 1
+
+
+def test_the_buffer_keeps_ten_seconds_at_any_rate() -> None:
+    buffer = OdometryBuffer()
+    for tick in range(2401):                                          # 12 s at 200 Hz
+        buffer.add(tick * 5 * MS, pose_matrix((tick * 0.05, 0, 0), _yaw(0)))
+    assert buffer.pose_at(2000 * MS, max_age_ns=10 * MS)[0] is not None        # 10 s behind the newest
+    assert buffer.pose_at(1990 * MS, max_age_ns=10 * MS)[0] is None
+    assert len(buffer) == 2001
 
 
 def test_driving_forward_moves_the_points_towards_the_camera() -> None:
