@@ -161,7 +161,8 @@ def test_a_bag_with_odometry_replays_through_the_node_fused_and_is_scored_beside
     assert bag_main(['synth', '--frames', '4', '--out', str(bag), '--width', '220', '--height', '100', '--speed', '10',
                      '--crossing']) == 0
     for mode in ('none', 'odometry'):
-        run_pipeline(bag, tmp_path / mode, checkpoint=node_checkpoint, rate=0.5, node_log=tmp_path / f'{mode}.log',
+        # 2 Hz: every set processed, even on a busy CPU (each set fused with the one before).
+        run_pipeline(bag, tmp_path / mode, checkpoint=node_checkpoint, rate=0.2, node_log=tmp_path / f'{mode}.log',
                      extra_parameters=('num_threads:=1', f'temporal.mode:={mode}'))
     result = evaluate_bags(tmp_path / 'odometry', bag, tmp_path / 'eval', also={'single frame': tmp_path / 'none'},
                            bin_width=10.0)
@@ -183,7 +184,7 @@ def test_a_bag_with_odometry_replays_through_the_node_fused_and_is_scored_beside
     moving = {header_stamp(m): decode_image(m) > 0 for m in read_messages(bag, topics=['/moving_gt'])}
     truth = {header_stamp(m): depth_image_to_array(decode(m)) for m in read_messages(bag, topics=['/depth_gt'])}
     errors = [np.abs(np.nan_to_num(background_fill(single[stamp])[0]) - truth[stamp])[moving[stamp] & np.isfinite(truth[stamp])]
-              for stamp in sorted(single)]
+              for stamp in sorted(set(single) & set(fused))]
     assert float(rows['single frame + fill'][-1]) == pytest.approx(np.concatenate(errors).mean(), abs=1e-3)
     assert bag_main(['eval', '--recorded', str(tmp_path / 'odometry'), '--gt', str(bag), '--out', str(tmp_path / 'cli'),
                      '--also', f'single frame={tmp_path / "none"}', '--bins', '10']) == 0
