@@ -252,8 +252,8 @@ class TemporalFusion:
         if new_depth.shape != new_sigma.shape or new_depth.shape != (camera.height, camera.width):
             raise ValueError(f'depth {new_depth.shape} and sigma {new_sigma.shape} must be the camera\'s '
                              f'({camera.height}, {camera.width})')
-        nothing = np.zeros(new_depth.shape, bool)
         if motion is None or self._depth is None or self._sigma is None or camera != self._camera:
+            nothing = np.zeros(new_depth.shape, bool)
             result = FusedDepth(new_depth.copy(), new_sigma.copy(), nothing, nothing.copy())
         else:
             old_depth, old_sigma = warp_depth(self._depth, self._sigma, camera, motion)

@@ -291,9 +291,9 @@ class _StereoDepth:
         self.last_hint_completed = 0.0        # the share of pixels whose depth came from, or was fused with, the topic's hints
         self.last_hint_outliers = 0
         # Depth over time: one odometry buffer for the node's life; the source and the fusion are
-        # rebuilt (the history restarts) when a temporal.* parameter changes.
+        # built on activate and rebuilt (the history restarts) when a temporal.* parameter changes.
         self._odometry = OdometryBuffer()
-        self._temporal = _temporal_from(p, self._odometry)
+        self._temporal: _Temporal | None = None
         self.temporal_restarts = 0         # sets whose history restarted for want of a motion
         self.last_temporal_fused = 0.0     # the share of the last set's pixels fused with history
         self.last_temporal_reset = 0.0     # ... where history disagreed and restarted (a moving object)
