@@ -13,12 +13,14 @@ in between keep the stereo error. Here, classically (no learning, as Ku et al.'s
    between two neighbouring hints (at most ``gap_factor`` times the hints' typical spacing apart)
    takes the linear interpolation of their inverse depth (exact on a plane: 1/Z is affine in the
    image) where the two lie on one surface (their inverse depths agree within
-   ``surface_tolerance``, or continue the line through the next hint: a road), unless confident
-   stereo sees something else between them (an object no hint hit); across a depth edge, the value
-   of the side stereo is nearer to, if it agrees with it. Past the last hint of a line, only up to
-   half a spacing and where stereo agrees. So the completion never mixes the two sides of an edge
-   stereo sees, and fills a pixel stereo leaves unknown only between two hints of one surface (a
-   plain road between scan lines), never beyond them: a hint-free sky stays unknown.
+   ``surface_tolerance``, or continue the line through the next hint: a road), unless, along a
+   line, confident stereo sees something else between them (an object no hint hit). Across a depth
+   edge, the gap is split once where the left image's colour changes (with stereo's vote; without
+   an image, each pixel takes the side stereo is nearer to, if it agrees with it): stereo spreads
+   a near object a few pixels into what is behind it, with confidence. Past the last hint of a
+   line, only up to half a spacing and where stereo agrees. So the completion never mixes the two
+   sides of an edge, and fills a pixel stereo leaves unknown only between two hints of one surface
+   (a plain road between scan lines), never beyond them: a hint-free sky stays unknown.
 3. **Fusion** (``fuse_depths``): where both answer and agree within ``sigmas`` (3) combined
    sigmas, the inverse-variance mean, with its sigma; where they disagree, the one with the
    smaller sigma; where one answers, that one.
@@ -96,6 +98,17 @@ class _Stereo:
     gate_sigmas: float
     gate_px: float
     confident_px: float
+    colour: FloatMap | None = None      # (H*W, C) the left image, in the image's own orientation
+    transposed_height: int = 0          # > 0: the pass runs on the transpose of an image this high
+    stereo_vote: float = 0.0
+
+    def colours(self, pixel: npt.NDArray[np.intp]) -> FloatMap:
+        """The image's colours (N, C) at flat indices of the pass's orientation."""
+        assert self.colour is not None
+        if self.transposed_height:
+            width = self.colour.shape[0] // self.transposed_height
+            pixel = (pixel % self.transposed_height) * width + pixel // self.transposed_height
+        return self.colour[pixel]
 
     def at(self, pixel: npt.NDArray[np.intp]) -> tuple[FloatMap, FloatMap, BoolMap]:
         inverse = self.inverse[pixel]
@@ -113,13 +126,40 @@ def _runs(starts: npt.NDArray[np.intp], lengths: npt.NDArray[np.intp]
     return np.repeat(starts, lengths) + offset, offset
 
 
+def _split_edges(stereo: _Stereo, pixel: npt.NDArray[np.intp], offset: npt.NDArray[np.intp],
+                 lengths: npt.NDArray[np.intp], left_hint: npt.NDArray[np.intp], right_hint: npt.NDArray[np.intp],
+                 stereo_says_left: npt.NDArray[np.bool_], stereo_answers: npt.NDArray[np.bool_]) -> BoolMap:
+    """For the pixels of gaps across a depth edge (runs of ``lengths`` from the hint at
+    ``left_hint`` to the one at ``right_hint``; ``offset`` 0 next to the left one): True where the
+    pixel takes the left hint's side. Each gap is split once, at the point that minimises, over its
+    pixels, the colour distance (sum of absolute channel differences) to their side's hint pixel, plus
+    ``stereo_vote`` for each pixel stereo places on the other side (an edge is one place, where the
+    image changes: one split, not a vote per pixel, so a texture inside one side does not scatter it)."""
+    run = np.repeat(np.arange(lengths.size), lengths)
+    colour = stereo.colours(pixel)
+    cost = (np.abs(colour - stereo.colours(left_hint)[run]).sum(axis=1)
+            - np.abs(colour - stereo.colours(right_hint)[run]).sum(axis=1))
+    cost += np.float32(stereo.stereo_vote) * np.where(stereo_answers, np.where(stereo_says_left, -1.0, 1.0), 0.0)
+    # The cost of splitting after each pixel, relative to giving the whole gap to the right side (0).
+    prefix = np.cumsum(cost)
+    starts = np.cumsum(lengths) - lengths
+    prefix -= np.concatenate([[0.0], prefix])[starts][run]
+    lowest = np.minimum.reduceat(prefix, starts)
+    beyond = np.iinfo(np.int64).max
+    first = np.minimum.reduceat(np.where(prefix == lowest[run], offset + 1, beyond), starts)
+    split = np.where(lowest < 0, first, 0)
+    return offset < split[run]
+
+
 def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, spacing: float, gap_factor: float,
                       surface_tolerance: float, distance_sigma: float, edge_sigma: float,
-                      unknown_gap_factor: float, past_last: float) -> None:
+                      unknown_gap_factor: float, past_last: float, stereo_veto: bool) -> None:
     """One pass of the completion along the rows of (H, W) ``inverse`` (1/Z, NaN: none) and ``sigma``
     (metres), in place. Two neighbouring hints are on one surface where their inverse depths agree
     within ``surface_tolerance`` (relative), or where the line through one of them and the next hint
-    beyond it reaches the other (a slanted surface: a road seen across its scan lines).
+    beyond it reaches the other (a slanted surface: a road seen across its scan lines). With
+    ``stereo_veto``, confident stereo that sees something else between two hints of one surface keeps
+    its own value there (an object no hint hit).
 
     Decisions are per pair of neighbouring hints; only the stereo tests are per pixel, on the pixels
     between (a whole-image masked select costs more than the arithmetic on these CPUs).
@@ -166,9 +206,9 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
     s_inverse, gate, confident = stereo.at(pixel)
     one_surface = np.repeat(same[chosen], lengths)
     with np.errstate(invalid='ignore'):
-        # One surface: the interpolation, unless confident stereo sees something else between (an
-        # object no hint hit); stereo that is not confident is the hints' to correct.
-        take_linear = one_surface & (~confident | (np.abs(linear - s_inverse) <= gate))
+        # One surface: the interpolation, unless (``stereo_veto``) confident stereo sees something
+        # else between (an object no hint hit); stereo that is not confident is the hints' to correct.
+        take_linear = one_surface & (~confident | (np.abs(linear - s_inverse) <= gate) | (not stereo_veto))
         # Where stereo has no estimate, only across a gap of no lost hint: a gap of sky between two
         # objects at one depth is not a surface.
         take_linear &= np.isfinite(s_inverse) | (span <= unknown_gap_factor * spacing)
@@ -176,8 +216,22 @@ def _carry_along_rows(inverse: FloatMap, sigma: FloatMap, stereo: _Stereo, *, sp
         # depth change: where the edge lies, stereo knows only roughly).
         gap_left, gap_right = np.abs(ql - s_inverse), np.abs(qr - s_inverse)
         edge = ~one_surface
-        take_left = edge & (gap_left <= gap_right) & (gap_left <= gate)
-        take_right = edge & (gap_right < gap_left) & (gap_right <= gate)
+        if stereo.colour is None:
+            take_left = edge & (gap_left <= gap_right) & (gap_left <= gate)
+            take_right = edge & (gap_right < gap_left) & (gap_right <= gate)
+        else:
+            # With the image: one split per gap (``_split_edges``); every pixel stereo has an estimate
+            # for takes its side's value (stereo fattens the nearer side at range: its own choice of
+            # side was wrong for about one far pixel in three on the selection scenes).
+            take_left = np.zeros(edge.shape, bool)
+            edge_runs = ~same[chosen]
+            if edge_runs.any():
+                answers = np.isfinite(s_inverse[edge])
+                take_left[edge] = _split_edges(stereo, pixel[edge], offset[edge], lengths[edge_runs],
+                                               at_left[chosen][edge_runs], at_right[chosen][edge_runs],
+                                               gap_left[edge] <= gap_right[edge], answers)
+            take_right = edge & ~take_left & np.isfinite(s_inverse)
+            take_left &= np.isfinite(s_inverse)
     value = linear * take_linear + ql * take_left + qr * take_right
     right_side = take_right | (take_linear & (to_right < to_left_f))
     base = np.where(right_side, np.repeat(flat_s[at_right[chosen]], lengths), np.repeat(flat_s[at_left[chosen]], lengths))
@@ -235,8 +289,9 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
                           stereo_gate_sigmas: float = 3.0, stereo_gate_px: float = 4.0,
                           confident_px: float = CONFIDENT_STEREO_PX, outlier_sigmas: float = 3.0,
                           outlier_min_px: float = 2.0, distance_sigma: float = 2e-4,
-                          edge_sigma: float = 0.1, unknown_gap_factor: float = 1.5,
-                          past_last: float = 0.5) -> Completion:
+                          edge_sigma: float = 0.005, unknown_gap_factor: float = 1.5,
+                          past_last: float = 0.5, image: npt.NDArray[np.floating] | None = None,
+                          stereo_vote: float = 0.12, stereo_objects_between_lines: bool = False) -> Completion:
     """Sparse ``depth`` (metres, NaN: none; ``sigma`` its 1-sigma error, a map or one value) carried
     to the pixels between (the module's steps 1 and 2), guided by ``stereo_depth`` / ``stereo_sigma``.
 
@@ -246,8 +301,21 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
     a line, ``past_last`` of a spacing where stereo agrees. Stereo agrees with a candidate within
     ``stereo_gate_sigmas`` of its disparity sigma, at least ``stereo_gate_px`` px; it is confident
     where its disparity sigma is below ``confident_px``. ``distance_sigma``: metres of sigma per
-    metre of depth per pixel from the hint; ``edge_sigma``: of the depth change across an edge. The
-    defaults were chosen on the selection road scenes (docs/benchmarks.md, "LiDAR").
+    metre of depth per pixel from the hint; ``edge_sigma``: of the depth change across an edge.
+
+    ``image``: the left image ((H, W, C) or (H, W), values in [0, 1]). With it, a gap across a depth
+    edge is split once where the colours change (``_split_edges``; ``stereo_vote`` is what stereo's
+    side for one pixel weighs, in the units of a colour distance: the sum of absolute channel
+    differences), and every pixel of it stereo has an estimate for takes its side's value; without
+    it, each pixel takes the side stereo is nearer to, where stereo agrees with it.
+
+    Along a line of hints (a row), confident stereo that sees something else between two hints of one
+    surface keeps its value (an object no hint hit: a pole between two points). Between the lines
+    (along the columns, from the completed rows), the lines are trusted over it unless
+    ``stereo_objects_between_lines``: there, confident stereo that disagreed was mostly stereo's own
+    spread of a near object at an edge (docs/benchmarks.md, "LiDAR"); an object thinner than the
+    lines' spacing that no line hit is then lost, as it is to the LiDAR. The defaults were chosen on
+    the selection road scenes (docs/benchmarks.md, "LiDAR").
     """
     depth = np.asarray(depth, np.float32)
     if depth.shape != (camera.height, camera.width):
@@ -261,8 +329,14 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
     with np.errstate(invalid='ignore', divide='ignore'):
         stereo_inverse = np.asarray(1.0 / stereo_depth, np.float32)
         stereo_inverse[~(np.isfinite(stereo_sigma) & np.isfinite(stereo_inverse) & (stereo_inverse > 0))] = np.nan
+    colour: FloatMap | None = None
+    if image is not None:
+        pixels = np.asarray(image, np.float32)
+        if pixels.shape[:2] != depth.shape or pixels.ndim not in (2, 3):
+            raise ValueError(f'the image is {pixels.shape}, the sparse depth {depth.shape}: (H, W) or (H, W, C) of it')
+        colour = pixels.reshape(depth.size, -1)
     stereo = _Stereo(stereo_inverse.ravel(), np.asarray(stereo_sigma, np.float32).ravel(), fb, stereo_gate_sigmas,
-                     stereo_gate_px, confident_px)
+                     stereo_gate_px, confident_px, colour=colour, stereo_vote=stereo_vote)
     # The hints' own pixels only (a few percent): step 1, hints that confident stereo contradicts.
     sigma_map = np.broadcast_to(np.asarray(sigma, np.float32), depth.shape)
     with np.errstate(invalid='ignore'):
@@ -289,13 +363,15 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
                    edge_sigma=edge_sigma, unknown_gap_factor=unknown_gap_factor, past_last=past_last)
     along = hint_spacing(measured, axis=1)
     if along:
-        _carry_along_rows(inverse, sig, stereo, spacing=along, **options)
+        _carry_along_rows(inverse, sig, stereo, spacing=along, stereo_veto=True, **options)
     across = hint_spacing(np.isfinite(inverse), axis=0)     # between the scan lines, now runs
     if across:
         inverse_t, sig_t = np.ascontiguousarray(inverse.T), np.ascontiguousarray(sig.T)
         stereo_t = dataclasses.replace(stereo, inverse=np.ascontiguousarray(stereo_inverse.T).ravel(),
-                                       sigma=np.ascontiguousarray(np.asarray(stereo_sigma, np.float32).T).ravel())
-        _carry_along_rows(inverse_t, sig_t, stereo_t, spacing=across, **options)
+                                       sigma=np.ascontiguousarray(np.asarray(stereo_sigma, np.float32).T).ravel(),
+                                       transposed_height=depth.shape[0])
+        _carry_along_rows(inverse_t, sig_t, stereo_t, spacing=across, stereo_veto=stereo_objects_between_lines,
+                          **options)
         inverse, sig = inverse_t.T, sig_t.T
     with np.errstate(divide='ignore', invalid='ignore'):
         out = np.ascontiguousarray(1.0 / inverse, dtype=np.float32)

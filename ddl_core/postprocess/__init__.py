@@ -230,7 +230,7 @@ class PostProcessing:
         if self.hint_completion and sparse is not None:
             depth, scale, completed, outliers = complete_and_fuse(
                 depth, scale, sparse, camera, hinted=hinted, min_depth=min_depth, max_depth=max_depth,
-                max_scale_uncertainty=self.max_scale_uncertainty)
+                max_scale_uncertainty=self.max_scale_uncertainty, image=left)
             if hinted is not None:       # SGBM's hints fused with the completion are no longer their own value
                 hinted = hinted & (~completed | sparse.valid)
             if classical is not None:
@@ -277,18 +277,20 @@ def check_against_classical(depth: FloatMap, scale_uncertainty: FloatMap, classi
 
 def complete_and_fuse(depth: FloatMap, scale_uncertainty: FloatMap, sparse: Hints, camera: StereoCamera, *,
                       hinted: BoolMap | None = None, min_depth: float = 0.0, max_depth: float = np.inf,
-                      max_scale_uncertainty: float = 0.0) -> tuple[FloatMap, FloatMap, BoolMap, int]:
+                      max_scale_uncertainty: float = 0.0, image: npt.NDArray[np.floating] | None = None
+                      ) -> tuple[FloatMap, FloatMap, BoolMap, int]:
     """Step 6: (depth, SU, completed, outliers) of ``sparse`` hints (a LiDAR's) completed along surfaces
     with the depth so far as their guide (``ddl_core.completion.complete_sparse_depth``) and fused with
     it by inverse variance (``fuse_depths``); ``completed`` is where the result is, or is fused with,
     theirs (a sparse hint already published, ``hinted`` there, is its own value: not fused with itself,
     and counted). A new value outside [min_depth, max_depth] or with an SU above
-    ``max_scale_uncertainty`` (0 = off) is not taken: the depth so far stays there."""
+    ``max_scale_uncertainty`` (0 = off) is not taken: the depth so far stays there. ``image``: the
+    left image ([0, 1]), which places the depth edges between hints."""
     published = np.zeros(depth.shape, bool) if hinted is None else hinted & sparse.valid
     if not sparse.valid.any():
         return depth, scale_uncertainty, published, 0
     completion = complete_sparse_depth(np.where(sparse.valid, sparse.depth, np.float32(np.nan)), sparse.sigma, camera,
-                                       stereo_depth=depth, stereo_sigma=scale_uncertainty)
+                                       stereo_depth=depth, stereo_sigma=scale_uncertainty, image=image)
     carried = np.where(published, np.float32(np.nan), completion.depth)
     fused = fuse_depths(depth, scale_uncertainty, carried, completion.sigma)
     with np.errstate(invalid='ignore'):

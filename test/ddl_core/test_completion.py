@@ -59,6 +59,71 @@ def test_the_completion_does_not_bleed_across_a_depth_edge() -> None:
     assert done.completed[(ROWS > 2) & (ROWS < 96)].mean() > 0.95
 
 
+def fattened_edge(edge_column: int, rng: np.random.Generator, *, fattening: int = 3
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A near wall (15 m, left) before a far one (60 m) meeting at ``edge_column``; stereo that
+    spreads the near wall ``fattening`` px into the far one (as block matching does) with an SU that
+    does not say so; an image whose colour changes at the true edge, with texture on both walls."""
+    truth = np.where(COLUMNS < edge_column, 15.0, 60.0)
+    stereo = np.where(COLUMNS < edge_column + fattening, 15.0, 60.0).astype(np.float32)
+    su = (stereo * stereo / CAMERA.focal_baseline * 0.2).astype(np.float32)        # 0.2 px: confident
+    image = np.empty((HEIGHT, WIDTH, 3), np.float32)
+    image[:] = np.where(COLUMNS[..., None] < edge_column, [0.7, 0.3, 0.2], [0.3, 0.5, 0.8])
+    image += rng.uniform(-0.08, 0.08, image.shape).astype(np.float32)              # texture on each wall
+    return truth, stereo, su, image
+
+
+def test_the_image_places_an_edge_that_stereo_fattens() -> None:
+    rng = np.random.default_rng(5)
+    edge_column = 106                  # 4 px past the hint column 104 (every 6th, from 2): 1 px before 110
+    truth, stereo, su, image = fattened_edge(edge_column, rng)
+    hints = scan_lines(truth, rng)
+    rows = (ROWS >= 5) & (ROWS <= 93)
+    gap = rows & (COLUMNS >= edge_column) & (COLUMNS < edge_column + 3)         # the far wall stereo calls near
+    # Without the image, each pixel takes the side stereo is nearer to: the far wall's first 3 px near.
+    blind = complete_sparse_depth(hints, 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su)
+    assert np.abs(blind.depth[gap] - 15.0).max() < 0.2
+    # With it, the gap between the hints splits where the colour changes: every pixel on its own wall.
+    seen = complete_sparse_depth(hints, 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su, image=image)
+    between = rows & (COLUMNS >= 98) & (COLUMNS <= 116)
+    assert seen.completed[between].mean() > 0.99
+    np.testing.assert_allclose(seen.depth[between], truth[between], rtol=0.02)
+    # The sigma at the edge grows with the depth change, still far below the stereo error it mends.
+    assert np.all(seen.sigma[gap] > 0.03) and np.all(seen.sigma[gap] < 1.0)
+
+
+def test_with_the_image_an_edge_is_still_not_filled_where_stereo_has_no_estimate() -> None:
+    rng = np.random.default_rng(6)
+    truth, stereo, su, image = fattened_edge(106, rng)
+    stereo[:, 105:109] = np.nan          # stereo unknown at the edge (an occlusion, a plain patch)
+    su[:, 105:109] = np.inf
+    done = complete_sparse_depth(scan_lines(truth, rng), 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su,
+                                 image=image)
+    assert not done.completed[:, 105:109][~np.isfinite(scan_lines(truth, rng)[:, 105:109])].any()
+    with pytest.raises(ValueError, match='the image is'):
+        complete_sparse_depth(scan_lines(truth, rng), 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su,
+                              image=image[:10])
+
+
+def test_a_pole_no_hint_hit_keeps_its_stereo_depth() -> None:
+    """Along a line, confident stereo that sees an object between two hints of one surface keeps it
+    (between the lines the completed lines are trusted: the pole's columns have none to carry)."""
+    from ddl_core.guidance import depth_hints
+    from ddl_core.postprocess import complete_and_fuse
+    rng = np.random.default_rng(7)
+    pole = (COLUMNS >= 106) & (COLUMNS <= 108)            # between the hint columns 104 and 110
+    truth = np.where(pole, 10.0, 30.0)
+    stereo = truth.astype(np.float32)
+    su = (stereo * stereo / CAMERA.focal_baseline * 0.1).astype(np.float32)     # confident
+    image = np.where(pole[..., None], [0.2, 0.2, 0.2], [0.6, 0.6, 0.5]).astype(np.float32)
+    wall_only = np.where(pole, np.nan, truth)             # the LiDAR's points miss the pole
+    hints = depth_hints(scan_lines(wall_only, rng), sigma=0.03)
+    depth, _, completed, _ = complete_and_fuse(stereo, su, hints, CAMERA, min_depth=1.0, max_depth=80.0, image=image)
+    np.testing.assert_array_equal(depth[pole], 10.0)
+    assert not completed[pole].any()
+    assert completed[:, 5:100].mean() > 0.95
+
+
 def test_a_hint_free_sky_stays_unknown() -> None:
     rng = np.random.default_rng(2)
     horizon = 40
