@@ -21,7 +21,7 @@ setup(
         (f'share/{PACKAGE}/config/train', glob('config/train/*.yaml')),
         (f'share/{PACKAGE}/launch', glob('launch/*.py')),
     ],
-    install_requires=['numpy', 'opencv-python-headless', 'PyYAML', 'torch', 'rosbags', 'matplotlib', 'tqdm'],
+    install_requires=['numpy', 'numba', 'opencv-python-headless', 'PyYAML', 'torch', 'rosbags', 'matplotlib', 'tqdm'],
     # onnx: ddl-export and the onnx_model backend; bench: bench/accuracy.py's real Motorcycle pair.
     extras_require={'test': ['pytest'], 'onnx': ['onnx', 'onnxruntime'], 'bench': ['scikit-image']},
     zip_safe=True,

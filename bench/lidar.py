@@ -4,7 +4,8 @@ the default's SGBM hints alone, on the road scenes of ``bench/heldout.py``.
 Sets: ``road-7100000``, ``road-7200000`` (selection: the completion's defaults were chosen on these)
 and ``road-7300000``, ``road-7500000`` (held out), 1-80 m; ``road-7900000`` and then ``road-8100000``
 (3 new road scenes each) are the fresh held-out sets added after looks at the held-out sky counts
-prompted ``unknown_gap_factor`` and then ``past_last`` (docs/benchmarks.md, "LiDAR"). Per frame and density (``--densities``,
+prompted ``unknown_gap_factor`` and then ``past_last``, and ``road-8300000`` after the image-guided edges
+(docs/benchmarks.md, "LiDAR"). Per frame and density (``--densities``,
 default 1, 2.9 and 5 % of the pixels), LiDAR-like hints (``ddl_core.guidance.lidar_like_hints``:
 scan lines, 3 cm noise, 10 % dropout; seeded per frame and density) are given to the default
 checkpoint alone (``guidance: topic``) and with SGBM's (``sgbm+topic``), each without and with the
@@ -19,6 +20,7 @@ unpadded) on the same frames, interleaved: the ratio is what carries between CPU
 
     python -m bench.lidar --sets road-7100000 road-7200000      # selection
     python -m bench.lidar --sets road-7300000 road-7500000 road-7900000 road-8100000      # held out
+    python -m bench.lidar --sets road-8300000       # the fresh held-out set of the image-guided edges
 """
 from __future__ import annotations
 
@@ -100,13 +102,14 @@ def main() -> int:
     estimators = {mode: DepthEstimator.from_checkpoint(args.checkpoint, guidance=mode, **options)  # type: ignore[arg-type]
                   for mode in ('sgbm', 'topic', 'sgbm+topic')}
     errors: dict[str, Errors] = {REFERENCE: Errors()}
-    completion_ms: list[float] = []
+    completion_ms: dict[float, list[float]] = {density: [] for density in args.densities}
     sgbm_ms: list[float] = []
     frames = 0
     for set_name in args.sets:
         scene_set = load_set(set_name, aloe=None, photos=args.photos)
         for index, (left, right, gt, camera) in enumerate(scene_set.frames[:args.frames]):
             frames += 1
+            image = left.astype(np.float32) / 255.0        # the [0, 1] left image predict's step 6 sees
             errors[REFERENCE].add(estimators['sgbm'].predict(left, right, camera).depth, gt)
             grey = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (left, right)]
             for number, density in enumerate(args.densities):
@@ -121,8 +124,9 @@ def main() -> int:
                     depth, *_ = complete_and_fuse(result.depth, result.scale_uncertainty, hints, camera,
                                                   hinted=result.hinted, min_depth=estimator.min_depth,
                                                   max_depth=estimator.max_depth,
-                                                  max_scale_uncertainty=estimator.post.max_scale_uncertainty)
-                    completion_ms.append(1000 * (time.perf_counter() - started))
+                                                  max_scale_uncertainty=estimator.post.max_scale_uncertainty,
+                                                  image=image)
+                    completion_ms[density].append(1000 * (time.perf_counter() - started))
                     started = time.perf_counter()
                     sgbm_disparity(grey[0], grey[1], SearchWindow(0, 128, camera.width), pad=False)
                     sgbm_ms.append(1000 * (time.perf_counter() - started))
@@ -130,12 +134,14 @@ def main() -> int:
             print(f'{set_name} frame {index} done', flush=True)
     order = [REFERENCE] + sorted((name for name in errors if name != REFERENCE),
                                  key=lambda name: ('SGBM' not in name, float(name.split()[1].rstrip('%')), name))
+    sgbm = statistics.median(sgbm_ms)
+    # (The first call of a process compiles or loads the compiled loops: one sample of each median.)
+    times = ', '.join(f'{density:.1%} {statistics.median(ms):.1f} ms ({statistics.median(ms) / sgbm:.2f}x)'
+                      for density, ms in completion_ms.items())
     report = [f'Sets {", ".join(args.sets)} ({frames} frames, 881x400, 1-80 m): dense MAE in metres per ground-truth '
               f'bin (x lower than {REFERENCE.lower()})', '', table({name: errors[name] for name in order}), '',
-              f'completion + fusion: {statistics.median(completion_ms):.1f} ms per frame (median of '
-              f'{len(completion_ms)}), SGBM-128 on the same frames {statistics.median(sgbm_ms):.1f} ms: '
-              f'{statistics.median(completion_ms) / statistics.median(sgbm_ms):.2f}x SGBM-128 '
-              f'({args.threads} threads)']
+              f'completion + fusion per frame (median of {2 * frames} per density; x SGBM-128, timed beside it on '
+              f'the same frames: {sgbm:.1f} ms, {args.threads} threads): {times}']
     text = '\n'.join(report)
     print(text)
     if args.out:
