@@ -90,7 +90,7 @@ def hint_spacing(valid: BoolMap, axis: int) -> float:
     return float(np.median(between)) if between.size else 1.0
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model='numpy')
 def _carry_lines(inverse, sigma, stereo_inverse, stereo_sigma, colour, use_colour, focal_baseline,  # type: ignore[no-untyped-def]
                  gate_sigmas, gate_px, confident_px, spacing, gap_factor, surface_tolerance, distance_sigma,
                  edge_sigma, unknown_gap_factor, past_last, stereo_veto, stereo_vote):
@@ -232,7 +232,7 @@ def _carry_lines(inverse, sigma, stereo_inverse, stereo_sigma, colour, use_colou
                         focal_baseline, gate_sigmas, gate_px, distance_sigma)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model='numpy')
 def _carry_past(inverse, sigma, stereo_inverse, stereo_sigma, line, source, q_source, step, steps,  # type: ignore[no-untyped-def]
                 focal_baseline, gate_sigmas, gate_px, distance_sigma):
     """``steps`` pixels from the hint at ``source`` in the direction ``step``: its value where the
@@ -358,7 +358,7 @@ def fuse_depths(stereo_depth: FloatMap, stereo_sigma: FloatMap, other_depth: Flo
     return Fused(depth=depth.reshape(shape), sigma=sigma.reshape(shape), from_hints=from_hints.reshape(shape))
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model='numpy')
 def _fuse(stereo_depth, stereo_sigma, other_depth, other_sigma, sigmas, depth, sigma, from_hints):  # type: ignore[no-untyped-def]
     for i in range(depth.size):
         z_stereo, s_stereo, z_other, s_other = stereo_depth[i], stereo_sigma[i], other_depth[i], other_sigma[i]
