@@ -17,7 +17,7 @@ new set, so an old value cannot outweigh what the camera sees now without end.
 ``Motion`` is the new camera's pose relative to the previous one (both optical frames: x right,
 y down, z forward); ``Motion.between`` makes it from two world poses (4x4, world from camera).
 
-The warp and the fusion are loops compiled by numba (as ``ddl_core.completion``'s), about 2.5x
+The warp and the fusion are loops compiled by numba (``ddl_core.compiled.temporal``), about 2.5x
 faster than the whole-array numpy version they replaced: the same decisions, values within float
 rounding, 0.01 % of pixels landing one pixel over where a point projects to a pixel's edge.
 """
@@ -25,8 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from types import ModuleType
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -66,6 +66,12 @@ class Motion:
         return float(np.linalg.norm(self.translation))
 
 
+def _loops() -> ModuleType:
+    """The compiled loops, imported where they run: numba costs about 100 MiB once imported."""
+    from ddl_core.compiled import temporal
+    return temporal
+
+
 @lru_cache(maxsize=8)
 def _rays(camera: StereoCamera) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """x / z of each column's ray (1, W) and y / z of each row's (H, 1), in the left optical frame."""
@@ -87,94 +93,22 @@ def warp_depth(depth: npt.ArrayLike, sigma: npt.ArrayLike, camera: StereoCamera,
     ray_x, ray_y = _rays(camera)
     warped_depth = np.full(z.shape, np.nan, np.float32)
     warped_sigma = np.full(z.shape, np.inf, np.float32)
-    _warp(z, s, ray_x[0], ray_y[:, 0], motion.rotation, motion.translation, float(camera.fx), float(camera.fy),
+    _loops().warp(z, s, ray_x[0], ray_y[:, 0], motion.rotation, motion.translation, float(camera.fx), float(camera.fy),
           float(camera.cx_left), float(camera.cy), warped_depth, warped_sigma)
     return warped_depth, warped_sigma
-
-
-@numba.njit(cache=True, nogil=True, error_model='numpy')
-def _warp(depth, sigma, ray_x, ray_y, rotation, translation, fx, fy, cx, cy, warped_depth, warped_sigma):  # type: ignore[no-untyped-def]
-    """``warp_depth``'s loop: each point z * ray moved to z * (R @ ray) + t and projected to its
-    nearest pixel, z-buffered (the nearest stays)."""
-    height, width = depth.shape
-    r, t = rotation, translation
-    for row in range(height):
-        y = ray_y[row]
-        for column in range(width):
-            z = depth[row, column]
-            s = sigma[row, column]
-            if not (z > 0 and s < np.inf):         # NaN fails both
-                continue
-            x = ray_x[column]
-            moved_z = z * (r[2, 0] * x + r[2, 1] * y + r[2, 2]) + t[2]
-            if not moved_z > 1e-6:               # behind the new camera (or an infinite depth: NaN)
-                continue
-            u = (z * (r[0, 0] * x + r[0, 1] * y + r[0, 2]) + t[0]) / moved_z * fx + cx + 0.5
-            v = (z * (r[1, 0] * x + r[1, 1] * y + r[1, 2]) + t[1]) / moved_z * fy + cy + 0.5
-            if not (u >= 0 and u < width and v >= 0 and v < height):
-                continue
-            target_row, target_column = int(v), int(u)     # the nearest pixel (u, v >= 0 here)
-            there = warped_depth[target_row, target_column]
-            if there == there and there <= moved_z:
-                continue
-            warped_depth[target_row, target_column] = moved_z
-            warped_sigma[target_row, target_column] = s
-
-
-@numba.njit(cache=True, nogil=True, error_model='numpy')
-def _fuse(new, new_sigma, history, history_sigma, history_variance_per_z2, history_variance_added, low, high,  # type: ignore[no-untyped-def]
-          gate, max_history_weight, max_relative_sigma, depth, sigma, fused, disagree):
-    """Per pixel: ``new`` fused with ``history`` in inverse depth by inverse variance where the two
-    agree within ``gate`` sigmas and both have a weight; ``new`` (and ``new_sigma``) elsewhere, also
-    where either depth is missing (NaN). History outside [low, high] is none. History's depth
-    variance is its sigma squared plus ``history_variance_per_z2`` x Z^2 (the motion's error) plus
-    ``history_variance_added``; its weight is at most ``max_history_weight`` times the new value's (in
-    inverse depth); a new value whose sigma is more than ``max_relative_sigma`` of its depth is not
-    fused (the gate cannot check history against it). ``disagree``: where both depths and a finite
-    new variance are there and the gate says no. Flat arrays."""
-    for i in range(new.size):
-        z_new, z_history = new[i], history[i]
-        depth[i], sigma[i], fused[i], disagree[i] = z_new, new_sigma[i], False, False
-        if not (z_history >= low and z_history <= high):      # NaN fails too
-            continue
-        q_new, q_history = 1.0 / z_new, 1.0 / z_history
-        # Inverse-depth variance = depth variance / Z^4 (d(1/Z) = dZ / Z^2).
-        q_new_squared, q_history_squared = q_new * q_new, q_history * q_history
-        var_new = new_sigma[i] * new_sigma[i] * q_new_squared * q_new_squared
-        history_variance = (history_sigma[i] * history_sigma[i] + history_variance_per_z2 * z_history * z_history
-                            + history_variance_added)
-        var_history = history_variance * q_history_squared * q_history_squared
-        difference = (q_new - q_history) * (q_new - q_history)
-        limit = (var_history + var_new) * gate * gate
-        if difference > limit:
-            disagree[i] = True
-            continue
-        if not (difference <= limit and var_new > 0 and var_new <= max_relative_sigma * max_relative_sigma * q_new_squared):
-            continue                              # NaN, no weight, or too vague to check history against
-        if max_history_weight < np.inf:
-            var_history = max(var_history, var_new / max_history_weight) if max_history_weight > 0 else np.inf
-        if not (var_history > 0 and var_history < np.inf):
-            continue
-        var_new = min(var_new, 1e30)              # an infinite sigma: history's value alone
-        total = var_new + var_history
-        # q = (q_new / var_new + q_history / var_history) / (1 / var_new + 1 / var_history), no reciprocals.
-        fused_depth = total / (q_new * var_history + q_history * var_new)
-        depth[i] = fused_depth
-        sigma[i] = np.sqrt(var_new * var_history / total) * fused_depth * fused_depth
-        fused[i] = True
 
 
 def _fused(new: FloatMap, new_sigma: FloatMap, history: FloatMap, history_sigma: FloatMap, *, gate: float,
            history_variance_per_z2: float = 0.0, history_variance_added: float = 0.0,
            depth_range: tuple[float, float] | None = None, max_history_weight: float = np.inf,
            max_relative_sigma: float = np.inf) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
-    """(depth, sigma, fused, disagree) of ``_fuse`` on (H, W) maps."""
+    """(depth, sigma, fused, disagree) of the compiled fusion (``ddl_core.compiled.temporal.fuse``) on (H, W) maps."""
     shape = new.shape
     maps = [np.ascontiguousarray(values, np.float32).reshape(-1) for values in (new, new_sigma, history, history_sigma)]
     depth, sigma = np.empty(maps[0].size, np.float32), np.empty(maps[0].size, np.float32)
     fused, disagree = np.empty(maps[0].size, np.bool_), np.empty(maps[0].size, np.bool_)
     low, high = (-np.inf, np.inf) if depth_range is None else depth_range
-    _fuse(*maps, float(history_variance_per_z2), float(history_variance_added), float(low), float(high),  # type: ignore[call-arg]
+    _loops().fuse(*maps, float(history_variance_per_z2), float(history_variance_added), float(low), float(high),
           float(gate), float(max_history_weight), float(max_relative_sigma), depth, sigma, fused, disagree)
     return depth.reshape(shape), sigma.reshape(shape), fused.reshape(shape), disagree.reshape(shape)
 

@@ -151,7 +151,8 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
                        "right camera), takes the farther hint's depth (ddl_core.fill.occlusion_fill)", False, None),
     'hint_completion': (PostProcessing().hint_completion,
                         "hints from the topic (a LiDAR's): carried along surfaces to the pixels between them, "
-                        'never across a depth edge stereo sees nor past the last hint into its unknown (sky), '
+                        "a depth edge between two hints placed where the left image's colour changes, never past "
+                        'the last hint into stereo\'s unknown (sky), '
                         'and fused with the depth by uncertainty; hints confident stereo contradicts are dropped '
                         'and counted (ddl_core.completion)', False, None),
     'hint_max_age_sec': (0.05, 'a hint message is paired with the set of the nearest stamp within this many '

@@ -31,8 +31,9 @@
    it takes the farther hint's depth (its SU at least the change);
 6. **completion** (``hint_completion``, with sparse hints from a topic: a LiDAR's;
    ``ddl_core.completion``): the hints that confident stereo contradicts are dropped, the rest
-   carried along surfaces to the pixels between, never across a depth edge stereo sees and never
-   past the last hint into its unknown (sky), and fused with the depth so far by inverse variance
+   carried along surfaces to the pixels between (a depth edge between two hints placed where the
+   left image's colour changes), never past the last hint into stereo's unknown (sky), and fused
+   with the depth so far by inverse variance
    (the SU is the fused one);
 7. **hole filling** (``fill_holes``; ``ddl_core.fill``): the KITTI background fill, filled pixels
    flagged and given an infinite SU.
