@@ -40,7 +40,7 @@ from ddl_core.baselines import sgbm_disparity
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT
 from ddl_core.fill import background_fill
 from ddl_core.guidance import lidar_like_hints
-from ddl_core.inference import DepthEstimator
+from ddl_core.inference import DepthEstimator, as_rgb_float
 from ddl_core.postprocess import complete_and_fuse
 from ddl_core.search_window import SearchWindow
 
@@ -109,9 +109,9 @@ def main() -> int:
         scene_set = load_set(set_name, aloe=None, photos=args.photos)
         for index, (left, right, gt, camera) in enumerate(scene_set.frames[:args.frames]):
             frames += 1
-            image = left.astype(np.float32) / 255.0        # the [0, 1] left image predict's step 6 sees
+            image = as_rgb_float(left)        # the [0, 1] left image predict's step 6 sees
             errors[REFERENCE].add(estimators['sgbm'].predict(left, right, camera).depth, gt)
-            grey = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (left, right)]
+            grey = [cv2.cvtColor(view, cv2.COLOR_RGB2GRAY) for view in (left, right)]
             for number, density in enumerate(args.densities):
                 seed = 1000 * (int(set_name.partition('-')[2]) + index) + number
                 hints = lidar_like_hints(gt, np.random.default_rng(seed), density=density, noise=0.03)

@@ -27,7 +27,7 @@ import torch.nn.functional as F
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.depth_modes import DEPTH_MODES
-from ddl_core.inference import DepthEstimator, _as_rgb_float, _network_image
+from ddl_core.inference import DepthEstimator, _network_image, as_rgb_float
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.onnx_backend import HINT_INPUT_NAMES, INPUT_NAMES, OUTPUT_NAMES, export_onnx
 
@@ -37,7 +37,7 @@ def network_inputs(estimator: DepthEstimator) -> tuple[torch.Tensor, ...]:
     sample = render_random_pair(0, DRIVINGSTEREO_HALF)
     camera = estimator.network_camera(sample.camera)
     hints = estimator.make_hints(sample.left, sample.right, sample.camera).resized(camera.width, camera.height)
-    images = [_network_image(_as_rgb_float(image), sample.camera, camera) for image in (sample.left, sample.right)]
+    images = [_network_image(as_rgb_float(image), sample.camera, camera) for image in (sample.left, sample.right)]
     multiple = estimator.model.config.size_multiple
     pad = (0, (-camera.width) % multiple, 0, (-camera.height) % multiple)
     batch = F.pad(torch.stack(images), pad, mode='replicate')

@@ -40,9 +40,11 @@ from types import ModuleType
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.compiled import writable_c_float32
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['CONFIDENT_STEREO_PX', 'Completion', 'Fused', 'complete_sparse_depth', 'fuse_depths', 'hint_spacing']
+__all__ = ['CONFIDENT_STEREO_PX', 'Completion', 'Fused', 'complete_sparse_depth', 'fuse_depths', 'hint_spacing',
+           'warm_up']
 
 FloatMap = npt.NDArray[np.float32]
 BoolMap = npt.NDArray[np.bool_]
@@ -103,7 +105,7 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
                           outlier_min_px: float = 2.0, distance_sigma: float = 2e-4,
                           edge_sigma: float = 0.005, unknown_gap_factor: float = 1.5,
                           past_last: float = 0.5, image: npt.NDArray[np.floating] | None = None,
-                          stereo_vote: float = 0.12, stereo_objects_between_lines: bool = False) -> Completion:
+                          stereo_vote: float = 0.04, stereo_objects_between_lines: bool = False) -> Completion:
     """Sparse ``depth`` (metres, NaN: none; ``sigma`` its 1-sigma error, a map or one value) carried
     to the pixels between (the module's steps 1 and 2), guided by ``stereo_depth`` / ``stereo_sigma``.
 
@@ -116,9 +118,10 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
     metre of depth per pixel from the hint; ``edge_sigma``: of the depth change across an edge.
 
     ``image``: the left image ((H, W, C) or (H, W), values in [0, 1]). With it, a gap across a depth
-    edge is split once where the colours change (``_split_edges``; ``stereo_vote`` is what stereo's
-    side for one pixel weighs, in the units of a colour distance: the sum of absolute channel
-    differences), and every pixel of it stereo has an estimate for takes its side's value; without
+    edge is split once where the colours change (``ddl_core.compiled.completion.carry_lines``;
+    ``stereo_vote`` is what stereo's side for one pixel weighs, in the units of the colour distance:
+    the mean absolute channel difference; non-finite colours count as no evidence), and every pixel
+    of it stereo has an estimate for takes its side's value; without
     it, each pixel takes the side stereo is nearer to, where stereo agrees with it.
 
     Along a line of hints (a row), confident stereo that sees something else between two hints of one
@@ -138,17 +141,18 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
         stereo_sigma = np.full(depth.shape, np.inf, np.float32)
     elif stereo_sigma is None or stereo_depth.shape != depth.shape or stereo_sigma.shape != depth.shape:
         raise ValueError("stereo_depth needs a stereo_sigma, both of the sparse depth's size")
+    # Every map writable and C-ordered (and a stand-in image without one): the loops compile once.
+    stereo_sigma = writable_c_float32(stereo_sigma, depth.shape)
     with np.errstate(invalid='ignore', divide='ignore'):
-        stereo_inverse = np.asarray(1.0 / stereo_depth, np.float32)
+        stereo_inverse = writable_c_float32(1.0 / np.asarray(stereo_depth, np.float32), depth.shape)
         stereo_inverse[~(np.isfinite(stereo_sigma) & np.isfinite(stereo_inverse) & (stereo_inverse > 0))] = np.nan
-    stereo_sigma = np.asarray(stereo_sigma, np.float32)
     use_colour = image is not None
-    colour = np.zeros((1, 1, 1), np.float32)
+    colour = np.zeros((*depth.shape, 1), np.float32)
     if image is not None:
-        colour = np.asarray(image, np.float32)
-        if colour.shape[:2] != depth.shape or colour.ndim not in (2, 3):
-            raise ValueError(f'the image is {colour.shape}, the sparse depth {depth.shape}: (H, W) or (H, W, C) of it')
-        colour = colour.reshape(*depth.shape, -1)
+        pixels = np.asarray(image, np.float32)
+        if pixels.shape[:2] != depth.shape or pixels.ndim not in (2, 3):
+            raise ValueError(f'the image is {pixels.shape}, the sparse depth {depth.shape}: (H, W) or (H, W, C) of it')
+        colour = writable_c_float32(pixels.reshape(*depth.shape, -1), (*depth.shape, pixels.size // depth.size))
     # The hints' own pixels only (a few percent): step 1, hints that confident stereo contradicts.
     sigma_map = np.broadcast_to(np.asarray(sigma, np.float32), depth.shape)
     with np.errstate(invalid='ignore'):
@@ -172,17 +176,19 @@ def complete_sparse_depth(depth: FloatMap, sigma: FloatMap | float, camera: Ster
     measured = np.zeros(depth.shape, bool)
     measured.ravel()[kept] = True
     loops = _loops()
-    options = (fb, stereo_gate_sigmas, stereo_gate_px, confident_px)
-    shape = (gap_factor, surface_tolerance, distance_sigma, edge_sigma, unknown_gap_factor, past_last)
+    # Plain floats: an int given for one would compile the loops anew (some seconds).
+    options = tuple(float(value) for value in (fb, stereo_gate_sigmas, stereo_gate_px, confident_px))
+    shape = tuple(float(value) for value in (gap_factor, surface_tolerance, distance_sigma, edge_sigma,
+                                             unknown_gap_factor, past_last))
     along = hint_spacing(measured, axis=1)
     if along:
         loops.carry_lines(inverse, sig, stereo_inverse, stereo_sigma, colour, use_colour, *options, along, *shape,
-                     True, stereo_vote)
+                          True, float(stereo_vote))
     across = hint_spacing(np.isfinite(inverse), axis=0)     # between the scan lines, now runs
     if across:
         # The transposes are views: the same kernel walks the columns.
         loops.carry_lines(inverse.T, sig.T, stereo_inverse.T, stereo_sigma.T, colour.transpose(1, 0, 2), use_colour,
-                     *options, across, *shape, stereo_objects_between_lines, stereo_vote)
+                          *options, across, *shape, bool(stereo_objects_between_lines), float(stereo_vote))
     with np.errstate(divide='ignore', invalid='ignore'):
         out = np.ascontiguousarray(1.0 / inverse, dtype=np.float32)
     return Completion(depth=out, sigma=sig, measured=measured, outliers=outliers)
@@ -194,12 +200,27 @@ def fuse_depths(stereo_depth: FloatMap, stereo_sigma: FloatMap, other_depth: Flo
     within ``sigmas`` combined sigmas; the one with the smaller sigma where they do not; the one
     that answers where only one does (a depth answers where it and its sigma are finite)."""
     shape = np.shape(stereo_depth)
-    maps = [np.ascontiguousarray(np.asarray(values, np.float32).reshape(-1))
+    if len(shape) != 2:
+        raise ValueError(f'fuse_depths takes (H, W) maps, got {shape}')
+    # (A scalar or a row of sigmas broadcasts, as a whole-array expression would.)
+    maps = [writable_c_float32(values, shape).reshape(-1)
             for values in (stereo_depth, stereo_sigma, other_depth, other_sigma)]
-    if any(values.size != maps[0].size for values in maps) or len(shape) != 2:
-        raise ValueError('fuse_depths takes four (H, W) maps of one size')
     depth = np.empty(maps[0].size, np.float32)
     sigma = np.empty(maps[0].size, np.float32)
     from_hints = np.empty(maps[0].size, np.bool_)
     _loops().fuse(*maps, float(sigmas), depth, sigma, from_hints)
     return Fused(depth=depth.reshape(shape), sigma=sigma.reshape(shape), from_hints=from_hints.reshape(shape))
+
+
+def warm_up() -> None:
+    """Load (or compile: about 7 s where no cache is found) the compiled loops now, on a tiny image,
+    rather than on the first set that needs them (the node calls this when a LiDAR's hints will be
+    completed)."""
+    camera = StereoCamera(fx=2.0, fy=2.0, cx_left=4.0, cx_right=4.0, cy=4.0, baseline=0.1, width=8, height=8)
+    hints = np.full((8, 8), np.nan, np.float32)
+    hints[::2, ::2] = 1.0
+    stereo = np.ones((8, 8), np.float32)
+    for image in (None, np.zeros((8, 8, 3), np.float32)):
+        completion = complete_sparse_depth(hints, 0.01, camera, stereo_depth=stereo, stereo_sigma=stereo * 0.01,
+                                           image=image)
+        fuse_depths(stereo, stereo * 0.01, completion.depth, completion.sigma)

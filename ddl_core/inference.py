@@ -24,7 +24,7 @@ from ddl_core.model.planes import make_depth_planes
 from ddl_core.postprocess import PostProcessing, no_estimate_mask
 
 __all__ = ['NODE_DEFAULTS', 'PRECISE_SUBPIXEL_RADIUS', 'DepthEstimator', 'DepthResult', 'DepthSettings',
-           'PostProcessing', 'no_estimate_mask']
+           'PostProcessing', 'as_rgb_float', 'no_estimate_mask']
 
 FloatMap = npt.NDArray[np.float32]
 #: "Not given": the option keeps ``post``'s value.
@@ -66,7 +66,8 @@ class DepthResult:
     hint_outliers: int = 0
 
 
-def _as_rgb_float(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+def as_rgb_float(image: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+    """(H, W, 3) float32 RGB in [0, 1] of a uint8, uint16 or float image (grey repeated)."""
     if image.dtype == np.uint8:
         scaled = image.astype(np.float32) / 255.0
     elif image.dtype == np.uint16:
@@ -305,7 +306,7 @@ class DepthEstimator:
         settings = settings or self.settings
         pair: list[npt.NDArray[np.uint8]] = [
             image.astype(np.uint8, copy=False) if image.dtype == np.uint8 else
-            np.clip(_as_rgb_float(image) * 255.0 + 0.5, 0, 255).astype(np.uint8) for image in (left, right)]
+            np.clip(as_rgb_float(image) * 255.0 + 0.5, 0, 255).astype(np.uint8) for image in (left, right)]
         return sgbm_hints(pair[0], pair[1], camera, min_depth=settings.min_depth, max_depth=settings.max_depth,
                           scale=settings.post.hint_scale, smoothing=settings.post.hint_smoothing,
                           full_size_disparities=settings.post.hint_full_size_disparities,
@@ -341,7 +342,7 @@ class DepthEstimator:
             hints = own if hints is None else merge_hints(hints, own)
         net_camera = self.network_camera(camera, settings)
         net_hints = None if hints is None else hints.resized(net_camera.width, net_camera.height)
-        rgb_pair = [_as_rgb_float(image) for image in (left_arr, right_arr)]     # once: also the post's input
+        rgb_pair = [as_rgb_float(image) for image in (left_arr, right_arr)]     # once: also the post's input
         images = [_network_image(image, camera, net_camera) for image in rgb_pair]
         (depth, scale, confidence, coarse), trust = self._run_network(images, net_camera, settings, net_hints)
         if settings.output_resolution == 'input' and net_camera is not camera:
@@ -435,7 +436,7 @@ def _checked_pair(left: npt.NDArray[np.generic], right: npt.NDArray[np.generic],
 
 
 def _network_image(rgb: npt.NDArray[np.float32], camera: StereoCamera, net_camera: StereoCamera) -> torch.Tensor:
-    """(3, h, w) float RGB in [0, 1] at the network camera's size, from ``_as_rgb_float``'s (H, W, 3)."""
+    """(3, h, w) float RGB in [0, 1] at the network camera's size, from ``as_rgb_float``'s (H, W, 3)."""
     size = (net_camera.width, net_camera.height)
     if size != (camera.width, camera.height):
         shrink = size[0] < camera.width

@@ -17,9 +17,10 @@ new set, so an old value cannot outweigh what the camera sees now without end.
 ``Motion`` is the new camera's pose relative to the previous one (both optical frames: x right,
 y down, z forward); ``Motion.between`` makes it from two world poses (4x4, world from camera).
 
-The warp and the fusion are loops compiled by numba (``ddl_core.compiled.temporal``), about 2.5x
-faster than the whole-array numpy version they replaced: the same decisions, values within float
-rounding, 0.01 % of pixels landing one pixel over where a point projects to a pixel's edge.
+The warp and the fusion are loops compiled by numba (``ddl_core.compiled.temporal``; ``warm_up``
+loads them), about 2.5x faster than the whole-array numpy version they replaced: the same fusion
+decisions, values within float rounding, 0.01 % of pixels landing one pixel over where a point
+projects to a pixel's edge.
 """
 from __future__ import annotations
 
@@ -30,9 +31,10 @@ from types import ModuleType
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.compiled import writable_c_float32
 from ddl_core.geometry import StereoCamera
 
-__all__ = ['FusedDepth', 'Motion', 'TemporalFusion', 'fuse_inverse_depth', 'warp_depth']
+__all__ = ['FusedDepth', 'Motion', 'TemporalFusion', 'fuse_inverse_depth', 'warm_up', 'warp_depth']
 
 FloatMap = npt.NDArray[np.float32]
 
@@ -86,14 +88,15 @@ def warp_depth(depth: npt.ArrayLike, sigma: npt.ArrayLike, camera: StereoCamera,
     sigma moved to where the motion puts it (rounded to the nearest pixel; where several land, the
     nearest wins). Pixels nothing lands on are NaN (depth) and inf (sigma). The sigma moves with its
     pixel, unchanged: the motion's own uncertainty is the caller's (``TemporalFusion``)."""
-    z = np.ascontiguousarray(depth, np.float32)
-    s = np.ascontiguousarray(sigma, np.float32)
+    z, s = np.asarray(depth, np.float32), np.asarray(sigma, np.float32)
     if z.shape != (camera.height, camera.width) or s.shape != z.shape:
         raise ValueError(f'depth {z.shape} and sigma {s.shape} are not the camera\'s ({camera.height}, {camera.width})')
+    z, s = writable_c_float32(z, z.shape), writable_c_float32(s, z.shape)
     ray_x, ray_y = _rays(camera)
     warped_depth = np.full(z.shape, np.nan, np.float32)
     warped_sigma = np.full(z.shape, np.inf, np.float32)
-    _loops().warp(z, s, ray_x[0], ray_y[:, 0], motion.rotation, motion.translation, float(camera.fx), float(camera.fy),
+    _loops().warp(z, s, ray_x[0], ray_y[:, 0], np.ascontiguousarray(motion.rotation),
+                  np.ascontiguousarray(motion.translation), float(camera.fx), float(camera.fy),
           float(camera.cx_left), float(camera.cy), warped_depth, warped_sigma)
     return warped_depth, warped_sigma
 
@@ -104,7 +107,8 @@ def _fused(new: FloatMap, new_sigma: FloatMap, history: FloatMap, history_sigma:
            max_relative_sigma: float = np.inf) -> tuple[FloatMap, FloatMap, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
     """(depth, sigma, fused, disagree) of the compiled fusion (``ddl_core.compiled.temporal.fuse``) on (H, W) maps."""
     shape = new.shape
-    maps = [np.ascontiguousarray(values, np.float32).reshape(-1) for values in (new, new_sigma, history, history_sigma)]
+    # (A scalar or a row of sigmas broadcasts, as a whole-array expression would.)
+    maps = [writable_c_float32(values, shape).reshape(-1) for values in (new, new_sigma, history, history_sigma)]
     depth, sigma = np.empty(maps[0].size, np.float32), np.empty(maps[0].size, np.float32)
     fused, disagree = np.empty(maps[0].size, np.bool_), np.empty(maps[0].size, np.bool_)
     low, high = (-np.inf, np.inf) if depth_range is None else depth_range
@@ -196,3 +200,13 @@ class TemporalFusion:
             result = FusedDepth(fused_depth, fused_sigma, fused, disagree)
         self._depth, self._sigma, self._camera = result.depth, result.sigma, camera
         return result
+
+
+def warm_up() -> None:
+    """Load (or compile: about 7 s where no cache is found) the compiled loops now, on a tiny image,
+    rather than on the first set that needs them (the node calls this when depth over time starts)."""
+    camera = StereoCamera(fx=2.0, fy=2.0, cx_left=1.0, cx_right=1.0, cy=1.0, baseline=0.1, width=3, height=3)
+    depth = np.ones((3, 3), np.float32)
+    fusion = TemporalFusion()
+    fusion.update(depth, depth * 0.01, camera, None)
+    fusion.update(depth, depth * 0.01, camera, Motion(), depth_range=(0.5, 2.0))

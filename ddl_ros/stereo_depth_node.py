@@ -37,11 +37,13 @@ from stereo_msgs.msg import DisparityImage
 
 from ddl_core.adaptation import AdaptConfig
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
+from ddl_core.completion import warm_up as completion_warm_up
 from ddl_core.geometry import StereoCamera, range_problem
 from ddl_core.guidance import Hints, depth_hints, points_to_hints
 from ddl_core.inference import DepthEstimator
 from ddl_core.search_window import search_window
 from ddl_core.temporal import TemporalFusion
+from ddl_core.temporal import warm_up as temporal_warm_up
 from ddl_ros.conversions import (
     camera_from_infos,
     camera_info_from_camera,
@@ -97,10 +99,16 @@ class _Temporal:
     pose_from_tf: bool                  # temporal.camera_pose_from_tf
 
 
+def _completes_hints(p: dict[str, Any]) -> bool:
+    """Whether a topic's hints (a LiDAR's) are completed along surfaces with these parameters."""
+    return bool(p['hint_completion']) and p['guidance'] in ('topic', 'sgbm+topic')
+
+
 def _temporal_from(p: dict[str, Any], odometry: OdometryBuffer) -> _Temporal | None:
     """The motion source and the fusion of the temporal.* parameters (a new history), or None when off."""
     if p['temporal.mode'] == 'none':
         return None
+    temporal_warm_up()                  # its compiled loops now, not on the first set (a no-op once loaded)
     pose = [float(v) for v in p['temporal.camera_pose']]
     source = MotionSource(mode=p['temporal.mode'], camera_in_base=pose, max_age_sec=p['temporal.odom_max_age_sec'],
                           max_speed=p['temporal.max_speed'], odometry=odometry)
@@ -306,6 +314,12 @@ class _StereoDepth:
         """Subscribe and start the inference worker and the diagnostics timer."""
         assert self.estimator is not None, 'configure before activating'
         p = self._params
+        # Before the inputs are subscribed: a pause ends the history (the first set after it starts a
+        # new one), and the compiled loops of depth over time and of a LiDAR's completion load (or,
+        # without a cache, compile for some seconds) now rather than on the first set.
+        self._temporal = _temporal_from(p, self._odometry)
+        if _completes_hints(p):
+            completion_warm_up()
         # Sensor-data QoS by default; each input's QoS can be overridden the image_pipeline way:
         # qos_overrides./left/image_rect.subscription.reliability: reliable (depth, history likewise).
         overridable = QoSOverridingOptions.with_default_policies()
@@ -325,8 +339,6 @@ class _StereoDepth:
         qos_odometry = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._own_subscriptions.append(self.create_subscription(
             Odometry, 'odom', self._odometry_received, qos_odometry, qos_overriding_options=overridable))
-        # A pause ends the history: the first set after it starts a new one.
-        self._temporal = _temporal_from(p, self._odometry)
         self._update_tf_listener(p)
         self._stop.clear()
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
@@ -433,6 +445,8 @@ class _StereoDepth:
         estimator.settings = settings_from_parameters(proposed, default_planes=self._default_planes)
         for buffer in self._hints.values():
             buffer.tolerance_ns = _hint_tolerance_ns(proposed)
+        if _completes_hints(proposed) and not _completes_hints(self._params):
+            completion_warm_up()
         if any(not _same(proposed[name], self._params[name]) for name in proposed if name.startswith('temporal.')):
             self._temporal = _temporal_from(proposed, self._odometry)      # one assignment: the worker's next set
             if self._own_timer is not None:                                # active: TF only while it is wanted

@@ -18,8 +18,12 @@ def carry_lines(inverse, sigma, stereo_inverse, stereo_sigma, colour, use_colour
     Per line, the hints are the values there at the start. Two neighbouring hints are on one surface
     where their inverse depths agree within ``surface_tolerance`` (relative), or where the line
     through one of them and the next hint beyond it reaches the other (a slanted surface: a road seen
-    across its scan lines). Stereo agrees with a value within ``gate_sigmas`` of its disparity sigma,
-    at least ``gate_px``; it is confident below ``confident_px`` of disparity sigma.
+    across its scan lines); the pixels between take the interpolation, unless (``stereo_veto``)
+    confident stereo sees something else there. Across an edge, with ``use_colour``, the gap is split
+    once (the least colour cost, ``stereo_vote`` per pixel for stereo's side), else each pixel takes
+    the side stereo is nearer to where it agrees. Stereo agrees with a value within ``gate_sigmas`` of
+    its disparity sigma, at least ``gate_px``; it is confident below ``confident_px`` of disparity
+    sigma.
     """
     lines, width = inverse.shape
     channels = colour.shape[2]
@@ -32,7 +36,7 @@ def carry_lines(inverse, sigma, stereo_inverse, stereo_sigma, colour, use_colour
         count = 0
         for x in range(width):
             q = inverse[line, x]
-            if q == q:
+            if np.isfinite(q):
                 at[count] = x
                 value[count] = q
                 count += 1
@@ -89,6 +93,9 @@ def carry_lines(inverse, sigma, stereo_inverse, stereo_sigma, colour, use_colour
                     for channel in range(channels):
                         here = colour[line, x, channel]
                         cost += abs(here - colour[line, left, channel]) - abs(here - colour[line, right, channel])
+                    cost /= channels                  # the mean channel difference: grey and colour alike
+                    if not np.isfinite(cost):
+                        cost = 0.0                    # no colour there: no evidence
                     s_q = stereo_inverse[line, x]
                     if s_q == s_q:
                         cost += -stereo_vote if abs(q_left - s_q) <= abs(q_right - s_q) else stereo_vote

@@ -29,10 +29,11 @@ def warp(depth, sigma, ray_x, ray_y, rotation, translation, fx, fy, cx, cy, warp
             if not (u >= 0 and u < width and v >= 0 and v < height):
                 continue
             target_row, target_column = int(v), int(u)     # the nearest pixel (u, v >= 0 here)
+            landed = np.float32(moved_z)
             there = warped_depth[target_row, target_column]
-            if there == there and there <= moved_z:
-                continue
-            warped_depth[target_row, target_column] = moved_z
+            if there == there and there < landed:
+                continue                         # a nearer point is there (of equal ones, the last stays)
+            warped_depth[target_row, target_column] = landed
             warped_sigma[target_row, target_column] = s
 
 

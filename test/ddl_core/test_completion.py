@@ -75,7 +75,7 @@ def fattened_edge(edge_column: int, rng: np.random.Generator, *, fattening: int 
 
 def test_the_image_places_an_edge_that_stereo_fattens() -> None:
     rng = np.random.default_rng(5)
-    edge_column = 106                  # 4 px past the hint column 104 (every 6th, from 2): 1 px before 110
+    edge_column = 106                  # 2 px past the hint column 104 (every 6th, from 2); stereo's spread ends at 108
     truth, stereo, su, image = fattened_edge(edge_column, rng)
     hints = scan_lines(truth, rng)
     rows = (ROWS >= 5) & (ROWS <= 93)
@@ -107,7 +107,7 @@ def test_with_the_image_an_edge_is_still_not_filled_where_stereo_has_no_estimate
 
 def test_a_pole_no_hint_hit_keeps_its_stereo_depth() -> None:
     """Along a line, confident stereo that sees an object between two hints of one surface keeps it
-    (between the lines the completed lines are trusted: the pole's columns have none to carry)."""
+    (the pole's columns then have no completed value for the pass between the lines to carry)."""
     from ddl_core.guidance import depth_hints
     from ddl_core.postprocess import complete_and_fuse
     rng = np.random.default_rng(7)
@@ -122,6 +122,56 @@ def test_a_pole_no_hint_hit_keeps_its_stereo_depth() -> None:
     np.testing.assert_array_equal(depth[pole], 10.0)
     assert not completed[pole].any()
     assert completed[:, 5:100].mean() > 0.95
+
+
+def test_between_the_lines_the_completed_lines_win_over_confident_stereo() -> None:
+    rng = np.random.default_rng(8)
+    truth = np.full((HEIGHT, WIDTH), 30.0)
+    stereo = np.full((HEIGHT, WIDTH), 30.0, np.float32)
+    between = (ROWS % 4 == 3) & (ROWS < 95)        # halfway between the scan lines (rows 1, 5, 9, ...)
+    stereo[between] = 8.0                          # confidently wrong (12 px off) where no line is
+    su = (stereo * stereo / CAMERA.focal_baseline * 0.1).astype(np.float32)
+    hints = scan_lines(truth, rng)
+    trusted = complete_sparse_depth(hints, 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su)
+    inside = between & (COLUMNS >= 2) & (COLUMNS <= 218)
+    assert trusted.completed[inside].all()
+    np.testing.assert_allclose(trusted.depth[inside], 30.0, atol=0.1)
+    # With stereo_objects_between_lines, confident stereo keeps its own value there (not completed).
+    kept = complete_sparse_depth(hints, 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su,
+                                 stereo_objects_between_lines=True)
+    assert not kept.completed[inside].any()
+    assert kept.completed[(ROWS % 4 == 1) & (COLUMNS >= 2) & (COLUMNS <= 218)].all()    # the lines themselves
+
+
+def test_past_the_last_hint_a_pixel_reached_from_both_sides_takes_the_hint_after_it() -> None:
+    hints = scan_lines(np.full((HEIGHT, WIDTH), 20.0), np.random.default_rng(9), noise=0.0)
+    hints[49, 60:100] = np.nan
+    hints[49, 98] = 21.0                 # after a gap of 39 px (not bridged: 2.5 spacings of 6 at most)
+    stereo = np.full((HEIGHT, WIDTH), 20.5, np.float32)          # agrees with both (within 4 px)
+    su = np.full((HEIGHT, WIDTH), 1.0, np.float32)
+    done = complete_sparse_depth(hints, 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su, past_last=4.0)
+    row = done.depth[49]
+    # 24 px from each side (4 spacings): 60-82 from 20 m's last hint at 56, 74-97 before 21 m's at 98.
+    np.testing.assert_allclose(row[57:74], 20.0, rtol=1e-6)
+    np.testing.assert_allclose(row[74:98], 21.0, rtol=1e-6)
+
+
+def test_a_grey_image_and_any_memory_layout_give_the_same_completion() -> None:
+    rng = np.random.default_rng(10)
+    truth, stereo, su, image = fattened_edge(106, rng)
+    hints = scan_lines(truth, rng)
+    grey = image.mean(axis=2)
+    reference = complete_sparse_depth(hints, 0.03, CAMERA, stereo_depth=stereo, stereo_sigma=su,
+                                      image=np.repeat(grey[..., None], 3, axis=2))
+    for picture, depth_so_far, sigma_so_far in ((grey, stereo, su), (np.asfortranarray(grey), stereo.T.copy().T,
+                                                                    np.asfortranarray(su))):
+        done = complete_sparse_depth(np.asfortranarray(hints), 0.03, CAMERA, stereo_depth=depth_so_far,
+                                     stereo_sigma=sigma_so_far, image=picture)
+        np.testing.assert_array_equal(done.depth, reference.depth)
+    # fuse_depths takes one sigma for every pixel too, as a whole-array expression would.
+    one = fuse_depths(stereo, su, reference.depth, np.float32(0.03))
+    every = fuse_depths(stereo, su, reference.depth, np.full(stereo.shape, 0.03, np.float32))
+    np.testing.assert_array_equal(one.depth, every.depth)
 
 
 def test_a_hint_free_sky_stays_unknown() -> None:

@@ -43,6 +43,14 @@ def test_a_plane_lands_where_the_geometry_says() -> None:
     near[:, 150:170] = 5.0                  # a post in front of the wall, moved right: it hides the wall
     depth, _ = warp_depth(near, sigma, CAMERA, Motion(translation=np.array([0.2, 0.0, 0.0])))
     assert np.allclose(depth[:, 162:178][np.isfinite(depth[:, 162:178])], 5.0)
+    # Moved back, the wall's points crowd: of equal depths landing on one pixel the last one stays.
+    marked = np.broadcast_to(np.arange(CAMERA.width, dtype=np.float32) / 100 + 0.1, wall.shape)
+    depth, moved_sigma = warp_depth(wall, marked, CAMERA, Motion(translation=np.array([0.0, 0.0, 40.0])))
+    landed = np.isfinite(depth)
+    assert np.allclose(depth[landed], 60.0)
+    # Column c lands on round((c - 160) / 3 + 160): pixel 160 + k gets columns 160 + 3k - 1, 3k, 3k + 1.
+    k = np.arange(-52, 53)
+    np.testing.assert_allclose(moved_sigma[60, 160 + k], marked[0, 160 + 3 * k + 1])
 
 
 def test_motion_between_world_poses() -> None:
@@ -69,6 +77,10 @@ def test_two_gaussians_fuse_by_inverse_variance_in_inverse_depth() -> None:
     # Beyond the gate: a's value, not fused.
     far, _, fused_far = fuse_inverse_depth(depth_a, sigma_a, np.array([[20.0]], np.float32), sigma_b, gate=3.0)
     assert not fused_far[0, 0] and far[0, 0] == 10.0
+    # One sigma for a whole map broadcasts, as a whole-array expression would.
+    wide_a, wide_b = np.full((3, 4), 10.0, np.float32), np.full((3, 4), 10.5, np.float32)
+    one = fuse_inverse_depth(wide_a, np.float32(0.4), wide_b, np.float32(0.6), gate=3.0)
+    assert one[2].all() and np.allclose(one[0], depth[0, 0]) and np.allclose(one[1], sigma[0, 0])
 
 
 def test_noise_averages_out_over_frames_of_a_static_camera() -> None:
