@@ -19,8 +19,8 @@ y down, z forward); ``Motion.between`` makes it from two world poses (4x4, world
 
 The warp and the fusion are loops compiled by numba (``ddl_core.compiled.temporal``; ``warm_up``
 loads them), about 2.5x faster than the whole-array numpy version they replaced: the same fusion
-decisions, values within float rounding, 0.01 % of pixels landing one pixel over where a point
-projects to a pixel's edge.
+decisions, values within float rounding, under 0.01 % of pixels landing one pixel over where a
+point projects to a pixel's edge.
 """
 from __future__ import annotations
 
@@ -47,8 +47,9 @@ class Motion:
     translation: npt.NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
-        rotation = np.asarray(self.rotation, np.float64)
-        translation = np.asarray(self.translation, np.float64).reshape(-1)
+        # C-ordered (Motion.between's are slices of a 4x4): the compiled warp takes one layout.
+        rotation = np.ascontiguousarray(self.rotation, np.float64)
+        translation = np.ascontiguousarray(self.translation, np.float64).reshape(-1)
         if rotation.shape != (3, 3) or translation.shape != (3,):
             raise ValueError(f'rotation must be 3x3 and translation 3 values, got {rotation.shape}, {translation.shape}')
         if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6):
@@ -95,9 +96,8 @@ def warp_depth(depth: npt.ArrayLike, sigma: npt.ArrayLike, camera: StereoCamera,
     ray_x, ray_y = _rays(camera)
     warped_depth = np.full(z.shape, np.nan, np.float32)
     warped_sigma = np.full(z.shape, np.inf, np.float32)
-    _loops().warp(z, s, ray_x[0], ray_y[:, 0], np.ascontiguousarray(motion.rotation),
-                  np.ascontiguousarray(motion.translation), float(camera.fx), float(camera.fy),
-          float(camera.cx_left), float(camera.cy), warped_depth, warped_sigma)
+    _loops().warp(z, s, ray_x[0], ray_y[:, 0], motion.rotation, motion.translation, float(camera.fx),
+                  float(camera.fy), float(camera.cx_left), float(camera.cy), warped_depth, warped_sigma)
     return warped_depth, warped_sigma
 
 
@@ -113,7 +113,7 @@ def _fused(new: FloatMap, new_sigma: FloatMap, history: FloatMap, history_sigma:
     fused, disagree = np.empty(maps[0].size, np.bool_), np.empty(maps[0].size, np.bool_)
     low, high = (-np.inf, np.inf) if depth_range is None else depth_range
     _loops().fuse(*maps, float(history_variance_per_z2), float(history_variance_added), float(low), float(high),
-          float(gate), float(max_history_weight), float(max_relative_sigma), depth, sigma, fused, disagree)
+                  float(gate), float(max_history_weight), float(max_relative_sigma), depth, sigma, fused, disagree)
     return depth.reshape(shape), sigma.reshape(shape), fused.reshape(shape), disagree.reshape(shape)
 
 

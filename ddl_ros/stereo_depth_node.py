@@ -108,7 +108,7 @@ def _temporal_from(p: dict[str, Any], odometry: OdometryBuffer) -> _Temporal | N
     """The motion source and the fusion of the temporal.* parameters (a new history), or None when off."""
     if p['temporal.mode'] == 'none':
         return None
-    temporal_warm_up()                  # its compiled loops now, not on the first set (a no-op once loaded)
+    temporal_warm_up()                  # its compiled loops now, not on the first set (microseconds once loaded)
     pose = [float(v) for v in p['temporal.camera_pose']]
     source = MotionSource(mode=p['temporal.mode'], camera_in_base=pose, max_age_sec=p['temporal.odom_max_age_sec'],
                           max_speed=p['temporal.max_speed'], odometry=odometry)

@@ -4,7 +4,15 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ['carry_lines', 'carry_past', 'fuse']
+__all__ = ['carry_lines', 'carry_past', 'fuse', 'stereo_gate']
+
+
+@numba.njit(cache=True, nogil=True, error_model='numpy')
+def stereo_gate(stereo_sigma, stereo_q, focal_baseline, gate_sigmas, gate_px):  # type: ignore[no-untyped-def]
+    """(stereo's disparity sigma in px, how far in 1/Z a value may be from ``stereo_q`` to agree):
+    ``gate_sigmas`` of that sigma, at least ``gate_px`` px (NaN stereo: NaN, which agrees with nothing)."""
+    pixels = stereo_sigma * focal_baseline * stereo_q * stereo_q
+    return pixels, max(gate_sigmas * pixels, gate_px) / focal_baseline
 
 
 @numba.njit(cache=True, nogil=True, error_model='numpy')
@@ -65,11 +73,9 @@ def carry_lines(inverse, sigma, stereo_inverse, stereo_sigma, colour, use_colour
                     if s_q == s_q:
                         if stereo_veto:
                             # Confident stereo that sees something else between: an object no hint hit.
-                            pixels = stereo_sigma[line, x] * focal_baseline * s_q * s_q
-                            if pixels < confident_px:
-                                gate = max(gate_sigmas * pixels, gate_px) / focal_baseline
-                                if not abs(linear - s_q) <= gate:
-                                    continue
+                            pixels, gate = stereo_gate(stereo_sigma[line, x], s_q, focal_baseline, gate_sigmas, gate_px)
+                            if pixels < confident_px and not abs(linear - s_q) <= gate:
+                                continue
                     elif span > unknown_span:
                         continue              # no estimate and a hint lost between: no surface (sky)
                     # The sigma grows from the nearer hint's.
@@ -80,14 +86,13 @@ def carry_lines(inverse, sigma, stereo_inverse, stereo_sigma, colour, use_colour
             # A depth edge: the sigma grows with the depth change (where the edge lies is known
             # only to about a pixel).
             jump = abs(1.0 / q_left - 1.0 / q_right)
-            split = -1                        # pixels up to left + split take the left side
+            split = 0                         # with the image: pixels up to left + split take the left side
             if use_colour:
                 # One split, where the colours change: the least sum of each pixel's colour distance
                 # to its side's hint pixel, plus stereo_vote for each pixel stereo places on the
                 # other side. Splitting at 0 (all right) costs 0; each pixel moved left adds its cost.
                 total = 0.0
                 lowest = 0.0
-                split = 0
                 for x in range(left + 1, right):
                     cost = 0.0
                     for channel in range(channels):
@@ -112,8 +117,7 @@ def carry_lines(inverse, sigma, stereo_inverse, stereo_sigma, colour, use_colour
                     take_left = to_left <= split
                 else:
                     # Without the image: the side stereo is nearer to, if it agrees with it.
-                    pixels = stereo_sigma[line, x] * focal_baseline * s_q * s_q
-                    gate = max(gate_sigmas * pixels, gate_px) / focal_baseline
+                    gate = stereo_gate(stereo_sigma[line, x], s_q, focal_baseline, gate_sigmas, gate_px)[1]
                     gap_left, gap_right = abs(q_left - s_q), abs(q_right - s_q)
                     if gap_left <= gap_right and gap_left <= gate:
                         take_left = True
@@ -164,8 +168,7 @@ def carry_past(inverse, sigma, stereo_inverse, stereo_sigma, line, source, q_sou
         if inverse[line, x] == inverse[line, x]:
             continue
         s_q = stereo_inverse[line, x]
-        pixels = stereo_sigma[line, x] * focal_baseline * s_q * s_q
-        gate = max(gate_sigmas * pixels, gate_px) / focal_baseline
+        gate = stereo_gate(stereo_sigma[line, x], s_q, focal_baseline, gate_sigmas, gate_px)[1]
         if abs(q_source - s_q) <= gate:       # False where stereo has no estimate (NaN)
             inverse[line, x] = q_source
             sigma[line, x] = sigma[line, source] + distance_sigma * distance / q_source
