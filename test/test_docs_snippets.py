@@ -16,7 +16,7 @@ def snippets(page: str) -> list[str]:
 
 
 def test_the_pages_with_snippets_are_found() -> None:
-    assert 'library.md' in PAGES and len(snippets('library.md')) == 3
+    assert 'library.md' in PAGES and len(snippets('library.md')) == 4
 
 
 @pytest.mark.parametrize('page', PAGES)
@@ -33,6 +33,9 @@ def test_snippets_run_as_written(page: str) -> None:
         assert np.isfinite(result.depth).mean() > 0.5          # type: ignore[attr-defined]
         assert 'min_depth 0.3 m' in namespace['search_window'](  # type: ignore[operator]
             namespace['camera'], min_depth=0.3, max_depth=10.0).unseen
+        timed = namespace['timed']
+        assert timed.motion is not None and timed.motion.views     # type: ignore[attr-defined]
+        assert 0.0 < timed.motion_share < 1.0 and timed.median_equivalent_baseline() > 0.5   # type: ignore[attr-defined]
 
 
 def test_the_model_card_gives_the_shipped_networks_parameter_counts() -> None:

@@ -34,6 +34,7 @@ __all__ = [
     'StereoSample',
     'random_street_scene',
     'render_pair',
+    'drive_pose',
     'render_drive',
     'render_random_pair',
     'render_sequence',
@@ -287,8 +288,10 @@ def _clip_polygon_near(points: Array, near_z: float) -> Array:
 
 def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
                  noise_std: float, rng: np.random.Generator,
-                 photos: PhotoLibrary | None = None) -> tuple[Array, Array]:
-    """Render one view: camera at ``eye`` (world), axes aligned with the world, principal point cx."""
+                 photos: PhotoLibrary | None = None, rotation: Array | None = None) -> tuple[Array, Array]:
+    """Render one view: camera at ``eye`` (world), principal point cx, axes the world's turned by
+    ``rotation`` (world from camera; None: aligned)."""
+    turn = np.eye(3) if rotation is None else np.asarray(rotation, np.float64)
     width, height = camera.width, camera.height
     dir_x = ((np.arange(width) - cx) / camera.fx).astype(np.float32)
     dir_y = ((np.arange(height) - camera.cy) / camera.fy).astype(np.float32)
@@ -298,8 +301,9 @@ def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
     coord_b = np.zeros((height, width), dtype=np.float32)
 
     for index in range(len(scene)):
-        p0 = scene.origins[index] - eye
-        u_axis, v_axis = scene.u_axes[index], scene.v_axes[index]
+        # Everything in the camera's frame (x_camera = turn^T (x_world - eye)).
+        p0 = turn.T @ (scene.origins[index] - eye)
+        u_axis, v_axis = turn.T @ scene.u_axes[index], turn.T @ scene.v_axes[index]
         normal = np.cross(u_axis, v_axis)
         plane_offset = float(normal @ p0)           # n . (p0 - eye); ray hits at t = offset / (n . d)
         if not scene.two_sided[index] and plane_offset >= 0:
@@ -331,7 +335,14 @@ def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
         coord_a[r0:r1, c0:c1][hit] = a[hit]
         coord_b[r0:r1, c0:c1][hit] = b[hit]
 
-    image = _sky(dir_x[None, :], dir_y[:, None], scene.sky).astype(np.float32)
+    if rotation is None:
+        image = _sky(dir_x[None, :], dir_y[:, None], scene.sky).astype(np.float32)
+    else:   # the sky is at infinity: its colour follows the world direction of each ray
+        world = np.einsum('ij,hwj->hwi', turn, np.stack(np.broadcast_arrays(
+            dir_x[None, :], dir_y[:, None], np.float32(1.0)), axis=-1))
+        forward = np.maximum(world[..., 2], 1e-3)
+        image = _sky((world[..., 0] / forward).astype(np.float32), (world[..., 1] / forward).astype(np.float32),
+                     scene.sky).astype(np.float32)
     hit_any = owner >= 0
     flat_owner = owner[hit_any]
     flat_depth = depth[hit_any]
@@ -346,7 +357,7 @@ def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
         members = order[bounds[index]:bounds[index + 1]]
         if members.size == 0:
             continue
-        normal = np.cross(scene.u_axes[index], scene.v_axes[index])
+        normal = turn.T @ np.cross(scene.u_axes[index], scene.v_axes[index])
         cos_view = np.abs(normal[0] * ray_dx[members] + normal[1] * ray_dy[members] + normal[2])
         cos_view = np.maximum(cos_view / ray_norm[members], 0.05)
         # Pixel footprint on the surface (m): distance / focal, stretched by the viewing angle.
@@ -359,7 +370,7 @@ def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
         else:
             rgb = _material(scene.kinds[index], flat_a[members], flat_b[members], footprint,
                             scene.colours[index], scene.scales[index], scene.seeds[index])
-        light = float(normal @ _LIGHT)
+        light = float((turn @ normal) @ _LIGHT)
         light = abs(light) if scene.two_sided[index] else max(light, 0.0)
         colours[members] = rgb * (0.45 + 0.55 * light)
     image[hit_any] = colours
@@ -371,13 +382,16 @@ def _render_view(scene: Scene, camera: StereoCamera, eye: Array, cx: float,
 
 
 def render_pair(scene: Scene, camera: StereoCamera, *, position: npt.ArrayLike = (0.0, 0.0, 0.0),
-                noise_std: float = 0.0, seed: int = 0, photos: PhotoLibrary | None = None) -> StereoSample:
-    """Render the left and right views with the left camera at ``position`` (world, metres)."""
+                noise_std: float = 0.0, seed: int = 0, photos: PhotoLibrary | None = None,
+                rotation: npt.ArrayLike | None = None) -> StereoSample:
+    """Render the left and right views with the left camera at ``position`` (world, metres), turned
+    by ``rotation`` (3x3 world from camera; None: the world's axes)."""
     eye = np.asarray(position, dtype=np.float64)
+    turn = None if rotation is None else np.asarray(rotation, np.float64)
     rng = np.random.default_rng(seed)
-    left, depth = _render_view(scene, camera, eye, camera.cx_left, noise_std, rng, photos)
-    right_eye = eye + np.array([camera.baseline, 0.0, 0.0])
-    right, right_depth = _render_view(scene, camera, right_eye, camera.cx_right, noise_std, rng, photos)
+    left, depth = _render_view(scene, camera, eye, camera.cx_left, noise_std, rng, photos, turn)
+    right_eye = eye + (np.eye(3) if turn is None else turn) @ np.array([camera.baseline, 0.0, 0.0])
+    right, right_depth = _render_view(scene, camera, right_eye, camera.cx_right, noise_std, rng, photos, turn)
     return StereoSample(left=left, right=right, depth=depth, right_depth=right_depth, camera=camera)
 
 
@@ -562,17 +576,20 @@ class DriveFrame:
 
 def render_drive(num_frames: int, *, seed: int = 0, camera: StereoCamera = DRIVINGSTEREO_HALF, speed: float = 8.0,
                  frame_rate: float = 10.0, noise_std: float = 1.0,
-                 crossing: CrossingVehicle | None = None) -> Iterator[DriveFrame]:
+                 crossing: CrossingVehicle | None = None, yaw_rate: float = 0.0,
+                 clear_path: bool = False) -> Iterator[DriveFrame]:
     """``render_sequence`` with the camera's pose per frame (``speed`` 0: a static camera, each
     frame's noise its own) and, with ``crossing``, a vehicle driving across the street, whose
-    visible pixels are ``DriveFrame.moving``."""
-    step = speed / frame_rate
-    street = random_street_scene(seed, length=160.0 + step * num_frames)
+    visible pixels are ``DriveFrame.moving``. ``yaw_rate`` (degrees per second, positive: turning
+    right) drives a curve. ``clear_path``: no parked vehicle or board stands where the camera drives
+    (the street's own scenes may put one in its lane, which a drive would then pass through)."""
+    poses = [drive_pose(frame / frame_rate, speed=speed, yaw_rate=yaw_rate) for frame in range(num_frames)]
+    street = random_street_scene(seed, length=160.0 + speed / frame_rate * num_frames)
     base = street.plain() if isinstance(street, _PhotoScene) else street
-    for frame in range(num_frames):
-        position = np.array([0.0, 0.0, frame * step])
-        pose = np.eye(4)
-        pose[:3, 3] = position
+    if clear_path:
+        base = _without_path(base, [pose[:3, 3] for pose in poses])
+    for frame, pose in enumerate(poses):
+        position, rotation = pose[:3, 3], (pose[:3, :3] if yaw_rate else None)
         scene, moving = base, None
         if crossing is not None:
             length, tall, width = crossing.size
@@ -585,12 +602,45 @@ def render_drive(num_frames: int, *, seed: int = 0, camera: StereoCamera = DRIVI
             for part in (base, vehicle):
                 for name in _SCENE_LISTS:
                     getattr(scene, name).extend(getattr(part, name))
-            alone = render_pair(vehicle, camera, position=position).depth
-        sample = render_pair(scene, camera, position=position, noise_std=noise_std, seed=seed * 100003 + frame)
+            alone = render_pair(vehicle, camera, position=position, rotation=rotation).depth
+        sample = render_pair(scene, camera, position=position, noise_std=noise_std, seed=seed * 100003 + frame,
+                             rotation=rotation)
         if crossing is not None:
             with np.errstate(invalid='ignore'):
                 moving = np.isfinite(alone) & (np.abs(alone - sample.depth) < 1e-3)
         yield DriveFrame(sample=sample, pose=pose, moving=moving)
+
+
+def drive_pose(time: float, *, speed: float, yaw_rate: float = 0.0) -> Array:
+    """The camera's pose (4x4 world from its optical frame) ``time`` seconds into a drive at ``speed``
+    (m/s) turning at ``yaw_rate`` (degrees per second about the camera's y axis, positive: right)."""
+    omega = np.radians(yaw_rate)
+    heading = omega * time
+    pose = np.eye(4)
+    pose[:3, :3] = [[np.cos(heading), 0.0, np.sin(heading)], [0.0, 1.0, 0.0], [-np.sin(heading), 0.0, np.cos(heading)]]
+    if abs(omega) < 1e-12:
+        pose[2, 3] = speed * time
+    else:    # along the arc: the forward axis (sin, 0, cos) of the heading, integrated
+        pose[0, 3], pose[2, 3] = speed / omega * (1.0 - np.cos(heading)), speed / omega * np.sin(heading)
+    return pose
+
+
+def _without_path(scene: Scene, positions: list[Array], *, half_width: float = 1.3) -> Scene:
+    """The scene less every rectangle that reaches into the corridor the camera drives through
+    (within ``half_width`` m of its positions across, 2 m behind to 4 m ahead, above the road)."""
+    kept = Scene(sky=scene.sky)
+    for index in range(len(scene)):
+        u0, u1, v0, v1 = scene.extents[index]
+        origin, u_axis, v_axis = scene.origins[index], scene.u_axes[index], scene.v_axes[index]
+        corners = np.array([origin + a * u_axis + b * v_axis for a, b in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))])
+        low, high = corners.min(axis=0), corners.max(axis=0)
+        blocking = high[1] > -2.0 and low[1] < _CAMERA_HEIGHT - 0.05 and any(
+            low[0] < position[0] + half_width and high[0] > position[0] - half_width
+            and low[2] < position[2] + 4.0 and high[2] > position[2] - 2.0 for position in positions)
+        if not blocking:
+            for name in _SCENE_LISTS:
+                getattr(kept, name).append(getattr(scene, name)[index])
+    return kept
 
 
 _SCENE_LISTS = ('origins', 'u_axes', 'v_axes', 'extents', 'two_sided', 'kinds', 'colours', 'scales', 'seeds', 'photos')

@@ -1,0 +1,511 @@
+"""Depth from motion: the current left image matched against a moving camera's past left images.
+
+Stereo's far error is bounded by its baseline (0.54 m on DrivingStereo: at 60 m a quarter pixel is
+1.6 m). A camera driving forward by T metres sees a point r px from the focus of expansion (the
+epipole) at depth Z move by about r T / (Z + T) px: an equivalent baseline ``B_eq = r T / f``, many
+times stereo's away from the focus of expansion, none at it, and none for a still camera or a turn
+in place.
+
+How a past view is matched (``match_past_view``):
+
+1. The past image is derotated into the current camera's orientation (the homography
+   ``K R^T K^-1``), which leaves a pure translation.
+2. Both images are resampled in log-polar coordinates about the epipole (``K t``). Under a pure
+   translation every point moves along its ray from the epipole, and its radius is scaled by
+   ``Z / (Z - t_z)`` whatever the pixel: in log r that is a constant shift
+   ``s = log(1 - t_z / Z)``. One row of the polar image is one epipolar line (a ray), so an ordinary
+   rectified matcher runs on it. Here OpenCV's SGBM (3-way, on the colour images), the same
+   matcher as the stereo hints.
+3. ``Z = -t_z / (exp(s) - 1)``, mapped back to the image. Its sigma comes from the geometry:
+   ``sigma_Z = |dZ/ds| sigma_s``, with ``sigma_s`` the matcher's ``match_sigma`` in polar columns,
+   or in radial pixels where the polar image undersamples (``sigma_Z`` is then about
+   ``Z^2 sigma_px / (f B_eq)``).
+
+``MotionStereo`` keeps the last frames' left images and their poses. Per set it matches the oldest
+frame that is far enough behind (the longest baseline) and a second one about half as far. It keeps
+the pixels where the two agree, where stereo says at least ``min_depth`` (nearer, stereo's own
+baseline is enough and it stays the answer), and fuses them with stereo by inverse variance in
+inverse depth where the two agree within ``gate`` sigmas (``ddl_core.temporal.fuse_inverse_depth``).
+Where they disagree (a moving object, a reflection, a wrong pose) stereo's depth is kept. Each
+set's motion since the previous set is checked against the two images first (``refine_motion``),
+and the past views are reached through the checked steps.
+
+What it gains and costs on rendered drives: docs/benchmarks.md, "Depth from motion"
+(``python -m bench.motion``).
+
+    motion_stereo = MotionStereo()
+    fused = motion_stereo.update(left, camera, motion, depth=result.depth, sigma=result.scale_uncertainty)
+
+``motion`` is ``ddl_core.temporal.Motion``: the new camera relative to the previous set's (None: no
+motion is known, and the history restarts).
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from ddl_core.errors import ConfigError
+from ddl_core.geometry import StereoCamera
+from ddl_core.temporal import Motion, fuse_inverse_depth
+
+__all__ = ['MotionDepth', 'MotionFused', 'MotionStereo', 'MotionStereoConfig', 'PastView', 'RefinedMotion',
+           'match_past_view', 'refine_motion']
+
+FloatMap = npt.NDArray[np.float32]
+Image = npt.NDArray[np.uint8]
+
+
+@dataclass(frozen=True)
+class MotionStereoConfig:
+    """Depth from motion's settings (validated once).
+
+    ``max_frames``: past left images kept (the history's memory: one image each). ``min_depth``:
+    motion is matched and fused only where stereo says at least this (m). ``search_depths``: the
+    depth window each polar match searches, as multiples of ``min_depth`` (near end) and metres (far
+    end). ``min_travel``: how far (m) a past view must be behind along the optical axis to be
+    matched. ``second_view``: the second view's travel as a share of the first's.
+    ``agreement``: the relative depth difference within which the two views agree.
+    ``columns_per_log_radius`` and ``angles``: the polar image's sampling; ``min_radius`` (px): the
+    polar image starts there (nearer the epipole the parallax is too small to measure).
+    ``match_sigma``: the matcher's 1-sigma in polar columns (or radial pixels where coarser).
+    ``gate``: sigmas within which motion and stereo agree and are fused. ``block_size``: SGBM's.
+    ``refine_pose``: each set's motion since the previous set is refined against the two images
+    (``refine_motion``: ``features`` corners where stereo says at most ``refine_max_depth`` m (its
+    depth is precise there), accepted with at least ``min_inliers`` inliers, an RMS
+    reprojection residual of at most ``max_residual`` px, and at most ``max_pose_change`` degrees of
+    rotation, or metres plus 10 % of the travel, away from the motion given; the motion given is kept
+    where its residual is within ``given_margin`` px of the fit's); the past views are
+    reached through the refined steps. A refused refinement restarts the image history: no view is
+    matched through a motion the images do not confirm."""
+
+    max_frames: int = 10
+    min_depth: float = 20.0
+    search_near: float = 0.75
+    search_far: float = 200.0
+    min_travel: float = 2.0
+    second_view: float = 0.5
+    agreement: float = 0.08
+    columns_per_log_radius: float = 150.0
+    angles: int = 480
+    min_radius: float = 8.0
+    match_sigma: float = 0.6
+    gate: float = 3.0
+    block_size: int = 5
+    refine_pose: bool = True
+    features: int = 600
+    max_residual: float = 0.7
+    min_inliers: int = 40
+    max_pose_change: float = 1.0
+    given_margin: float = 0.3
+    refine_max_depth: float = 80.0
+
+    def __post_init__(self) -> None:
+        checks = {
+            'max_frames': self.max_frames >= 2, 'min_depth': self.min_depth > 0,
+            'search_near': 0 < self.search_near <= 1, 'search_far': self.search_far > self.min_depth,
+            'min_travel': self.min_travel > 0, 'second_view': 0 < self.second_view < 1,
+            'agreement': self.agreement > 0, 'columns_per_log_radius': self.columns_per_log_radius >= 10,
+            'angles': self.angles >= 36, 'min_radius': self.min_radius >= 1, 'match_sigma': self.match_sigma > 0,
+            'gate': self.gate > 0, 'block_size': self.block_size >= 1 and self.block_size % 2 == 1,
+            'features': self.features >= 8, 'max_residual': self.max_residual > 0, 'min_inliers': self.min_inliers >= 6,
+            'max_pose_change': self.max_pose_change > 0, 'given_margin': self.given_margin >= 0,
+            'refine_max_depth': self.refine_max_depth > 0}
+        wrong = [name for name, ok in checks.items() if not ok]
+        if wrong:
+            raise ConfigError('MotionStereoConfig: out of range: '
+                              + ', '.join(f'{name}={getattr(self, name)!r}' for name in wrong))
+
+
+@dataclass(frozen=True)
+class MotionDepth:
+    """One past view's depth at the current camera: maps (H, W) float32, NaN where it has none."""
+
+    depth: FloatMap
+    sigma: FloatMap              # metres, 1 sigma, from the geometry
+    equivalent_baseline: FloatMap    # metres: r T / f, this view's baseline at each pixel
+    travel: float                # metres the camera moved forward since that view
+
+
+@dataclass(frozen=True)
+class MotionFused:
+    """``MotionStereo.update``'s result: maps (H, W) at the current camera."""
+
+    depth: FloatMap              # stereo's, fused with motion where they agree
+    sigma: FloatMap              # the fused sigma there, stereo's elsewhere
+    improved: npt.NDArray[np.bool_]   # where motion was fused in
+    matched: npt.NDArray[np.bool_]    # where motion had an estimate (both views agreeing) to offer
+    equivalent_baseline: FloatMap | None   # the longest view's B_eq (m), None without a view
+    views: tuple[float, ...]     # the travels (m) of the views matched; () when none was
+
+
+def _intrinsics(camera: StereoCamera) -> npt.NDArray[np.float64]:
+    return np.array([[camera.fx, 0.0, camera.cx_left], [0.0, camera.fy, camera.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class _PolarGrid:
+    """Log-polar sampling about an epipole: forward maps (angles, columns) and the image's back maps."""
+
+    x: FloatMap                  # image x of each polar sample
+    y: FloatMap
+    inside: npt.NDArray[np.bool_]
+    back_column: FloatMap        # (H, W): each image pixel's polar column and row
+    back_row: FloatMap
+    radius: FloatMap             # (H, W): px from the epipole
+
+
+@lru_cache(maxsize=8)
+def _polar_grid(width: int, height: int, epipole_x: float, epipole_y: float, columns_per_log_radius: float,
+                angles: int, min_radius: float) -> _PolarGrid:
+    corners = np.array([[0.0, 0.0], [width - 1.0, 0.0], [0.0, height - 1.0], [width - 1.0, height - 1.0]])
+    max_radius = float(np.max(np.hypot(corners[:, 0] - epipole_x, corners[:, 1] - epipole_y)))
+    columns = max(int(np.ceil(columns_per_log_radius * np.log(max(max_radius, min_radius * 1.5) / min_radius))), 16)
+    radius = min_radius * np.exp(np.arange(columns) / columns_per_log_radius)
+    # Angles start pointing down (image y), so the upper half, where far depth is, is one block of rows.
+    theta = np.pi / 2 + np.arange(angles) * 2 * np.pi / angles
+    x = (epipole_x + radius[None, :] * np.cos(theta)[:, None]).astype(np.float32)
+    y = (epipole_y + radius[None, :] * np.sin(theta)[:, None]).astype(np.float32)
+    inside = (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1)
+    rows, cols = np.mgrid[0:height, 0:width]
+    dx, dy = cols - epipole_x, rows - epipole_y
+    pixel_radius = np.hypot(dx, dy)
+    back_column = columns_per_log_radius * np.log(np.maximum(pixel_radius, 1e-6) / min_radius)
+    back_row = np.round(np.mod(np.arctan2(dy, dx) - np.pi / 2, 2 * np.pi) * angles / (2 * np.pi))
+    back_row = np.where(back_row >= angles, back_row - angles, back_row)
+    return _PolarGrid(x, y, inside, back_column.astype(np.float32), back_row.astype(np.float32),
+                      pixel_radius.astype(np.float32))
+
+
+def _sgbm(left: Image, right: Image, min_disparity: int, num_disparities: int, block_size: int) -> FloatMap:
+    channels = left.shape[2] if left.ndim == 3 else 1
+    matcher = cv2.StereoSGBM.create(
+        minDisparity=min_disparity, numDisparities=num_disparities, blockSize=block_size,
+        P1=8 * channels * block_size ** 2, P2=32 * channels * block_size ** 2, disp12MaxDiff=1,
+        uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    fixed_point = matcher.compute(np.ascontiguousarray(left), np.ascontiguousarray(right))
+    return np.where(fixed_point > (min_disparity - 1) * 16, fixed_point.astype(np.float32) / 16.0,
+                    np.float32(np.nan)).astype(np.float32)
+
+
+def match_past_view(current: Image, past: Image, camera: StereoCamera, motion: Motion, *,
+                    config: MotionStereoConfig = MotionStereoConfig(),
+                    wanted: npt.NDArray[np.bool_] | None = None) -> MotionDepth | None:
+    """Depth of the current left image from a past left image of the same camera (uint8, (H, W, 3)
+    or (H, W)), ``motion`` being the current camera relative to the past one. None where the camera
+    did not move forward by at least ``config.min_travel`` (a still camera, a turn in place, a
+    sideways or backward motion: no epipole in front to match about). ``wanted``: (H, W) bool, the
+    pixels whose depth is wanted (the polar rows that see none of them are not matched)."""
+    height, width = camera.height, camera.width
+    if current.shape[:2] != (height, width) or past.shape != current.shape:
+        raise ValueError(f'images {current.shape} and {past.shape} are not the camera\'s ({height}, {width})')
+    rotation, translation = motion.rotation, motion.translation
+    travel = -float(translation[2])         # the past camera sits at t in the current frame: behind is t_z < 0
+    if travel < config.min_travel or np.hypot(translation[0], translation[1]) > 3.0 * travel:
+        return None
+    epipole = (camera.fx * translation[0] / translation[2] + camera.cx_left,
+               camera.fy * translation[1] / translation[2] + camera.cy)
+    # Cached per epipole to a tenth of a pixel (straight driving: the principal point, always).
+    grid = _polar_grid(width, height, round(epipole[0], 1), round(epipole[1], 1), config.columns_per_log_radius,
+                       config.angles, config.min_radius)
+    rows = np.arange(config.angles)
+    if wanted is not None:
+        hit = np.zeros(config.angles, bool)
+        hit[grid.back_row[wanted].astype(np.int64)] = True
+        if not hit.any():
+            return None
+        margin = config.block_size + 2
+        seen = rows[hit]
+        rows = np.arange(max(int(seen[0]) - margin, 0), min(int(seen[-1]) + margin + 1, config.angles))
+    x, y, inside = grid.x[rows], grid.y[rows], grid.inside[rows]
+    polar_current = cv2.remap(current, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    k = _intrinsics(camera)
+    if np.allclose(rotation, np.eye(3), atol=1e-9):
+        past_x, past_y = x, y
+    else:     # derotated: the past pixel of each current-orientation ray, K R^T K^-1
+        homography = k @ rotation.T @ np.linalg.inv(k)
+        points = np.stack([x, y, np.ones_like(x)], axis=-1) @ homography.T.astype(np.float32)
+        past_x, past_y = points[..., 0] / points[..., 2], points[..., 1] / points[..., 2]
+    polar_past = cv2.remap(past, past_x.astype(np.float32), past_y.astype(np.float32), cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    k_columns = config.columns_per_log_radius
+    near, far = config.search_near * config.min_depth, config.search_far
+    low, high = np.log1p(travel / far) * k_columns, np.log1p(travel / near) * k_columns
+    min_disparity = int(np.floor(low))
+    num_disparities = max(16, int(np.ceil((high - min_disparity) / 16.0)) * 16)
+    shift = _sgbm(np.asarray(polar_current, np.uint8), np.asarray(polar_past, np.uint8), min_disparity,
+                  num_disparities, config.block_size)
+    shift[~inside] = np.nan
+    full = np.full((config.angles, shift.shape[1]), np.nan, np.float32)
+    full[rows] = shift
+    back = cv2.remap(full, grid.back_column, grid.back_row, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                     borderValue=np.nan)
+    log_shift = back / np.float32(k_columns)
+    radius = grid.radius
+    with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
+        growth = np.expm1(log_shift)
+        depth = travel / growth
+        # sigma_s: match_sigma polar columns, or radial pixels where a column is wider than a pixel.
+        sigma_shift = config.match_sigma * np.maximum(1.0 / k_columns, 1.0 / np.maximum(radius, 1.0))
+        sigma = travel * (growth + 1.0) / growth ** 2 * sigma_shift
+        valid = np.isfinite(depth) & (depth > 0) & (growth > 0)
+    depth = np.where(valid, depth, np.nan).astype(np.float32)
+    sigma = np.where(valid, sigma, np.nan).astype(np.float32)
+    baseline = (radius * np.float32(travel / camera.fx)).astype(np.float32)
+    return MotionDepth(depth, sigma, baseline, travel)
+
+
+@dataclass(frozen=True)
+class RefinedMotion:
+    """``refine_motion``'s result: the motion to use (None where the images contradict the one
+    given), whether it is the fit's, and why not."""
+
+    motion: Motion | None
+    residual: float              # px, RMS reprojection error of the inliers (inf: no fit)
+    inliers: int
+    refined: bool                # the fit's motion (False: the one given, confirmed or not checkable)
+    reason: str                  # why the fit was not taken ('' when it was, or confirmed the motion given)
+
+
+def _rotation_degrees(rotation: npt.NDArray[np.float64]) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+def refine_motion(current: Image, past: Image, camera: StereoCamera, motion: Motion, depth: npt.ArrayLike, *,
+                  config: MotionStereoConfig = MotionStereoConfig()) -> RefinedMotion:
+    """``motion`` (the current camera relative to the past one, from odometry) refined against the
+    images: corners of the current image with a stereo ``depth`` (metres, (H, W)) are tracked into
+    the past image from where ``motion`` predicts them (pyramidal Lucas-Kanade, kept where tracking
+    back lands within half a pixel), and the past camera's pose is fitted to those 3D-2D pairs
+    (PnP with RANSAC, from ``motion``, then Levenberg-Marquardt on the inliers; its translation
+    scaled to the length of the one given, whose distance odometry measures better than the far
+    corners' stereo depths do). The motion given is
+    kept where the images confirm it (its residual within ``given_margin`` of the fit's) or cannot
+    check it (too few corners or inliers: ``refined`` False, with the reason); the fit is taken
+    where it explains the images (residual at most ``max_residual``) within ``max_pose_change`` of
+    the motion given; otherwise the images contradict the motion (``motion`` None)."""
+    grey_current, grey_past = (np.asarray(image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY),
+                                          np.uint8) for image in (current, past))
+    depth_map = np.asarray(depth, np.float32)
+    with np.errstate(invalid='ignore'):
+        usable = (np.isfinite(depth_map) & (depth_map > 0) & (depth_map <= config.refine_max_depth)).astype(np.uint8)
+    corners = cv2.goodFeaturesToTrack(grey_current, maxCorners=config.features, qualityLevel=0.01, minDistance=7,
+                                      mask=usable, blockSize=7)
+    if corners is None or len(corners) < config.min_inliers:
+        return RefinedMotion(motion, np.inf, 0, False, f'{0 if corners is None else len(corners)} corners within '
+                             f'{config.refine_max_depth:g} m, fewer than {config.min_inliers}: not checked')
+    points = corners.reshape(-1, 2).astype(np.float32)
+    columns, rows = np.round(points[:, 0]).astype(int), np.round(points[:, 1]).astype(int)
+    z = depth_map[rows, columns].astype(np.float64)
+    k = _intrinsics(camera)
+    rays = np.stack([(points[:, 0] - camera.cx_left) / camera.fx, (points[:, 1] - camera.cy) / camera.fy,
+                     np.ones(len(points))], axis=1)
+    world = rays * z[:, None]                      # in the current camera's frame
+    # The past camera's view of them: x_past = R^T (x_current - t).
+    past_from_current = motion.rotation.T
+    past_offset = -motion.rotation.T @ motion.translation
+    predicted_points = world @ past_from_current.T + past_offset
+    ahead = predicted_points[:, 2] > 0.1
+    predicted = (predicted_points[:, :2] / np.maximum(predicted_points[:, 2:], 1e-6)) * [camera.fx, camera.fy] \
+        + [camera.cx_left, camera.cy]
+    start = np.ascontiguousarray(predicted, np.float32).reshape(-1, 1, 2)
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+    tracked, found, _ = cv2.calcOpticalFlowPyrLK(grey_current, grey_past, points.reshape(-1, 1, 2), start.copy(),
+                                                 winSize=(21, 21), maxLevel=3, criteria=criteria,
+                                                 flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+    back, found_back, _ = cv2.calcOpticalFlowPyrLK(grey_past, grey_current, tracked, points.reshape(-1, 1, 2).copy(),
+                                                   winSize=(21, 21), maxLevel=3, criteria=criteria,
+                                                   flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+    tracked, found, found_back = np.asarray(tracked), np.asarray(found), np.asarray(found_back)
+    round_trip = np.linalg.norm(np.asarray(back).reshape(-1, 2) - points, axis=1)
+    good = ahead & (found.ravel() == 1) & (found_back.ravel() == 1) & (round_trip < 0.5)
+    if good.sum() < config.min_inliers:
+        return RefinedMotion(motion, np.inf, int(good.sum()), False, f'{int(good.sum())} corners tracked, fewer '
+                             f'than {config.min_inliers}: not checked')
+    object_points = np.ascontiguousarray(world[good], np.float64)
+    image_points = np.ascontiguousarray(tracked.reshape(-1, 2)[good], np.float64)
+    rvec = np.asarray(cv2.Rodrigues(past_from_current)[0], np.float64)
+    tvec = past_offset.reshape(3, 1).copy()
+    ok, rvec_found, tvec_found, inliers = cv2.solvePnPRansac(object_points, image_points, k, None, rvec, tvec,
+                                                 useExtrinsicGuess=True, iterationsCount=100, reprojectionError=1.0,
+                                                 confidence=0.999, flags=cv2.SOLVEPNP_ITERATIVE)
+    if not ok or inliers is None or len(inliers) < config.min_inliers:
+        count = 0 if inliers is None else len(inliers)
+        return RefinedMotion(motion, np.inf, count, False, f'{count} pose inliers, fewer than {config.min_inliers}: '
+                             'not checked')
+    chosen = np.asarray(inliers).ravel()
+    rvec_refined, tvec_refined = cv2.solvePnPRefineLM(object_points[chosen], image_points[chosen], k, None,
+                                                      rvec_found, tvec_found)
+    rvec, tvec = np.asarray(rvec_refined, np.float64), np.asarray(tvec_refined, np.float64)
+
+    def rms(rotation_vector: npt.NDArray[np.float64], translation_vector: npt.NDArray[np.float64]) -> float:
+        projected, _ = cv2.projectPoints(object_points[chosen], rotation_vector, translation_vector, k, None)
+        return float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - image_points[chosen]) ** 2, axis=1))))
+
+    residual = rms(rvec, tvec)
+    given_rvec = np.asarray(cv2.Rodrigues(past_from_current)[0], np.float64)
+    if rms(given_rvec, past_offset.reshape(3, 1)) <= residual + config.given_margin:
+        # The images confirm the motion given (within the fit's own noise): keep it rather than
+        # the fit, whose error (the stereo depths' at the corners) would otherwise be added.
+        return RefinedMotion(motion, residual, len(chosen), False, '')
+    rotation_past = np.asarray(cv2.Rodrigues(rvec)[0], np.float64)
+    translation = (-rotation_past.T @ tvec).ravel()
+    # The fit's direction and rotation, odometry's distance: the corners' stereo depths carry
+    # stereo's own scale error (a few % far away), which the fit would pass on to every depth.
+    length = float(np.linalg.norm(translation))
+    if length > 1e-6 and motion.distance > 0:
+        translation *= motion.distance / length
+    refined = Motion(rotation=rotation_past.T, translation=translation)
+    turn = _rotation_degrees(refined.rotation @ motion.rotation.T)
+    shift = float(np.linalg.norm(refined.translation - motion.translation))
+    if residual > config.max_residual:
+        return RefinedMotion(None, residual, len(chosen), False, f'residual {residual:.2f} px > {config.max_residual:g}')
+    if turn > config.max_pose_change or shift > config.max_pose_change + 0.1 * motion.distance:
+        return RefinedMotion(None, residual, len(chosen), False, f'the fit is {turn:.2f} deg and {shift:.2f} m from '
+                             'the motion given')
+    return RefinedMotion(refined, residual, len(chosen), True, '')
+
+
+@dataclass(frozen=True)
+class PastView:
+    """A past set kept for depth from motion: its left image and pose (4x4 world from its camera)."""
+
+    image: Image
+    camera: StereoCamera
+    pose: npt.NDArray[np.float64]
+
+
+def _as_matrix(motion: Motion) -> npt.NDArray[np.float64]:
+    matrix = np.eye(4)
+    matrix[:3, :3], matrix[:3, 3] = motion.rotation, motion.translation
+    return matrix
+
+
+class MotionStereo:
+    """The past left images (at most ``config.max_frames``) and the matching of each new set against them.
+
+    Memory: one uint8 image per frame kept (881x400 RGB: 1.06 MB; 10 frames: 10.6 MB)."""
+
+    def __init__(self, config: MotionStereoConfig = MotionStereoConfig()):
+        self.config = config
+        self._views: deque[PastView] = deque(maxlen=config.max_frames - 1)
+        self._pose: npt.NDArray[np.float64] | None = None
+        #: The last set's pose refinement against the previous set (None: not refined).
+        self.last_refinement: RefinedMotion | None = None
+
+    def reset(self) -> None:
+        """Forget the past images: the next set starts a new history."""
+        self._views.clear()
+        self._pose = None
+
+    @property
+    def frames(self) -> int:
+        """Past images held."""
+        return len(self._views)
+
+    @property
+    def memory_bytes(self) -> int:
+        return sum(view.image.nbytes for view in self._views)
+
+    def _choose(self, camera: StereoCamera) -> list[tuple[PastView, Motion]]:
+        """The views to match: the one farthest behind (by forward travel), and the one nearest to
+        ``second_view`` of its travel; each at least ``min_travel`` behind."""
+        assert self._pose is not None
+        current_from_world = np.linalg.inv(self._pose)
+        candidates = []
+        for view in self._views:
+            if view.camera != camera:
+                continue
+            relative = current_from_world @ view.pose
+            motion = Motion(rotation=relative[:3, :3], translation=relative[:3, 3])
+            travel = -float(motion.translation[2])
+            if travel >= self.config.min_travel:
+                candidates.append((travel, view, motion))
+        if not candidates:
+            return []
+        longest = max(candidates, key=lambda item: item[0])
+        target = self.config.second_view * longest[0]
+        others = [item for item in candidates if item[1] is not longest[1]]
+        chosen = [longest]
+        if others:
+            chosen.append(min(others, key=lambda item: abs(item[0] - target)))
+        return [(view, motion) for _, view, motion in chosen]
+
+    def update(self, left: npt.NDArray[np.uint8], camera: StereoCamera, motion: Motion | None, *,
+               depth: npt.ArrayLike, sigma: npt.ArrayLike,
+               depth_range: tuple[float, float] | None = None) -> MotionFused:
+        """Stereo's ``depth`` and ``sigma`` (the set's, (H, W) at ``camera``; NaN: none) with depth
+        from motion fused in, for the set whose left image is ``left`` (uint8, at ``camera``).
+        ``motion``: this camera relative to the previous set's (None: unknown, the history restarts).
+        ``depth_range``: motion's estimates outside it are not used."""
+        stereo_depth = np.asarray(depth, np.float32)
+        stereo_sigma = np.asarray(sigma, np.float32)
+        image = np.ascontiguousarray(left, np.uint8)
+        if stereo_depth.shape != (camera.height, camera.width) or stereo_sigma.shape != stereo_depth.shape \
+                or image.shape[:2] != stereo_depth.shape:
+            raise ValueError(f'left {image.shape}, depth {stereo_depth.shape} and sigma {stereo_sigma.shape} must be '
+                             f'the camera\'s ({camera.height}, {camera.width})')
+        self.last_refinement = None
+        if motion is None or self._pose is None:
+            self.reset()
+            self._pose = np.eye(4)
+        else:
+            if self.config.refine_pose and self._views and self._views[-1].camera == camera \
+                    and motion.distance >= 0.05:
+                # Refined against the previous set only (little change of scale to track across);
+                # the views further back are chained through the refined steps.
+                self.last_refinement = refine_motion(image, self._views[-1].image, camera, motion, stereo_depth,
+                                                     config=self.config)
+                if self.last_refinement.motion is None:
+                    # A motion the images do not confirm: no view is matched through it.
+                    self._views.clear()
+                else:
+                    motion = self.last_refinement.motion
+            self._pose = self._pose @ np.linalg.inv(_as_matrix(motion))
+        nothing = np.zeros(stereo_depth.shape, bool)
+        result = MotionFused(stereo_depth.copy(), stereo_sigma.copy(), nothing, nothing.copy(), None, ())
+        chosen = self._choose(camera)
+        if chosen:
+            result = self._fused(image, camera, chosen, stereo_depth, stereo_sigma, depth_range)
+        self._views.append(PastView(image, camera, self._pose.copy()))
+        return result
+
+    def _fused(self, image: Image, camera: StereoCamera, chosen: list[tuple[PastView, Motion]],
+               stereo_depth: FloatMap, stereo_sigma: FloatMap,
+               depth_range: tuple[float, float] | None) -> MotionFused:
+        with np.errstate(invalid='ignore'):
+            wanted = np.isfinite(stereo_depth) & (stereo_depth >= self.config.min_depth)
+        matches = [match_past_view(image, view.image, camera, motion, config=self.config, wanted=wanted)
+                   for view, motion in chosen]
+        found = [match for match in matches if match is not None]
+        if not found:
+            nothing = np.zeros(stereo_depth.shape, bool)
+            return MotionFused(stereo_depth.copy(), stereo_sigma.copy(), nothing, nothing.copy(), None, ())
+        first = found[0]
+        motion_depth, motion_sigma = first.depth, first.sigma
+        with np.errstate(invalid='ignore'):
+            keep = wanted & np.isfinite(motion_depth)
+            if len(found) > 1:
+                second = found[1]
+                keep &= np.abs(second.depth - motion_depth) < self.config.agreement * motion_depth
+                # The two views by inverse variance in inverse depth (sigma / Z^2 there).
+                w1 = (motion_depth ** 2 / motion_sigma) ** 2
+                w2 = (second.depth ** 2 / second.sigma) ** 2
+                inverse = (w1 / motion_depth + w2 / second.depth) / (w1 + w2)
+                combined = 1.0 / inverse
+                combined_sigma = combined ** 2 / np.sqrt(w1 + w2)
+                motion_depth = np.where(keep, combined, np.nan).astype(np.float32)
+                motion_sigma = np.where(keep, combined_sigma, np.nan).astype(np.float32)
+            if depth_range is not None:
+                keep &= (motion_depth >= depth_range[0]) & (motion_depth <= depth_range[1])
+        offered = np.where(keep, motion_depth, np.float32(np.nan)).astype(np.float32)
+        fused_depth, fused_sigma, fused = fuse_inverse_depth(stereo_depth, stereo_sigma, offered,
+                                                             np.where(keep, motion_sigma, np.inf).astype(np.float32),
+                                                             gate=self.config.gate)
+        fused_sigma = np.where(fused, fused_sigma, stereo_sigma).astype(np.float32)
+        return MotionFused(fused_depth, fused_sigma, fused, keep, first.equivalent_baseline,
+                           tuple(match.travel for match in found))
