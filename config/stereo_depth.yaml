@@ -40,6 +40,7 @@
     occlusion_fill: true        # with hints: occlusion strips (left of a nearer object) take the background hint's depth
     hint_completion: true       # topic hints (a LiDAR's) carried along surfaces, fused with stereo by uncertainty
     hint_max_age_sec: 0.05      # a hint farther than this from its set's stamp is stale: not used, counted
+    hint_wait_sec: 0.1          # a set waits this long for a hint not yet come (a LiDAR's sweep ends after the images)
     fill_holes: false           # true: dense depth, holes filled along rows (their uncertainty is +inf)
     # Depth over time (changeable at run time; docs/node.md "Depth over time"): none, static (a fixed
     # camera) or odometry (nav_msgs/Odometry on odom). Each set is fused with the last ones, moved by
@@ -50,6 +51,8 @@
     temporal.camera_pose_from_tf: true  # where tf2_ros is importable (a system ROS): the camera's pose from TF, this one only where TF has none
     temporal.odom_max_age_sec: 0.1      # odometry farther than this from a set's stamp: single-frame, history restarts
     temporal.max_speed: 60.0            # m/s; a faster motion between two sets is an odometry jump: history restarts
+    temporal.motion_stereo: false       # depth from motion: far depth matched against the last frames' left images (docs/node.md)
+    temporal.time_offset_sec: 0.0       # the odometry's clock minus the camera's (s)
     point_cloud.use_color: true # packed rgb from the left image
     point_cloud.stride: 1       # keep every stride-th row and column
     point_cloud.max_depth: 0.0  # metres; farther points become NaN; 0 = max_depth

@@ -325,9 +325,10 @@ class DepthEstimator:
         post = settings.post
         left_arr, right_arr = _checked_pair(left, right, camera)
         if hints is not None and not isinstance(hints, Hints):
-            if not isinstance(hints, (np.ndarray, list, tuple)):
+            shape = np.shape(hints) if isinstance(hints, (np.ndarray, list, tuple)) else None
+            if shape is None or len(shape) != 2:
                 raise TypeError(f'hints must be Hints (ddl_core.guidance.depth_hints) or an (H, W) depth array, '
-                                f'got {type(hints).__name__}')
+                                f'got {type(hints).__name__}' + ('' if shape is None else f' of shape {shape}'))
             hints = depth_hints(hints)
         if hints is not None and hints.depth.shape != left_arr.shape[:2]:
             raise ValueError(f'hints are {hints.depth.shape[1]}x{hints.depth.shape[0]}, the images '

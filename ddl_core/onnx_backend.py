@@ -9,6 +9,7 @@ export keeps every hint (``hint_trust`` 0, the default). onnxruntime is optional
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +49,13 @@ def export_onnx(model: DDLNet, path: str | Path, *, height: int, width: int, ops
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     optimised = optimise_for_inference(model)
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():
+        # The tracer warns at every shape turned into a constant: this export is of one fixed
+        # size by design (the docstring), so the pages of TracerWarnings say nothing to the user.
+        warnings.simplefilter('ignore', torch.jit.TracerWarning)
+        # The exporter's own note that it folds no Slice with steps > 1 (opset >= 10): the graph is
+        # right either way (test_export compares it with PyTorch).
+        warnings.filterwarnings('ignore', message='Constant folding', category=UserWarning)
         torch.onnx.export(optimised, _example(optimised, height, width), str(path),
                           input_names=list(INPUT_NAMES + (HINT_INPUT_NAMES if model.guided else ())),
                           output_names=list(OUTPUT_NAMES),

@@ -2,9 +2,10 @@
 
 Hints (``hints/depth``, ``hints/points``) are paired with a stereo set by the nearest stamp within
 a tolerance (the node's ``hint_max_age_sec``: a LiDAR is rarely triggered with the cameras); the
-nearest one beyond it is stale (``nearest`` tells the node how far off it was). A hint that
-arrives a little after its images is still found, because the set waits in the inference mailbox;
-one that never comes leaves the set unguided.
+nearest one beyond it is stale (``nearest`` tells the node how far off it was). A LiDAR's sweep
+ends up to half a period from the image stamp, so its cloud often comes after the images: the node
+waits for it a bounded time (``wait_for``, ``hint_wait_sec``); one that never comes leaves the set
+unguided.
 """
 from __future__ import annotations
 
@@ -23,12 +24,30 @@ class HintBuffer:
         self._items: deque[tuple[int, Any]] = deque(maxlen=capacity)
         self._tolerance = int(tolerance_ns)
         self._lock = threading.Lock()
+        self._arrived = threading.Condition(self._lock)
         self.last_arrival: float | None = None      # time.monotonic() of the newest message
 
     def add(self, stamp_ns: int, message: Any, *, now: float | None = None) -> None:
         with self._lock:
             self._items.append((stamp_ns, message))
             self.last_arrival = time.monotonic() if now is None else now
+            self._arrived.notify_all()
+
+    def newest_stamp(self) -> int | None:
+        with self._lock:
+            return max((stamp for stamp, _ in self._items), default=None)
+
+    def wait_for(self, stamp_ns: int, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for a message within the tolerance of ``stamp_ns``; whether one is there."""
+        deadline = time.monotonic() + max(timeout, 0.0)
+        with self._lock:
+            while True:
+                if any(abs(stamp - stamp_ns) <= self._tolerance for stamp, _ in self._items):
+                    return True
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._arrived.wait(remaining)
 
     @property
     def tolerance_ns(self) -> int:

@@ -12,10 +12,40 @@ import signal
 import sys
 import threading
 
-__all__ = ['main', 'main_lifecycle']
+__all__ = ['USAGE', 'main', 'main_lifecycle']
+
+USAGE = """usage: {name} [-h] [--ros-args --params-file FILE.yaml -p NAME:=VALUE -r FROM:=TO ...]
+
+Metric depth from a rectified stereo camera (DDL-Net, guided by SGBM; CPU).{lifecycle}
+
+Subscribes (sensor-data QoS): left/image_rect, right/image_rect, left/camera_info,
+right/camera_info; with guidance sgbm+topic or topic: hints/points or hints/depth; with
+temporal.mode odometry: odom.
+Publishes: depth/image (32FC1 metres, NaN = none), depth/camera_info, points (PointCloud2),
+uncertainty (32FC1 metres), disparity (stereo_msgs/DisparityImage), /diagnostics.
+
+Parameters: every one, with its default, in the shipped YAML (config/stereo_depth.yaml; after
+colcon build: install/ddl_ros/share/ddl_ros/config/stereo_depth.yaml) and docs/node.md:
+  {name} --ros-args --params-file stereo_depth.yaml -p max_depth:=40.0 \\
+      -r left/image_rect:=/cam/left/image_rect -r right/image_rect:=/cam/right/image_rect \\
+      -r left/camera_info:=/cam/left/camera_info -r right/camera_info:=/cam/right/camera_info
+"""
+_LIFECYCLE = ('\n\nThe managed variant: it starts unconfigured, as stereo_depth_lifecycle_node;\n'
+              'configure, activate, deactivate, cleanup and shutdown it with ros2 lifecycle set (pip-only:\n'
+              'ddl-ros lifecycle set stereo_depth_lifecycle_node configure). After shutdown it exits 0.')
+
+
+def _wants_help(argv: list[str]) -> bool:
+    """-h / --help among the arguments before --ros-args (after it, the arguments are ROS's)."""
+    mine = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    return any(argument in ('-h', '--help') for argument in mine)
 
 
 def _run(lifecycle: bool) -> int:
+    if _wants_help(sys.argv):
+        name = 'stereo_depth_lifecycle_node' if lifecycle else 'stereo_depth_node'
+        print(USAGE.format(name=name, lifecycle=_LIFECYCLE if lifecycle else ''), end='')
+        return 0
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())

@@ -13,6 +13,7 @@ history, never guesses.
 from __future__ import annotations
 
 import threading
+import time
 from bisect import bisect_left
 from collections import deque
 from collections.abc import Sequence
@@ -94,6 +95,9 @@ def interpolate_pose(first: Pose, second: Pose, fraction: float) -> Pose:
 _HORIZON_NS = 10_000_000_000
 #: ns a message may come out of order before it counts as time going back (a bag looped, a clock reset).
 _JUMP_NS = 1_000_000_000
+#: After a time jump, a message stamped more than this after the new timeline's newest (and no
+#: later than where the old one ended) is the old timeline's, arriving late.
+_LATE_NS = 250_000_000
 
 
 class OdometryBuffer:
@@ -101,19 +105,34 @@ class OdometryBuffer:
     the inference worker looks up)."""
 
     def __init__(self, *, horizon_ns: int = _HORIZON_NS):
-        self._items: deque[tuple[int, Pose]] = deque()
+        self._items: deque[tuple[int, Pose, float]] = deque()     # (stamp, pose, arrival: monotonic s)
         self._horizon = int(horizon_ns)
         self._lock = threading.Lock()
+        # After a time jump: (where the old timeline ended, the newest stamp of the new one) until
+        # the new timeline catches up (as the synchroniser's before_time_jump).
+        self._jumped: tuple[int, int] | None = None
+        self.dropped_late = 0         # old-timeline messages that arrived after a time jump
 
-    def add(self, stamp_ns: int, pose: Pose) -> None:
+    def add(self, stamp_ns: int, pose: Pose, *, now: float | None = None) -> None:
         """A pose (4x4 odom-from-base). One a little out of order is put in its place; one more
-        than a second older than the newest is a time jump: the buffer starts over."""
-        item = (int(stamp_ns), np.asarray(pose, np.float64))
+        than a second older than the newest is a time jump: the buffer starts over, and a late
+        message of the old timeline after that (stamped well after the new timeline's newest, no
+        later than the old one's end) is dropped rather than taken as the newest."""
+        arrival = time.monotonic() if now is None else now
+        item = (int(stamp_ns), np.asarray(pose, np.float64), arrival)
         with self._lock:
+            if self._jumped is not None:
+                old_end, newest = self._jumped
+                if newest + _LATE_NS < stamp_ns <= old_end:
+                    self.dropped_late += 1
+                    return
+                newest = max(newest, int(stamp_ns))
+                self._jumped = None if newest >= old_end else (old_end, newest)
             if self._items and stamp_ns < self._items[-1][0] - _JUMP_NS:
+                self._jumped = (self._items[-1][0], int(stamp_ns))
                 self._items.clear()
             if self._items and stamp_ns < self._items[-1][0]:
-                stamps = [stamp for stamp, _ in self._items]
+                stamps = [item[0] for item in self._items]
                 self._items.insert(bisect_left(stamps, stamp_ns), item)
             else:
                 self._items.append(item)
@@ -123,6 +142,21 @@ class OdometryBuffer:
     def __len__(self) -> int:
         with self._lock:
             return len(self._items)
+
+    def time_jumped(self, stamp_ns: int, *, now: float | None = None, recent_sec: float = 0.5) -> None:
+        """The images' time went back to ``stamp_ns`` (a bag looped or replayed): the old timeline's
+        odometry goes, so a replay without odometry does not reuse the last pass's at the same
+        stamps. Kept: what arrived in the last ``recent_sec`` and is stamped no later than just
+        after ``stamp_ns`` (the new pass's own first messages)."""
+        arrival = time.monotonic() if now is None else now
+        with self._lock:
+            if not self._items:
+                return
+            old_end = self._items[-1][0]
+            kept = [item for item in self._items if arrival - item[2] <= recent_sec and item[0] <= stamp_ns + _LATE_NS]
+            self._items = deque(kept)
+            if old_end > stamp_ns:
+                self._jumped = (old_end, max([int(stamp_ns)] + [item[0] for item in kept]))
 
     def pose_at(self, stamp_ns: int, *, max_age_ns: int) -> tuple[Pose | None, int | None]:
         """(pose at ``stamp_ns``, ns to the nearest message). Interpolated between the messages
@@ -134,7 +168,7 @@ class OdometryBuffer:
             items = list(self._items)
         if not items:
             return None, None
-        stamps = [stamp for stamp, _ in items]
+        stamps = [item[0] for item in items]
         after = bisect_left(stamps, stamp_ns)
         before = after - 1
         if after < len(items) and stamps[after] == stamp_ns:
@@ -162,17 +196,21 @@ class MotionSource:
     ``camera_in_base``: x, y, z, qx, qy, qz, qw of the left optical frame in odometry's child frame.
     ``max_age_sec``: the farthest odometry may be from a set's stamp. ``max_speed``: m/s; a faster
     motion between two sets is a jump (a reset odometry, a relocalisation), not a motion.
-    ``odometry``: the buffer ``add_odometry`` fills (a new one by default).
+    ``odometry``: the buffer ``add_odometry`` fills (a new one by default). ``time_offset_sec``: the
+    odometry's clock minus the camera's (its poses are looked up at each set's stamp plus this; 0:
+    the same clock).
     """
 
     def __init__(self, *, mode: str, camera_in_base: Sequence[float] = OPTICAL_IN_BASE, max_age_sec: float = 0.1,
-                 max_speed: float = 60.0, odometry: OdometryBuffer | None = None):
+                 max_speed: float = 60.0, odometry: OdometryBuffer | None = None, time_offset_sec: float = 0.0):
         if mode not in TEMPORAL_MODES[1:]:
             raise ValueError(f'mode must be one of {TEMPORAL_MODES[1:]}, got {mode!r}')
         if len(camera_in_base) != 7:
             raise ValueError(f'camera_in_base must be 7 values (x y z qx qy qz qw), got {len(camera_in_base)}')
-        if not max_age_sec >= 0 or not max_speed > 0:
-            raise ValueError(f'need max_age_sec >= 0 and max_speed > 0, got {max_age_sec}, {max_speed}')
+        if not max_age_sec >= 0 or not max_speed > 0 or not np.isfinite(time_offset_sec):
+            raise ValueError(f'need max_age_sec >= 0, max_speed > 0 and a finite time_offset_sec, got {max_age_sec}, '
+                             f'{max_speed}, {time_offset_sec}')
+        self.time_offset_ns = int(round(time_offset_sec * 1e9))
         self.mode = mode
         self.camera_in_base = pose_matrix(camera_in_base[:3], camera_in_base[3:])
         self.max_age_ns = int(round(max_age_sec * 1e9))
@@ -204,7 +242,7 @@ class MotionSource:
             motion = Motion() if self._last is not None else None
             self._last = (stamp_ns, np.eye(4))
             return motion, None
-        base, gap = self.odometry.pose_at(stamp_ns, max_age_ns=self.max_age_ns)
+        base, gap = self.odometry.pose_at(stamp_ns + self.time_offset_ns, max_age_ns=self.max_age_ns)
         previous, self._last = self._last, None
         if base is None:
             reason = 'no odometry received yet' if gap is None else \

@@ -158,6 +158,9 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
     'hint_max_age_sec': (0.05, 'a hint message is paired with the set of the nearest stamp within this many '
                          'seconds; one farther off is stale: not used, counted in the diagnostics', False,
                          _float_range(0.0, 10.0)),
+    'hint_wait_sec': (0.1, "how long a set waits for its hint when none near its stamp has come yet (a LiDAR's "
+                      'sweep ends after the images); then it runs without (hints_late counts the waits that '
+                      'found one)', False, _float_range(0.0, 1.0)),
     'temporal.mode': ('none', "depth over time: 'none'; 'static' (a camera that does not move); 'odometry' "
                       '(nav_msgs/Odometry on odom, the camera at temporal.camera_pose in its child frame): each '
                       'set is fused with the last ones, moved by the motion, by uncertainty; where they disagree '
@@ -177,6 +180,13 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
                                   False, _float_range(0.0, 10.0)),
     'temporal.max_speed': (60.0, 'm/s; a faster motion between two sets is an odometry jump: the history restarts',
                            False, _float_range(0.1, 1000.0)),
+    'temporal.motion_stereo': (False, 'depth from motion: with a moving camera, the current left image is matched '
+                               'against the last frames\' left images along the motion\'s epipolar lines (each '
+                               'motion refined against the images first) and fused with stereo beyond 20 m where '
+                               'the two agree (ddl_core.motion_stereo); a still camera or a turn in place is '
+                               'stereo alone', False, None),
+    'temporal.time_offset_sec': (0.0, "the odometry's clock minus the camera's (s): each set's pose is looked up "
+                                 'at its stamp plus this', False, _float_range(-1.0, 1.0)),
     'fill_holes': (False, 'dense depth: fill pixels without an estimate from their row (KITTI background fill); '
                    'their uncertainty is +inf', False, None),
     'adaptation.enabled': (False, 'adapt the network to this camera while running (SGBM proxy labels); '

@@ -172,6 +172,9 @@ def _lifecycle(args: argparse.Namespace, client: _Client) -> int:
                           f'(from there: {", ".join(labels) or "none"})')
     if not client.call(ChangeState, 'change_state', ChangeState.Request(transition=matching[0])).success:
         raise DDLRosError(f'{args.transition} failed on {client.target} (its log says why)')
+    if args.transition == 'shutdown':      # finalized; a node's process may exit right after it
+        print('shutdown: now finalized')
+        return 0
     state = client.call(GetState, 'get_state', GetState.Request()).current_state
     print(f'{args.transition}: now {state.label}')
     return 0

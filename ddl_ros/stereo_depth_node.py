@@ -15,7 +15,6 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +30,6 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.signals import SignalHandlerOptions
-from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from stereo_msgs.msg import DisparityImage
 
@@ -42,8 +40,6 @@ from ddl_core.geometry import StereoCamera, range_problem
 from ddl_core.guidance import Hints, depth_hints, points_to_hints
 from ddl_core.inference import DepthEstimator
 from ddl_core.search_window import search_window
-from ddl_core.temporal import TemporalFusion
-from ddl_core.temporal import warm_up as temporal_warm_up
 from ddl_ros.conversions import (
     camera_from_infos,
     camera_info_from_camera,
@@ -62,7 +58,7 @@ from ddl_ros.errors import CalibrationError, ConversionError, DDLRosError
 from ddl_ros.hint_buffer import HintBuffer
 from ddl_ros.live_adaptation import LiveAdaptation
 from ddl_ros.node_stats import NodeStats
-from ddl_ros.odometry import MotionSource, OdometryBuffer, pose_matrix
+from ddl_ros.odometry import pose_matrix
 from ddl_ros.parameters import (
     CHOICES,
     MODE_PARAMETERS,
@@ -73,10 +69,12 @@ from ddl_ros.parameters import (
     settings_from_parameters,
 )
 from ddl_ros.sync import StereoSet, StereoSynchronizer
+from ddl_ros.temporal_input import TemporalInput
 
 __all__ = ['StereoDepthNode', 'main']
 
 _THROTTLE_SEC = 5.0
+_STALL_SEC = 5.0      # s of arriving messages without a published set before the status says so
 #: s a failed adaptation step keeps the diagnostics at WARN (a later good step does not clear it sooner).
 _ADAPTATION_WARN_SEC = 60.0
 _MIN_SIDE = 16        # px: below this there is nothing to match
@@ -89,31 +87,9 @@ def _hint_tolerance_ns(p: dict[str, Any]) -> int:
     return int(round(max(p['hint_max_age_sec'], sync) * 1e9))
 
 
-@dataclass(frozen=True)
-class _Temporal:
-    """What the worker needs of the temporal.* parameters, swapped whole when one changes."""
-
-    source: MotionSource
-    fusion: TemporalFusion
-    parameter_pose: Any                 # 4x4: temporal.camera_pose
-    pose_from_tf: bool                  # temporal.camera_pose_from_tf
-
-
 def _completes_hints(p: dict[str, Any]) -> bool:
     """Whether a topic's hints (a LiDAR's) are completed along surfaces with these parameters."""
     return bool(p['hint_completion']) and p['guidance'] in ('topic', 'sgbm+topic')
-
-
-def _temporal_from(p: dict[str, Any], odometry: OdometryBuffer) -> _Temporal | None:
-    """The motion source and the fusion of the temporal.* parameters (a new history), or None when off."""
-    if p['temporal.mode'] == 'none':
-        return None
-    temporal_warm_up()                  # its compiled loops now, not on the first set (microseconds once loaded)
-    pose = [float(v) for v in p['temporal.camera_pose']]
-    source = MotionSource(mode=p['temporal.mode'], camera_in_base=pose, max_age_sec=p['temporal.odom_max_age_sec'],
-                          max_speed=p['temporal.max_speed'], odometry=odometry)
-    return _Temporal(source, TemporalFusion(max_frames=p['temporal.max_frames']), pose_matrix(pose[:3], pose[3:]),
-                     bool(p['temporal.camera_pose_from_tf']))
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -121,21 +97,6 @@ def _same(a: Any, b: Any) -> bool:
     if hasattr(a, '__len__') and hasattr(b, '__len__') and not isinstance(a, str) and not isinstance(b, str):
         return list(a) == list(b)
     return bool(a == b)
-
-
-def _transform_listener(node: Any) -> tuple[Any, Any]:
-    """(tf2_ros Buffer, TransformListener) for ``node`` where tf2_ros is importable (a system ROS;
-    the pip wheels have none), else (None, None). Said in the log, either way."""
-    try:
-        import tf2_ros
-    except ImportError:
-        node.get_logger().info('tf2_ros is not importable: the camera\'s pose for depth over time is '
-                               'temporal.camera_pose')
-        return None, None
-    buffer = tf2_ros.Buffer()
-    node.get_logger().info('tf2_ros found: the camera\'s pose for depth over time comes from TF '
-                           '(temporal.camera_pose where TF has none)')
-    return buffer, tf2_ros.TransformListener(buffer, node)
 
 
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -207,10 +168,16 @@ class _StereoDepth:
             if name != 'depth_mode':
                 self.declare_parameter(name, by_mode.get(name, spec.default), _descriptor(spec))
         overrides = getattr(self, '_parameter_overrides', {})
-        self._explicit = {name for name in MODE_PARAMETERS if name in overrides}
+        # Given with the mode's own value (a parameter dump loaded back lists every one): that is
+        # the mode's, not a pin; only a value of the user's own stays through mode changes.
+        self._explicit = {name for name in MODE_PARAMETERS
+                          if name in overrides and not _same(overrides[name].value, by_mode[name])}
         self._mode_added: set[str] = set()
         self.add_pre_set_parameters_callback(self._expand_depth_mode)
         self.estimator = None      # type: ignore[assignment]
+        # Depth over time: one odometry buffer for the node's life; the source and the history are
+        # built on activate and rebuilt (the history restarts) when a temporal.* parameter changes.
+        self.temporal = TemporalInput(self, warn=lambda text, key: self._warn_throttled(text, key=key))
         self.adaptation: LiveAdaptation | None = None
         self._own_subscriptions: list[Any] = []
         self._own_publishers: list[Any] = []
@@ -289,26 +256,18 @@ class _StereoDepth:
         self._latest = _Latest()
         self._worker_restarts = 0
         self._last_arrival: dict[str, float] = {}
+        self._progress: tuple[int, int, float] | None = None    # (published, stale drops, since when) for _stalled
         self._topics = {'left': f'left/image_rect{suffix}', 'right': f'right/image_rect{suffix}',
                         'left_info': 'left/camera_info', 'right_info': 'right/camera_info'}
         self._hints = {name: HintBuffer(capacity=p['queue_size'] * 2, tolerance_ns=_hint_tolerance_ns(p))
                        for name in ('depth', 'points')}
         self.hints_missing = 0
         self.hints_stale = 0
+        self.hints_late = 0                # sets whose hint came after them, within hint_wait_sec
+        self.hints_moved = 0               # clouds moved to their images' stamp by odometry
         self.last_hint_density = 0.0
         self.last_hint_completed = 0.0        # the share of pixels whose depth came from, or was fused with, the topic's hints
         self.last_hint_outliers = 0
-        # Depth over time: one odometry buffer for the node's life; the source and the fusion are
-        # built on activate and rebuilt (the history restarts) when a temporal.* parameter changes.
-        self._odometry = OdometryBuffer()
-        self._temporal: _Temporal | None = None
-        self.temporal_restarts = 0         # sets whose history restarted for want of a motion
-        self.last_temporal_fused = 0.0     # the share of the last set's pixels fused with history
-        self.last_temporal_reset = 0.0     # ... where history disagreed and restarted (a moving object)
-        self._odometry_child_frame = ''
-        self.camera_pose_source = 'parameter'     # or 'tf': where the camera's mount came from, last set
-        self._tf_buffer: Any = None                # tf2_ros's, where it is importable (activate)
-        self._tf_listener: Any = None
 
     def _activate(self) -> None:
         """Subscribe and start the inference worker and the diagnostics timer."""
@@ -317,7 +276,7 @@ class _StereoDepth:
         # Before the inputs are subscribed: a pause ends the history (the first set after it starts a
         # new one), and the compiled loops of depth over time and of a LiDAR's completion load (or,
         # without a cache, compile for some seconds) now rather than on the first set.
-        self._temporal = _temporal_from(p, self._odometry)
+        self.temporal.rebuild(p)
         if _completes_hints(p):
             completion_warm_up()
         # Sensor-data QoS by default; each input's QoS can be overridden the image_pipeline way:
@@ -339,11 +298,12 @@ class _StereoDepth:
         qos_odometry = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._own_subscriptions.append(self.create_subscription(
             Odometry, 'odom', self._odometry_received, qos_odometry, qos_overriding_options=overridable))
-        self._update_tf_listener(p)
+        self.temporal.update_tf_listener(p)
         self._stop.clear()
         self._worker = threading.Thread(target=self._work, name='ddl_inference', daemon=True)
         self._worker.start()
         self.stats.restart_rates(time.monotonic())
+        self._progress = None
         # Steady time: with use_sim_time a ROS-time timer stalls until /clock starts, then fires on
         # the jump to bag time; the watchdog and the rates are about wall time.
         self._own_timer = self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -355,7 +315,7 @@ class _StereoDepth:
 
     def _deactivate(self) -> None:
         """Unsubscribe and stop the worker (the frame in flight finishes)."""
-        self._update_tf_listener(None)
+        self.temporal.update_tf_listener(None)
         for subscription in self._own_subscriptions:
             self.destroy_subscription(subscription)
         self._own_subscriptions.clear()
@@ -386,10 +346,18 @@ class _StereoDepth:
         mode = next((change.value for change in changes if change.name == 'depth_mode'), None)
         if mode not in CHOICES['depth_mode']:
             return changes          # no mode change, or an invalid one: validation says why
-        added = [Parameter(name, value=value) for name, value in mode_values(mode).items()
+        values = mode_values(mode)
+        added = [Parameter(name, value=value) for name, value in values.items()
                  if name not in self._explicit and name not in names]
         # Not explicit: set by the mode (marked in _apply_parameters, which sees only accepted changes).
         self._mode_added = {parameter.name for parameter in added}
+        pinned = {name: self.get_parameter(name).value for name in sorted(self._explicit)
+                  if name not in names and not _same(self.get_parameter(name).value, values[name])}
+        if pinned:
+            self.get_logger().warning(
+                f'depth_mode {mode}: ' + ', '.join(f'{name} stays {value!r} (mode: {values[name]!r})'
+                                                   for name, value in pinned.items())
+                + ', given explicitly; set them to the mode\'s values to follow it again')
         return [*changes, *added]
 
     def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
@@ -438,6 +406,13 @@ class _StereoDepth:
         # A governed parameter the user set (not the mode's expansion) keeps its value from now on.
         self._explicit |= {change.name for change in changes if change.name in MODE_PARAMETERS} - self._mode_added
         self._mode_added = set()
+        # Set to its mode's value: it follows the mode again (the way out of a pin).
+        mode = next((change.value for change in changes if change.name == 'depth_mode'),
+                    self._params['depth_mode'] if getattr(self, '_params', None) else None)
+        if mode in CHOICES['depth_mode']:
+            values = mode_values(mode)
+            self._explicit -= {change.name for change in changes
+                               if change.name in values and _same(change.value, values[change.name])}
         estimator = self.estimator
         if estimator is None:
             return
@@ -448,9 +423,9 @@ class _StereoDepth:
         if _completes_hints(proposed) and not _completes_hints(self._params):
             completion_warm_up()
         if any(not _same(proposed[name], self._params[name]) for name in proposed if name.startswith('temporal.')):
-            self._temporal = _temporal_from(proposed, self._odometry)      # one assignment: the worker's next set
-            if self._own_timer is not None:                                # active: TF only while it is wanted
-                self._update_tf_listener(proposed)
+            self.temporal.rebuild(proposed)               # one assignment: the worker's next set
+            if self._own_timer is not None:               # active: TF only while it is wanted
+                self.temporal.update_tf_listener(proposed)
         self._params = proposed
 
     # --- input -----------------------------------------------------------------------------------
@@ -464,8 +439,9 @@ class _StereoDepth:
                 self._warn_throttled(f'{slot} stamp {stamp * 1e-9:.3f} s is older than the last processed set: '
                                      'dropped as stale (a late message, or a second publisher)', key=f'stale:{slot}')
             if self.sync.time_jumps != jumps:
-                text = (f'{slot} stamp {stamp * 1e-9:.3f} s is more than 1 s before the last set: time went back '
-                        '(bag replayed or looped, camera restarted, clock reset); pairing restarts')
+                self.temporal.time_jumped(stamp)        # odometry restarts with the images
+                text = (f'{slot} stamp {stamp * 1e-9:.3f} s: time went back (more than 1 s before the last set, or '
+                        'on every topic; a bag replayed or looped, a camera restarted, a clock reset); pairing restarts')
                 if self.sync.time_jumps == 1:
                     self.get_logger().warning(text)
                 else:      # a looping player: once per pass, not a warning every time
@@ -475,21 +451,9 @@ class _StereoDepth:
                 self._latest.put(stereo_set)
         return receive
 
-    def _update_tf_listener(self, p: dict[str, Any] | None) -> None:
-        """Listen to TF only while a mode wants the camera's mount from it (``p`` None: stop)."""
-        wanted = p is not None and p['temporal.mode'] == 'odometry' and p['temporal.camera_pose_from_tf']
-        if wanted and self._tf_buffer is None:
-            self._tf_buffer, self._tf_listener = _transform_listener(self)
-        elif not wanted and getattr(self, '_tf_buffer', None) is not None:
-            listener, self._tf_buffer, self._tf_listener = self._tf_listener, None, None
-            if listener is not None and hasattr(listener, 'unregister'):
-                listener.unregister()
-
     def _odometry_received(self, msg: Odometry) -> None:
-        self._odometry_child_frame = msg.child_frame_id
-        pose = msg.pose.pose
         try:
-            self._odometry.add(stamp_ns(msg.header.stamp), _pose_matrix(pose))
+            self.temporal.odometry_received(stamp_ns(msg.header.stamp), msg.child_frame_id, _pose_matrix(msg.pose.pose))
         except ValueError as error:           # a zero quaternion: no pose, said, not a crash
             self.errors['odometry_ValueError'] += 1
             self._error_throttled(f'odometry at {stamp_ns(msg.header.stamp)} not used: {error}', key='odometry')
@@ -504,8 +468,8 @@ class _StereoDepth:
                 self._process(stereo_set)
             except Exception as error:
                 self.errors[type(error).__name__] += 1
-                self._error_throttled(f'frame {stereo_set.stamp} skipped: {type(error).__name__}: {error}',
-                                      key=f'{type(error).__name__}:{str(error)[:32]}')
+                self._error_throttled(f'the set at {stereo_set.stamp * 1e-9:.3f} s skipped: '
+                                      f'{type(error).__name__}: {error}', key=f'{type(error).__name__}:{str(error)[:32]}')
 
     def _process(self, stereo_set: StereoSet) -> None:
         started = time.perf_counter()
@@ -554,23 +518,7 @@ class _StereoDepth:
             if self.estimator.guidance_mode() in ('topic', 'sgbm+topic') else None
         settled = self.estimator.formats.chosen
         result = self.estimator.predict(left, right, camera, hints=hints)
-        depth, uncertainty = result.depth, result.scale_uncertainty
-        temporal = self._temporal        # read once: a parameter change swaps it whole
-        if temporal is None:
-            self.last_temporal_fused = self.last_temporal_reset = 0.0
-        else:
-            source, fusion = temporal.source, temporal.fusion
-            if source.mode == 'odometry':
-                self._mount_camera(temporal, left_msg.header.frame_id)
-            motion, reason = source.motion_for(stereo_set.stamp)
-            if reason is not None:
-                self.temporal_restarts += 1
-                self._warn_throttled(f'depth over time: the set at {stereo_set.stamp * 1e-9:.3f} s is single-frame, '
-                                     f'history restarts: {reason}', key='temporal')
-            fused = fusion.update(depth, uncertainty, result.camera, motion,
-                                  depth_range=(result.min_depth, result.max_depth))
-            depth, uncertainty = fused.depth, fused.sigma
-            self.last_temporal_fused, self.last_temporal_reset = float(fused.fused.mean()), float(fused.reset.mean())
+        depth, uncertainty = self.temporal.step(result, left, stereo_set.stamp, left_msg.header.frame_id)
         if settled is None and self.estimator.formats.chosen is not None:      # once, when auto decides
             self.get_logger().info(f'memory format: {self.estimator.formats.chosen} (network ms on this CPU: '
                                    + ', '.join(f'{name} {seconds * 1000:.0f}' for name, seconds
@@ -625,13 +573,28 @@ class _StereoDepth:
         nearest = {name: buffer.nearest(stamp) for name, buffer in self._hints.items()}
         fresh = {name: found[1] for name, found in nearest.items()
                  if found is not None and found[0] <= self._hints[name].tolerance_ns}
+        waiting = [buffer for buffer in self._hints.values()
+                   if (newest := buffer.newest_stamp()) is not None and newest < stamp - buffer.tolerance_ns]
+        if not fresh and waiting and self._params['hint_wait_sec'] > 0:
+            # Hints come, all older than this set: its own may still be on its way (a LiDAR's sweep
+            # ends after the images). Wait for it a bounded time.
+            deadline = time.monotonic() + self._params['hint_wait_sec']
+            if any(buffer.wait_for(stamp, deadline - time.monotonic()) for buffer in waiting):
+                self.hints_late += 1
+                nearest = {name: buffer.nearest(stamp) for name, buffer in self._hints.items()}
+                fresh = {name: found[1] for name, found in nearest.items()
+                         if found is not None and found[0] <= self._hints[name].tolerance_ns}
         depth_msg = fresh.get('depth')
         points_msg = None if depth_msg is not None else fresh.get('points')
         gaps = [found[0] for found in nearest.values() if found is not None]
         if not fresh and gaps:       # hints come, but none near enough this set: stale, not a guess
             self.hints_stale += 1
-            self._warn_throttled(f'hints for {stamp} not used: the nearest is {min(gaps) * 1e-9:.3f} s off, '
-                                 f'beyond hint_max_age_sec {self._params["hint_max_age_sec"]:g}', key='hints:stale')
+            topics = ', '.join(self.resolve_topic_name(f'hints/{name}') for name, found in nearest.items()
+                               if found is not None)
+            self._warn_throttled(f'hints for {stamp * 1e-9:.3f} s not used: the nearest on {topics} is '
+                                 f'{min(gaps) * 1e-9:.3f} s off, beyond hint_max_age_sec '
+                                 f'{self._params["hint_max_age_sec"]:g} ({self.hints_stale} sets so far; hint_wait_sec '
+                                 f'{self._params["hint_wait_sec"]:g})', key='hints:stale')
             return None
         try:
             if depth_msg is not None:
@@ -644,32 +607,18 @@ class _StereoDepth:
                 if points_msg.header.frame_id != frame_id:
                     raise ConversionError(f'hints/points is in frame {points_msg.header.frame_id!r}, not the left '
                                           f"camera's optical frame {frame_id!r}: transform it first")
-                return points_to_hints(pointcloud_to_xyz(points_msg), camera)
+                points = pointcloud_to_xyz(points_msg)
+                moved = self.temporal.to_stamp(points, stamp_ns(points_msg.header.stamp), stamp)
+                if moved is None:
+                    return points_to_hints(points, camera)
+                self.hints_moved += 1
+                return points_to_hints(moved, camera)
         except ConversionError as error:
             self.errors['hints_' + type(error).__name__] += 1
-            self._error_throttled(f'hints for {stamp} not used: {error}', key=f'hints:{str(error)[:32]}')
+            self._error_throttled(f'hints for {stamp * 1e-9:.3f} s not used: {error}', key=f'hints:{str(error)[:32]}')
             return None
         self.hints_missing += 1
         return None
-
-    def _mount_camera(self, temporal: _Temporal, camera_frame: str) -> None:
-        """The camera's pose in odometry's child frame: from TF where there is one (and it has the
-        transform), else temporal.camera_pose."""
-        pose, origin = None, 'parameter'
-        buffer, child_frame = self._tf_buffer, self._odometry_child_frame
-        if buffer is not None and temporal.pose_from_tf and child_frame:
-            try:
-                found = buffer.lookup_transform(child_frame, camera_frame, Time())
-                translation, rotation = found.transform.translation, found.transform.rotation
-                pose = pose_matrix((translation.x, translation.y, translation.z),
-                                   (rotation.x, rotation.y, rotation.z, rotation.w))
-                origin = 'tf'
-            except Exception as error:         # tf2's Lookup/Connectivity/Extrapolation errors, a bad quaternion
-                self._warn_throttled(f'depth over time: no transform {child_frame} <- {camera_frame} '
-                                     f'in TF ({type(error).__name__}: {error}); temporal.camera_pose used',
-                                     key='temporal:tf')
-        self.camera_pose_source = origin
-        temporal.source.set_camera_in_base(temporal.parameter_pose if pose is None else pose)
 
     def _error_throttled(self, text: str, *, key: str) -> None:
         """Log an error at most once per _THROTTLE_SEC *per kind*, so one bad stream cannot hide another."""
@@ -699,19 +648,20 @@ class _StereoDepth:
         ages = [age for age in (buffer.age(now) for buffer in self._hints.values()) if age is not None]
         values += [KeyValue(key='depth_mode', value=str(self._params['depth_mode'])),
                    *(KeyValue(key=name, value=str(self._params[name])) for name in MODE_PARAMETERS),
+                   KeyValue(key='depth_mode_pinned', value=', '.join(
+                       f'{name}={self._params[name]}' for name in sorted(self._explicit)) or 'none'),
                    KeyValue(key='guidance', value=self.estimator.guidance_mode()),
                    KeyValue(key='memory_format', value=self.estimator.memory_format_in_use),
                    KeyValue(key='hint_density', value=f'{self.last_hint_density:.3f}'),
                    KeyValue(key='hint_age_sec', value=f'{min(ages):.2f}' if ages else 'none'),
                    KeyValue(key='hints_missing', value=str(self.hints_missing)),
                    KeyValue(key='hints_stale', value=str(self.hints_stale)),
+                   KeyValue(key='hints_late', value=str(self.hints_late)),
+                   KeyValue(key='hints_moved', value=str(self.hints_moved)),
                    KeyValue(key='hint_completed_share', value=f'{self.last_hint_completed:.3f}'),
                    KeyValue(key='hint_outliers', value=str(self.last_hint_outliers)),
-                   KeyValue(key='temporal_mode', value=str(self._params['temporal.mode'])),
-                   KeyValue(key='temporal_fused_share', value=f'{self.last_temporal_fused:.3f}'),
-                   KeyValue(key='temporal_reset_share', value=f'{self.last_temporal_reset:.3f}'),
-                   KeyValue(key='temporal_restarts', value=str(self.temporal_restarts)),
-                   KeyValue(key='temporal_camera_pose', value=self.camera_pose_source)]
+                   *(KeyValue(key=key, value=value)
+                     for key, value in self.temporal.diagnostics(str(self._params['temporal.mode'])))]
         if self.adaptation is not None:
             values += [KeyValue(key='adaptation_steps', value=str(self.adaptation.steps)),
                        KeyValue(key='adaptation_loss', value=f'{self.adaptation.last_loss:.4f}'),
@@ -730,6 +680,10 @@ class _StereoDepth:
                        + (f'; {message}' if message != 'ok' else ''))
         # Input on some topics but none for 5 s on others (a CameraInfo that never arrives): no set
         # can complete, so say which topic is missing.
+        stalled = self._stalled(now)
+        if stalled:
+            level, message = DiagnosticStatus.WARN, stalled
+            self._warn_throttled(message, key='stalled')
         silent = self.silent_topics(now)
         if silent:
             level, message = DiagnosticStatus.WARN, f'no messages for 5 s on {", ".join(silent)}: no stereo set can complete'
@@ -749,6 +703,23 @@ class _StereoDepth:
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics_pub.publish(array)
+
+    def _stalled(self, now: float, *, after_sec: float = _STALL_SEC) -> str:
+        """Why messages keep arriving but no set was published for ``after_sec`` ('' when not so)."""
+        published, stale = self.stats.published, self.sync.dropped['stale']
+        if self._progress is None or published != self._progress[0]:
+            self._progress = (published, stale, now)
+            return ''
+        _, stale_then, since = self._progress
+        arriving = self._last_arrival and now - max(self._last_arrival.values()) < 1.0
+        if not arriving or now - since < after_sec:
+            return ''
+        if stale > stale_then:
+            return (f'every set for {now - since:.0f} s dropped as stale ({stale - stale_then} messages older than the '
+                    f'last set published, the last {self.sync.last_stale_gap_ns * 1e-9:.2f} s behind): time went '
+                    'back? (a replayed or looped bag, a restarted camera, a second publisher)')
+        return (f'messages arrive but no set was published for {now - since:.0f} s '
+                f'({self.stats.sets_in} sets in; see the dropped_* counts)')
 
     def silent_topics(self, now: float, *, after_sec: float = 5.0) -> list[str]:
         """Input topics without a message for ``after_sec`` while others have one (resolved names)."""
@@ -781,12 +752,16 @@ class StereoDepthNode(_StereoDepth, Node):
 
 
 class StereoDepthLifecycleNode(_StereoDepth, LifecycleNode):
-    """The managed variant (``stereo_depth_lifecycle_node``): the model loads on configure,
-    subscriptions and the worker start on activate, and the model is released on cleanup."""
+    """The managed variant, named ``stereo_depth_lifecycle_node``: the model loads on configure,
+    subscriptions and the worker start on activate, and the model is released on cleanup. Each
+    transition is one INFO line; after shutdown (``finalized``) ``main`` returns 0."""
 
     def __init__(self, **kwargs: Any) -> None:
-        LifecycleNode.__init__(self, 'stereo_depth_node', **kwargs)
+        LifecycleNode.__init__(self, 'stereo_depth_lifecycle_node', **kwargs)
+        self.finalized = False
         self._declare()
+        self.get_logger().info('unconfigured: configure loads the model, activate subscribes '
+                               f'(ddl-ros lifecycle set {self.get_name()} configure, or ros2 lifecycle set)')
 
     def _publisher(self, kind: type, topic: str, qos: QoSProfile | int) -> Any:
         publisher = self.create_lifecycle_publisher(kind, topic, qos)
@@ -800,23 +775,30 @@ class StereoDepthLifecycleNode(_StereoDepth, LifecycleNode):
             self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
             self._release()
             return TransitionCallbackReturn.FAILURE
+        assert self.estimator is not None
+        self.get_logger().info(f'configured (inactive): {self._checkpoint.name} loaded, depth '
+                               f'{self.estimator.min_depth:g}-{self.estimator.max_depth:g} m; activate to subscribe')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._activate()
+        self._activate()           # logs its "ready" line
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._deactivate()
+        self.get_logger().info(f'deactivated (inactive): unsubscribed, {self.stats.published} sets published so far')
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._release()
+        self.get_logger().info('cleaned up (unconfigured): the model is released')
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._deactivate()
         self._release()
+        self.finalized = True
+        self.get_logger().info(f'shut down (finalized) from {state.label}: the process exits')
         return TransitionCallbackReturn.SUCCESS
 
 
@@ -838,7 +820,8 @@ def main(args: list[str] | None = None, *, lifecycle: bool = False, stop: thread
         node = StereoDepthLifecycleNode() if lifecycle else StereoDepthNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
+        # A lifecycle node shut down (finalized) is done: exit 0, as a launch file expects.
+        while not stop.is_set() and rclpy.ok() and not getattr(node, 'finalized', False):
             executor.spin_once(timeout_sec=0.1)
     except ExternalShutdownException:
         pass

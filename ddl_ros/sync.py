@@ -43,6 +43,13 @@ class StereoSynchronizer:
     behind the next pass's first left one) is dropped as ``before_time_jump``: its stamp lies more
     than the jump tolerance ahead of everything the new timeline has sent, and no later than where
     the old one ended. Queued, it would pair with the new pass's message of the same stamp.
+
+    Time going back on *every* input topic is a restart of time too, however little it goes back
+    (a looped bag shorter than the jump tolerance): once each topic's own time has gone back to or
+    before the last emitted set and then gone on from there (a second message, later than the
+    first, still no later than that set), the queues restart with those messages, which then
+    pair. A late message, a late whole set, or a second publisher on one topic is followed by
+    messages newer than the last set: those stay ``stale``, as before.
     """
 
     def __init__(self, *, queue_size: int = 5, approximate: bool = False, tolerance_sec: float = 0.01,
@@ -63,9 +70,14 @@ class StereoSynchronizer:
         # After a jump: (where the old timeline ended, the newest stamp of the new one) until the
         # new timeline catches up with the old.
         self._jumped: tuple[int, int] | None = None
+        # Each topic's last stamp, and the topics whose own time went back to or before the last
+        # emitted set (with that message: kept for the restart should every topic go back).
+        self._previous: dict[str, int] = {}
+        self._went_back: dict[str, list[tuple[int, Any]]] = {}
         self._lock = threading.Lock()
         self.dropped: Counter[str] = Counter()
         self.emitted = 0
+        self.last_stale_gap_ns = 0        # how far the last stale message was behind the last set
 
     def add(self, slot: str, stamp_ns: int, message: Any) -> StereoSet | None:
         if slot not in self._queues:
@@ -78,18 +90,29 @@ class StereoSynchronizer:
                     return None
                 newest = max(newest, stamp_ns)
                 self._jumped = None if newest >= old_end else (old_end, newest)
+            previous, self._previous[slot] = self._previous.get(slot), stamp_ns
+            restored: list[tuple[str, int, Any]] = []
             if self._last_emitted is not None and stamp_ns <= self._last_emitted:
                 if self._last_emitted - stamp_ns <= self.jump_tolerance_ns:
-                    self.dropped['stale'] += 1
-                    return None
-                self.time_jumps += 1
-                self.dropped['time_jump_reset'] += sum(len(queue) for queue in self._queues.values())
-                # Where the old timeline ended: its newest stamp, emitted or queued.
-                old_end = max([self._last_emitted] + [max(queue) for queue in self._queues.values() if queue])
-                for queue in self._queues.values():
-                    queue.clear()
-                self._last_emitted = None
-                self._jumped = (old_end, stamp_ns)
+                    held = self._went_back.get(slot)
+                    if held and stamp_ns > held[-1][0]:
+                        held.append((stamp_ns, message))           # the new timeline goes on
+                        del held[:-self.queue_size]
+                    elif previous is not None and stamp_ns < previous:
+                        self._went_back[slot] = [(stamp_ns, message)]
+                    if len(self._went_back) < len(SLOTS) or min(map(len, self._went_back.values())) < 2:
+                        self.dropped['stale'] += 1
+                        self.last_stale_gap_ns = self._last_emitted - stamp_ns
+                        return None
+                    # Every topic went back and went on: time restarted (by less than the tolerance).
+                    restored = [(other, held_stamp, held_message) for other, messages in self._went_back.items()
+                                for held_stamp, held_message in messages if (other, held_stamp) != (slot, stamp_ns)]
+                    self.dropped['stale'] -= len(restored)      # not stale after all: they pair now
+                self._restart_time(max([stamp_ns] + [held_stamp for _, held_stamp, _ in restored]))
+            elif self._last_emitted is not None:
+                self._went_back.pop(slot, None)        # this topic goes forward: what went back was late
+            for other, held_stamp, held_message in restored:
+                self._queues[other][held_stamp] = held_message
             queue = self._queues[slot]
             if stamp_ns in queue:
                 self.dropped['duplicate_stamp'] += 1
@@ -98,6 +121,19 @@ class StereoSynchronizer:
                 del queue[min(queue)]
                 self.dropped['queue_overflow'] += 1
             return self._match()
+
+    def _restart_time(self, newest: int) -> None:
+        """A new timeline from here (caller holds the lock): the queues and the last set forgotten."""
+        assert self._last_emitted is not None
+        self.time_jumps += 1
+        self.dropped['time_jump_reset'] += sum(len(queue) for queue in self._queues.values())
+        # Where the old timeline ended: its newest stamp, emitted or queued.
+        old_end = max([self._last_emitted] + [max(queue) for queue in self._queues.values() if queue])
+        for queue in self._queues.values():
+            queue.clear()
+        self._last_emitted = None
+        self._went_back.clear()
+        self._jumped = (old_end, newest)
 
     def _match(self) -> StereoSet | None:
         best: tuple[int, dict[str, int]] | None = None

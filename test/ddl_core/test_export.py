@@ -45,7 +45,12 @@ def test_convex_upsampling_exports(tmp_path: Path) -> None:
     assert model.upsampler is not None
     for parameter in model.upsampler.parameters():     # weights that are not bilinear
         parameter.data.normal_(0, 0.5)
-    path = export_onnx(model, tmp_path / 'convex.onnx', height=64, width=128)
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always')
+        path = export_onnx(model, tmp_path / 'convex.onnx', height=64, width=128)
+    # Issue 40: ddl-export printed pages of TracerWarnings (a fixed-size export's shapes, by design).
+    assert not [w for w in caught if issubclass(w.category, torch.jit.TracerWarning) or 'Constant folding' in str(w.message)]
     differences = compare(model, path, height=64, width=128)
     assert max(differences.values()) < 1e-3, differences
 

@@ -281,6 +281,9 @@ def test_predict_takes_a_depth_array_as_hints(sample) -> None:
     np.testing.assert_array_equal(from_array.depth, from_hints.depth)
     with pytest.raises(TypeError, match='depth_hints'):
         estimator.predict(sample.left, sample.right, CAMERA, hints='lidar.png')  # type: ignore[arg-type]
+    # Issue 40: a list that is no (H, W) image was a ValueError, though the docs promise a TypeError.
+    with pytest.raises(TypeError, match=r'depth_hints.*shape \(3,\)'):
+        estimator.predict(sample.left, sample.right, CAMERA, hints=[1, 2, 3])
 
 
 def test_guidance_options_and_hint_sizes_are_checked(model: DDLNet, sample) -> None:

@@ -89,6 +89,44 @@ def test_depth_mode_sets_its_parameters_except_explicit_ones(context: Context, c
         node.destroy_node()
 
 
+def test_a_parameter_dump_loaded_back_follows_the_mode_and_a_pin_is_said(context: Context, checkpoint: Path) -> None:
+    """Issue 40: a dump lists every parameter, so loaded back with --params-file it pinned the mode's
+    own values: depth_mode fast then ran balanced's settings, silently, with the diagnostics saying
+    fast. A value equal to the start-up mode's is the mode's; a real pin is warned of and shown."""
+    from ddl_core.depth_modes import DEPTH_MODES
+    balanced, fast = DEPTH_MODES['balanced'], DEPTH_MODES['fast']
+    dumped = {'depth_mode': 'balanced', 'input_scale': balanced['input_scale'], 'guidance_phases': balanced['hint_phases'],
+              'guidance_full_size_disparities': balanced['hint_full_size_disparities']}
+    node = make_node(context, checkpoint, **dumped)
+    diagnostics: list = []
+    node.diagnostics_pub.publish = diagnostics.append  # type: ignore[method-assign]
+    warnings: list[str] = []
+    node.get_logger().warning = lambda text, **_: warnings.append(text)  # type: ignore[method-assign]
+
+    def pinned() -> str:
+        node._publish_diagnostics()
+        return {kv.key: kv.value for kv in diagnostics[-1].status[0].values}['depth_mode_pinned']
+    try:
+        assert pinned() == 'none'
+        assert node.set_parameters([Parameter('depth_mode', value='fast')])[0].successful
+        assert node.get_parameter('input_scale').value == fast['input_scale'] and not warnings
+        assert node.estimator.input_scale == fast['input_scale'] and node.estimator.post.hint_phases == 1
+        # A value of the user's own stays, and the mode change says so, naming it.
+        assert node.set_parameters([Parameter('input_scale', value=0.7)])[0].successful
+        assert pinned() == 'input_scale=0.7'
+        assert node.set_parameters([Parameter('depth_mode', value='accurate')])[0].successful
+        assert node.get_parameter('input_scale').value == 0.7
+        assert len(warnings) == 1 and 'depth_mode accurate: input_scale stays 0.7 (mode: 1.0)' in warnings[0]
+        # Set to the mode's value, it follows the mode again.
+        assert node.set_parameters([Parameter('input_scale', value=1.0)])[0].successful
+        assert pinned() == 'none'
+        assert node.set_parameters([Parameter('depth_mode', value='balanced')])[0].successful
+        assert node.get_parameter('input_scale').value == balanced['input_scale'] and len(warnings) == 1
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
 def test_runtime_changes_are_validated_and_applied(context: Context, checkpoint: Path) -> None:
     node = make_node(context, checkpoint)
     try:
@@ -448,6 +486,90 @@ def test_a_looping_player_warns_once_then_informs(context: Context, checkpoint: 
         jumps = [(level, text) for level, text in said if 'time went back' in text]
         assert [level for level, _ in jumps] == ['warn', 'info', 'info']
         assert 'jump 3' in jumps[-1][1]
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_a_short_looped_bag_is_published_on_every_pass_and_a_stall_says_why(context: Context, checkpoint: Path,
+                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 43: a 10-frame bag looped at 10 Hz goes back 0.9 s, under the 1 s jump tolerance: only
+    the first pass was used, the rest dropped as stale, and /diagnostics said "ok" at 0 Hz."""
+    import time
+
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_sequence
+    from ddl_ros import stereo_depth_node
+    from ddl_ros.bagtools import StereoFrame, _stereo_messages
+    camera = DRIVINGSTEREO_HALF.resized(110, 50)
+    samples = list(render_sequence(10, seed=5, camera=camera, speed=8.0))
+    node = make_node(context, checkpoint, num_threads=1)
+    diagnostics: list = []
+    node.diagnostics_pub.publish = diagnostics.append  # type: ignore[method-assign]
+    slots = {'/left/image_rect': 'left', '/right/image_rect': 'right', '/left/camera_info': 'left_info',
+             '/right/camera_info': 'right_info'}
+
+    def send(index: int, stamp: int) -> None:
+        frame = StereoFrame(stamp_ns=stamp, left=samples[index].left, right=samples[index].right, camera=camera)
+        for topic, message in _stereo_messages(frame):
+            node._receiver(slots[topic])(message)
+
+    def status() -> tuple[int, str]:
+        node._publish_diagnostics()
+        return diagnostics[-1].status[0].level, diagnostics[-1].status[0].message
+
+    def settle(count: int) -> None:
+        deadline = time.monotonic() + 30.0
+        while node.stats.published < count and time.monotonic() < deadline:
+            time.sleep(0.02)
+
+    try:
+        published = []
+        for loop in range(3):
+            for index in range(10):
+                send(index, 1_000_000_000 + index * 100_000_000)
+                if loop == 0 or index > 0:         # a later pass's first set pairs with its second
+                    settle(node.stats.published + 1)      # one set at a time: none superseded
+            published.append(node.stats.published)
+        assert node.sync.time_jumps == 2 and node.sync.dropped['stale'] == 0
+        # Every pass published (each later pass's first set superseded by its second, which
+        # completes with it).
+        assert published[0] == 10 and published[1] - published[0] == 9 and published[2] - published[1] == 9
+        assert status()[1] == 'ok'
+        # A driver re-sending one old set: every set dropped as stale. After 5 s of it, WARN and why.
+        for _ in range(3):
+            send(0, 1_500_000_000)
+        assert status()[1] == 'ok'                # not yet 5 s
+        real = time.monotonic
+        monkeypatch.setattr(stereo_depth_node.time, 'monotonic', lambda: real() + 6.0)
+        for _ in range(2):
+            send(0, 1_500_000_000)
+        level, message = status()
+        assert level == DiagnosticStatus.WARN and message.startswith('every set for 6 s dropped as stale')
+        assert 'time went back' in message
+        assert '0.40 s behind' in message
+    finally:
+        monkeypatch.undo()
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_every_log_line_gives_a_stamp_in_seconds(context: Context, checkpoint: Path) -> None:
+    """Issue 40: a skipped set was logged as 'frame 1700000100000000000', stale ones as '1700000000.100 s'."""
+    import time
+
+    from ddl_ros.sync import StereoSet
+    node = make_node(context, checkpoint)
+    said: list[str] = []
+    node._error_throttled = lambda text, *, key: said.append(text)  # type: ignore[method-assign]
+    try:
+        node._latest.put(StereoSet(stamp=1_700_000_100_000_000_000, left=None, right=None, left_info=None,
+                                   right_info=None))
+        deadline = time.monotonic() + 10.0
+        while not said and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert said and said[0].startswith('the set at 1700000100.000 s skipped: AttributeError')
     finally:
         node.shutdown()
         node.destroy_node()

@@ -59,8 +59,8 @@ def test_odometry_moves_the_history_and_a_missing_or_late_one_falls_back_to_sing
             node._odometry_received(_odometry(stamp, speed * (stamp - START) * 1e-9))
         for index in range(3):
             node._process(_set(samples[index], START + index * PERIOD))
-        assert not warnings and node.temporal_restarts == 0
-        assert node.last_temporal_fused > 0.3
+        assert not warnings and node.temporal.restarts == 0
+        assert node.temporal.fused_share > 0.3
         single = node.estimator.predict(samples[2].left, samples[2].right, CAMERA)
         both = np.isfinite(depths[2]) & np.isfinite(single.depth)
         fused = both & (sigmas[2] < single.scale_uncertainty * 0.99)       # history lowered the uncertainty there
@@ -85,13 +85,13 @@ def test_odometry_moves_the_history_and_a_missing_or_late_one_falls_back_to_sing
         # A jump (odometry reset 50 m back while the car went on): single-frame, said, counted; not a smear.
         node._odometry_received(_odometry(START + 3 * PERIOD, -50.0))
         node._process(_set(samples[3], START + 3 * PERIOD))
-        assert node.temporal_restarts == 1 and node.last_temporal_fused == 0.0
+        assert node.temporal.restarts == 1 and node.temporal.fused_share == 0.0
         assert len(warnings) == 1 and 'single-frame' in warnings[0] and 'faster than temporal.max_speed' in warnings[0]
         alone = node.estimator.predict(samples[3].left, samples[3].right, CAMERA).depth
         np.testing.assert_allclose(depths[3], alone, rtol=1e-5)       # (the memory format alternates: float noise)
         # The fifth set has no odometry near it (the last is 0.1 s old, beyond 0.05): single-frame again.
         node._process(_set(samples[4], START + 4 * PERIOD))
-        assert node.temporal_restarts == 2 and node.last_temporal_fused == 0.0
+        assert node.temporal.restarts == 2 and node.temporal.fused_share == 0.0
         assert 'odom_max_age_sec' in warnings[-1]
         np.testing.assert_allclose(depths[4], node.estimator.predict(samples[4].left, samples[4].right, CAMERA).depth,
                                    rtol=1e-5)
@@ -109,11 +109,11 @@ def test_a_static_camera_averages_and_the_mode_changes_at_run_time(context: Cont
     try:
         node._process(_set(samples[0], START))
         node._process(_set(samples[1], START + PERIOD))
-        assert node.last_temporal_fused == 0.0           # none: each set alone
+        assert node.temporal.fused_share == 0.0           # none: each set alone
         assert node.set_parameters([Parameter('temporal.mode', value='static')])[0].successful
         for index in range(3):
             node._process(_set(samples[index], START + (2 + index) * PERIOD))
-        assert node.last_temporal_fused > 0.5 and not warnings
+        assert node.temporal.fused_share > 0.5 and not warnings
         # Three sets of a still camera: sigma about 1/sqrt(3) of one set's where all three agree.
         single = node.estimator.predict(samples[2].left, samples[2].right, CAMERA).scale_uncertainty
         with np.errstate(invalid='ignore'):
@@ -126,12 +126,12 @@ def test_a_static_camera_averages_and_the_mode_changes_at_run_time(context: Cont
         node._deactivate()
         node._activate()
         node._process(_set(samples[0], START + 5 * PERIOD))
-        assert node.last_temporal_fused == 0.0
+        assert node.temporal.fused_share == 0.0
         node._process(_set(samples[1], START + 6 * PERIOD))
-        assert node.last_temporal_fused > 0.5
+        assert node.temporal.fused_share > 0.5
         assert node.set_parameters([Parameter('temporal.mode', value='none')])[0].successful
         node._process(_set(samples[2], START + 7 * PERIOD))
-        assert node.last_temporal_fused == 0.0
+        assert node.temporal.fused_share == 0.0
         assert not node.set_parameters([Parameter('temporal.mode', value='sometimes')])[0].successful
         assert not node.set_parameters([Parameter('temporal.camera_pose', value=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
                                         ])[0].successful
@@ -181,9 +181,9 @@ def test_with_tf2_ros_the_camera_mount_comes_from_tf_and_the_parameter_stands_in
     monkeypatch.setitem(sys.modules, 'tf2_ros', _FakeTf({('base_link', 'left_camera_optical_frame'): rear}))
     samples = list(render_sequence(2, seed=9_200_002, camera=CAMERA, speed=10.0, frame_rate=10.0))
     node, depths, sigmas, warnings = _node(context, 'none')
-    assert node._tf_buffer is None                      # no TF subscriptions while nothing wants them
+    assert node.temporal.tf_buffer is None                      # no TF subscriptions while nothing wants them
     assert node.set_parameters([Parameter('temporal.mode', value='odometry')])[0].successful
-    assert node._tf_buffer is not None
+    assert node.temporal.tf_buffer is not None
     diagnostics: list = []
     node.diagnostics_pub.publish = diagnostics.append                                    # type: ignore[method-assign]
     try:
@@ -191,14 +191,14 @@ def test_with_tf2_ros_the_camera_mount_comes_from_tf_and_the_parameter_stands_in
             node._odometry_received(_odometry(START + index * PERIOD, 1.0 * index))
         node._process(_set(samples[0], START))
         node._process(_set(samples[1], START + PERIOD))
-        source = node._temporal.source
+        source = node.temporal.state.source
         from ddl_ros.odometry import pose_matrix
         np.testing.assert_allclose(source.camera_in_base, pose_matrix(*rear), atol=1e-12)
         # Base 1 m forward: the rear camera moves 1 m along its own -z (the scene recedes).
         motion = Motion.between(pose_matrix((0, 0, 0), (0, 0, 0, 1)) @ source.camera_in_base,
                                 pose_matrix((1, 0, 0), (0, 0, 0, 1)) @ source.camera_in_base)
         np.testing.assert_allclose(motion.translation, [0, 0, 1.0], atol=1e-12)
-        assert node.camera_pose_source == 'tf' and not warnings
+        assert node.temporal.camera_pose_source == 'tf' and not warnings
         node._publish_diagnostics()
         assert {kv.key: kv.value for kv in diagnostics[-1].status[0].values}['temporal_camera_pose'] == 'tf'
         # A frame TF does not know: the parameter's pose, with a warning, and the history restarts.
@@ -206,9 +206,52 @@ def test_with_tf2_ros_the_camera_mount_comes_from_tf_and_the_parameter_stands_in
         left.left.header.frame_id = 'other_optical_frame'
         node._odometry_received(_odometry(START + 2 * PERIOD, 2.0))
         node._process(left)
-        assert node.camera_pose_source == 'parameter' and 'no transform base_link <- other_optical_frame' in warnings[0]
-        assert node.last_temporal_fused == 0.0
+        assert node.temporal.camera_pose_source == 'parameter' and 'no transform base_link <- other_optical_frame' in warnings[0]
+        assert node.temporal.fused_share == 0.0
     finally:
         node.shutdown()
         node.destroy_node()
     assert sys.modules['tf2_ros'].TransformListener.unregistered == 1
+
+
+def test_depth_from_motion_in_the_node_is_the_librarys(context: Context) -> None:
+    """temporal.motion_stereo: the node's depth is DepthOverTime's for the same sets and motions, and
+    the diagnostics say what depth from motion did (share improved, baseline, history, pose check)."""
+    from ddl_core.data.synthetic import CrossingVehicle, render_drive
+    from ddl_core.depth_over_time import DepthOverTime
+    from ddl_core.motion_stereo import MotionStereo, MotionStereoConfig
+
+    speed = 10.0
+    frames = list(render_drive(6, seed=9_500_010, camera=CAMERA, speed=speed, crossing=CrossingVehicle(),
+                               clear_path=True))
+    node, depths, sigmas, warnings = _node(context, 'odometry')
+    diagnostics: list = []
+    node.diagnostics_pub.publish = diagnostics.append                                    # type: ignore[method-assign]
+    try:
+        assert node.set_parameters([Parameter('temporal.motion_stereo', value=True)])[0].successful
+        for index, frame in enumerate(frames):
+            stamp = START + index * PERIOD
+            node._odometry_received(_odometry(stamp, speed * index * 0.1))
+            node._process(_set(frame.sample, stamp))
+        assert not warnings and node.temporal.restarts == 0
+        node._publish_diagnostics()
+        values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+        assert float(values['temporal_motion_share']) > 0.0 and float(values['temporal_motion_baseline_m']) > 0.5
+        assert values['temporal_motion_frames'] == '6' and float(values['temporal_motion_memory_mib']) > 0.0
+        assert values['temporal_pose_refused'] == '0'
+        # The library's entry point, fed the same single-frame results and the motions the odometry gives.
+        over_time = DepthOverTime(motion_stereo=MotionStereo(MotionStereoConfig(max_frames=10)))
+        previous = None
+        for frame in frames:
+            result = node.estimator.predict(frame.sample.left, frame.sample.right, CAMERA)
+            motion = None if previous is None else Motion.between(previous, frame.pose)
+            previous = frame.pose
+            timed = over_time.after(result, frame.sample.left, motion)
+        assert timed.motion is not None and timed.motion.improved.any()
+        same = np.isclose(depths[-1], timed.depth, rtol=1e-4, equal_nan=True)
+        assert same.mean() > 0.998
+        # Without depth from motion the node gives the filter's depth alone: different where motion fused.
+        assert not np.allclose(depths[-1][timed.motion.improved], timed.result.depth[timed.motion.improved])
+    finally:
+        node.shutdown()
+        node.destroy_node()

@@ -112,3 +112,42 @@ def test_a_static_camera_has_no_motion() -> None:
         MotionSource(mode='none')
     with pytest.raises(ValueError, match='no rotation'):
         pose_matrix((0, 0, 0), (0, 0, 0, 0))
+
+
+def test_a_late_message_of_the_old_pass_after_a_loop_is_not_taken_as_the_newest() -> None:
+    """Issue 42: after a loop, a late old-pass message was taken as the newest, and the next
+    new-pass message then wiped the buffer (pose_at(20 ms) gave None)."""
+    buffer = OdometryBuffer()
+    for tick in range(101):                                   # 0-2 s at 50 Hz: the first pass
+        buffer.add(tick * 20 * MS, pose_matrix((tick * 0.2, 0, 0), _yaw(0)), now=0.0)
+    buffer.add(0, pose_matrix((0, 0, 0), _yaw(0)), now=2.0)  # the loop: time went back 2 s
+    assert len(buffer) == 1
+    buffer.add(2000 * MS, pose_matrix((20, 0, 0), _yaw(0)), now=2.0)   # the old pass's last, late
+    assert len(buffer) == 1 and buffer.dropped_late == 1
+    buffer.add(20 * MS, pose_matrix((0.2, 0, 0), _yaw(0)), now=2.02)
+    pose, gap = buffer.pose_at(20 * MS, max_age_ns=10 * MS)
+    assert pose is not None and gap == 0
+    np.testing.assert_allclose(pose[:3, 3], [0.2, 0, 0])
+
+
+def test_a_time_jump_of_the_images_drops_the_old_passes_odometry() -> None:
+    """Issue 40: a bag with /odom replayed, then the same bag without it: the second pass reused
+    the first pass's odometry at the same stamps. The images' time jump restarts the buffer; what
+    the new pass sent just before its first image stays."""
+    buffer = OdometryBuffer()
+    for tick in range(46):                                    # a 0.9 s pass at 50 Hz, in real time
+        buffer.add(tick * 20 * MS, pose_matrix((tick * 0.2, 0, 0), _yaw(0)), now=tick * 0.02)
+    buffer.time_jumped(0, now=1.0)                            # the images went back to 0; no /odom now
+    assert buffer.pose_at(100 * MS, max_age_ns=100 * MS) == (None, None)
+    # With odometry in the new pass: its first messages, just before the first image, are kept.
+    for tick in range(46):
+        buffer.add(tick * 20 * MS, pose_matrix((tick * 0.2, 0, 0), _yaw(0)), now=2.0 + tick * 0.02)
+    buffer.add(0, pose_matrix((0, 0, 0), _yaw(0)), now=2.95)
+    buffer.add(20 * MS, pose_matrix((0.2, 0, 0), _yaw(0)), now=2.97)
+    buffer.time_jumped(20 * MS, now=2.98)
+    assert len(buffer) == 2
+    pose, _ = buffer.pose_at(10 * MS, max_age_ns=20 * MS)
+    assert pose is not None
+    np.testing.assert_allclose(pose[:3, 3], [0.1, 0, 0])
+    buffer.add(900 * MS, pose_matrix((9, 0, 0), _yaw(0)), now=2.99)    # the old pass's last, late
+    assert buffer.dropped_late == 1 and len(buffer) == 2

@@ -148,3 +148,34 @@ def test_after_a_jump_the_new_timeline_may_reach_the_old_stamps() -> None:
     for stamp in range(100, 5_100, 100):
         assert feed(sync, stamp * MS) is not None, stamp
     assert sync.dropped['before_time_jump'] == 0
+
+
+def test_a_loop_shorter_than_the_jump_tolerance_restarts_time() -> None:
+    """Issue 43: a 10-frame bag looped at 10 Hz goes back only 0.9 s. Every topic going back, and
+    going on from there, is a restart of time: each pass pairs again (its first set superseded by
+    its second, which completes at the same moment), nothing of it is stale."""
+    sync = StereoSynchronizer(jump_tolerance_sec=1.0)
+    stamps = [1_000 * MS + i * 100 * MS for i in range(10)]
+    emitted = []
+    for _ in range(3):
+        for stamp in stamps:
+            got = feed(sync, stamp)
+            if got is not None:
+                emitted.append(got.stamp)
+    assert sync.time_jumps == 2 and sync.dropped['stale'] == 0
+    assert emitted == stamps + stamps[1:] + stamps[1:]
+    assert sync.dropped['unmatched'] == 2 * 4          # each later pass's first set, superseded by its second
+
+
+def test_a_late_set_or_a_second_publisher_stays_stale() -> None:
+    """A whole set arriving late (every topic once behind, then on with newer stamps) and a second
+    publisher on one topic replaying old stamps are not restarts of time."""
+    sync = StereoSynchronizer(jump_tolerance_sec=1.0)
+    for stamp in (1_000 * MS, 1_100 * MS, 1_200 * MS):
+        assert feed(sync, stamp) is not None
+    assert feed(sync, 1_150 * MS) is None                 # a late whole set
+    assert feed(sync, 1_300 * MS) is not None and sync.time_jumps == 0 and sync.dropped['stale'] == 4
+    for stamp in range(1_400, 2_000, 100):                # the right image has a second, older publisher
+        sync.add('right', (stamp - 500) * MS, 'old')
+        assert feed(sync, stamp * MS) is not None
+    assert sync.time_jumps == 0 and sync.dropped['stale'] == 4 + 6
