@@ -42,6 +42,7 @@ motion is known, and the history restarts).
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -81,7 +82,10 @@ class MotionStereoConfig:
     rotation, or metres plus 10 % of the travel, away from the motion given; the motion given is kept
     where its residual is within ``given_margin`` px of the fit's); the past views are
     reached through the refined steps. A refused refinement restarts the image history: no view is
-    matched through a motion the images do not confirm."""
+    matched through a motion the images do not confirm. ``refine_views`` (off): the motions to the
+    views matched are also fitted directly, the corners tracked through every frame between (on the
+    selection drives it helped with noisy odometry, on the held-out ones it hurt with the true
+    motion: docs/benchmarks.md, "Depth from motion")."""
 
     max_frames: int = 10
     min_depth: float = 20.0
@@ -102,6 +106,7 @@ class MotionStereoConfig:
     min_inliers: int = 40
     max_pose_change: float = 1.0
     given_margin: float = 0.3
+    refine_views: bool = False
     refine_max_depth: float = 80.0
 
     def __post_init__(self) -> None:
@@ -275,64 +280,79 @@ def _rotation_degrees(rotation: npt.NDArray[np.float64]) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0))))
 
 
-def refine_motion(current: Image, past: Image, camera: StereoCamera, motion: Motion, depth: npt.ArrayLike, *,
-                  config: MotionStereoConfig = MotionStereoConfig()) -> RefinedMotion:
-    """``motion`` (the current camera relative to the past one, from odometry) refined against the
-    images: corners of the current image with a stereo ``depth`` (metres, (H, W)) are tracked into
-    the past image from where ``motion`` predicts them (pyramidal Lucas-Kanade, kept where tracking
-    back lands within half a pixel), and the past camera's pose is fitted to those 3D-2D pairs
-    (PnP with RANSAC, from ``motion``, then Levenberg-Marquardt on the inliers; its translation
-    scaled to the length of the one given, whose distance odometry measures better than the far
-    corners' stereo depths do). The motion given is
-    kept where the images confirm it (its residual within ``given_margin`` of the fit's) or cannot
-    check it (too few corners or inliers: ``refined`` False, with the reason); the fit is taken
-    where it explains the images (residual at most ``max_residual``) within ``max_pose_change`` of
-    the motion given; otherwise the images contradict the motion (``motion`` None)."""
-    grey_current, grey_past = (np.asarray(image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY),
-                                          np.uint8) for image in (current, past))
+def _grey(image: Image) -> Image:
+    return np.asarray(image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), np.uint8)
+
+
+@dataclass(frozen=True)
+class _Corners:
+    """Corners of the current image with a stereo depth: pixels (N, 2) and points (N, 3) in its frame."""
+
+    pixels: npt.NDArray[np.float32]
+    points: npt.NDArray[np.float64]
+
+
+def _corners(current: Image, depth: npt.ArrayLike, camera: StereoCamera,
+             config: MotionStereoConfig) -> _Corners | None:
     depth_map = np.asarray(depth, np.float32)
     with np.errstate(invalid='ignore'):
         usable = (np.isfinite(depth_map) & (depth_map > 0) & (depth_map <= config.refine_max_depth)).astype(np.uint8)
-    corners = cv2.goodFeaturesToTrack(grey_current, maxCorners=config.features, qualityLevel=0.01, minDistance=7,
-                                      mask=usable, blockSize=7)
-    if corners is None or len(corners) < config.min_inliers:
-        return RefinedMotion(motion, np.inf, 0, False, f'{0 if corners is None else len(corners)} corners within '
-                             f'{config.refine_max_depth:g} m, fewer than {config.min_inliers}: not checked')
-    points = corners.reshape(-1, 2).astype(np.float32)
-    columns, rows = np.round(points[:, 0]).astype(int), np.round(points[:, 1]).astype(int)
-    z = depth_map[rows, columns].astype(np.float64)
-    k = _intrinsics(camera)
-    rays = np.stack([(points[:, 0] - camera.cx_left) / camera.fx, (points[:, 1] - camera.cy) / camera.fy,
-                     np.ones(len(points))], axis=1)
-    world = rays * z[:, None]                      # in the current camera's frame
-    # The past camera's view of them: x_past = R^T (x_current - t).
-    past_from_current = motion.rotation.T
-    past_offset = -motion.rotation.T @ motion.translation
-    predicted_points = world @ past_from_current.T + past_offset
-    ahead = predicted_points[:, 2] > 0.1
-    predicted = (predicted_points[:, :2] / np.maximum(predicted_points[:, 2:], 1e-6)) * [camera.fx, camera.fy] \
-        + [camera.cx_left, camera.cy]
-    start = np.ascontiguousarray(predicted, np.float32).reshape(-1, 1, 2)
+    found = cv2.goodFeaturesToTrack(_grey(current), maxCorners=config.features, qualityLevel=0.01, minDistance=7,
+                                    mask=usable, blockSize=7)
+    if found is None or len(found) < config.min_inliers:
+        return None
+    pixels = found.reshape(-1, 2).astype(np.float32)
+    z = depth_map[np.round(pixels[:, 1]).astype(int), np.round(pixels[:, 0]).astype(int)].astype(np.float64)
+    rays = np.stack([(pixels[:, 0] - camera.cx_left) / camera.fx, (pixels[:, 1] - camera.cy) / camera.fy,
+                     np.ones(len(pixels))], axis=1)
+    return _Corners(pixels, rays * z[:, None])
+
+
+def _track(current: Image, corners: _Corners, chain: Sequence[tuple[Image, Motion]],
+           camera: StereoCamera) -> list[tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]]:
+    """The corners tracked frame by frame along ``chain`` (nearest the current first, each frame with
+    the current camera's motion relative to it, which predicts where they are: the tracker's
+    start): per frame, (pixels (N, 2), still tracked (N,)). Kept while tracking back lands within
+    half a pixel."""
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
-    tracked, found, _ = cv2.calcOpticalFlowPyrLK(grey_current, grey_past, points.reshape(-1, 1, 2), start.copy(),
-                                                 winSize=(21, 21), maxLevel=3, criteria=criteria,
-                                                 flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-    back, found_back, _ = cv2.calcOpticalFlowPyrLK(grey_past, grey_current, tracked, points.reshape(-1, 1, 2).copy(),
-                                                   winSize=(21, 21), maxLevel=3, criteria=criteria,
-                                                   flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-    tracked, found, found_back = np.asarray(tracked), np.asarray(found), np.asarray(found_back)
-    round_trip = np.linalg.norm(np.asarray(back).reshape(-1, 2) - points, axis=1)
-    good = ahead & (found.ravel() == 1) & (found_back.ravel() == 1) & (round_trip < 0.5)
+    source, positions = _grey(current), corners.pixels.reshape(-1, 1, 2).copy()
+    good = np.ones(len(corners.pixels), bool)
+    tracks = []
+    for image, motion in chain:
+        # Where the motion puts the corners in this frame (x_frame = R^T (x_current - t)).
+        seen = (corners.points - motion.translation) @ motion.rotation
+        good = good & (seen[:, 2] > 0.1)
+        predicted = (seen[:, :2] / np.maximum(seen[:, 2:], 1e-6)) * [camera.fx, camera.fy] + [camera.cx_left, camera.cy]
+        target = _grey(image)
+        start = np.ascontiguousarray(predicted, np.float32).reshape(-1, 1, 2)
+        tracked, found, _ = cv2.calcOpticalFlowPyrLK(source, target, positions, start.copy(), winSize=(21, 21),
+                                                     maxLevel=3, criteria=criteria, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+        back, found_back, _ = cv2.calcOpticalFlowPyrLK(target, source, tracked, positions.copy(), winSize=(21, 21),
+                                                       maxLevel=3, criteria=criteria, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+        round_trip = np.linalg.norm(np.asarray(back).reshape(-1, 2) - positions.reshape(-1, 2), axis=1)
+        good = good & (np.asarray(found).ravel() == 1) & (np.asarray(found_back).ravel() == 1) & (round_trip < 0.5)
+        source, positions = target, np.asarray(tracked, np.float32)
+        tracks.append((positions.reshape(-1, 2).copy(), good.copy()))
+    return tracks
+
+
+def _fit(corners: _Corners, pixels: npt.NDArray[np.float32], good: npt.NDArray[np.bool_], motion: Motion,
+         camera: StereoCamera, config: MotionStereoConfig) -> RefinedMotion:
+    """The past camera's pose fitted to the tracked corners (see ``refine_motion``)."""
     if good.sum() < config.min_inliers:
         return RefinedMotion(motion, np.inf, int(good.sum()), False, f'{int(good.sum())} corners tracked, fewer '
                              f'than {config.min_inliers}: not checked')
-    object_points = np.ascontiguousarray(world[good], np.float64)
-    image_points = np.ascontiguousarray(tracked.reshape(-1, 2)[good], np.float64)
+    k = _intrinsics(camera)
+    object_points = np.ascontiguousarray(corners.points[good], np.float64)
+    image_points = np.ascontiguousarray(pixels[good], np.float64)
+    past_from_current = motion.rotation.T
+    past_offset = -motion.rotation.T @ motion.translation
     rvec = np.asarray(cv2.Rodrigues(past_from_current)[0], np.float64)
     tvec = past_offset.reshape(3, 1).copy()
     ok, rvec_found, tvec_found, inliers = cv2.solvePnPRansac(object_points, image_points, k, None, rvec, tvec,
-                                                 useExtrinsicGuess=True, iterationsCount=100, reprojectionError=1.0,
-                                                 confidence=0.999, flags=cv2.SOLVEPNP_ITERATIVE)
+                                                             useExtrinsicGuess=True, iterationsCount=100,
+                                                             reprojectionError=1.0, confidence=0.999,
+                                                             flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok or inliers is None or len(inliers) < config.min_inliers:
         count = 0 if inliers is None else len(inliers)
         return RefinedMotion(motion, np.inf, count, False, f'{count} pose inliers, fewer than {config.min_inliers}: '
@@ -370,7 +390,34 @@ def refine_motion(current: Image, past: Image, camera: StereoCamera, motion: Mot
     return RefinedMotion(refined, residual, len(chosen), True, '')
 
 
-@dataclass(frozen=True)
+def refine_motion(current: Image, past: Image, camera: StereoCamera, motion: Motion, depth: npt.ArrayLike, *,
+                  config: MotionStereoConfig = MotionStereoConfig(),
+                  through: Sequence[tuple[Image, Motion]] = ()) -> RefinedMotion:
+    """``motion`` (the current camera relative to the past one, from odometry) refined against the
+    images: corners of the current image with a stereo ``depth`` (metres, (H, W)) within
+    ``config.refine_max_depth`` are tracked into the past image from where ``motion`` predicts them
+    (pyramidal Lucas-Kanade, kept where tracking back lands within half a pixel), and the past
+    camera's pose is fitted to those 3D-2D pairs (PnP with RANSAC, from ``motion``, then
+    Levenberg-Marquardt on the inliers; its translation scaled to the length of the one given,
+    whose distance odometry measures better than the far corners' stereo depths do). The motion
+    given is kept where the images confirm it (its residual within ``given_margin`` of the fit's)
+    or cannot check it (too few corners or inliers: ``refined`` False, with the reason); the fit is
+    taken where it explains the images (residual at most ``max_residual``) within
+    ``max_pose_change`` of the motion given; otherwise the images contradict the motion (``motion``
+    None).
+
+    ``through``: the frames between the two, nearest the current first, each with the current
+    camera's motion relative to it: the corners are tracked frame by frame through them (each
+    step a small change of scale, where one jump across many metres of looming would lose them)."""
+    corners = _corners(current, depth, camera, config)
+    if corners is None:
+        return RefinedMotion(motion, np.inf, 0, False, f'fewer than {config.min_inliers} corners within '
+                             f'{config.refine_max_depth:g} m: not checked')
+    pixels, good = _track(current, corners, [*through, (past, motion)], camera)[-1]
+    return _fit(corners, pixels, good, motion, camera, config)
+
+
+@dataclass(frozen=True, eq=False)
 class PastView:
     """A past set kept for depth from motion: its left image and pose (4x4 world from its camera)."""
 
@@ -394,8 +441,10 @@ class MotionStereo:
         self.config = config
         self._views: deque[PastView] = deque(maxlen=config.max_frames - 1)
         self._pose: npt.NDArray[np.float64] | None = None
-        #: The last set's pose refinement against the previous set (None: not refined).
+        #: The last set's pose refinement against the previous set (None: not refined), and the
+        #: checks of the views it matched (with refine_views).
         self.last_refinement: RefinedMotion | None = None
+        self.view_refinements: list[RefinedMotion] = []
 
     def reset(self) -> None:
         """Forget the past images: the next set starts a new history."""
@@ -410,6 +459,33 @@ class MotionStereo:
     @property
     def memory_bytes(self) -> int:
         return sum(view.image.nbytes for view in self._views)
+
+    def _motion_to(self, view: PastView) -> Motion:
+        assert self._pose is not None
+        relative = np.linalg.inv(self._pose) @ view.pose
+        return Motion(rotation=relative[:3, :3], translation=relative[:3, 3])
+
+    def _refine_views(self, image: Image, chosen: list[tuple[PastView, Motion]], camera: StereoCamera,
+                      depth: FloatMap) -> list[tuple[PastView, Motion]]:
+        """The motions to the chosen views checked against the images directly: the current
+        image's corners tracked once through every frame back to the oldest view (so the steps'
+        small errors do not add up over many metres), each view's pose fitted to its tracks. A view
+        the images contradict is left out (``view_refinements`` says why)."""
+        corners = _corners(image, depth, camera, self.config)
+        if corners is None:
+            return chosen
+        views = [view for view in self._views if view.camera == camera]
+        oldest = min(views.index(view) for view, _ in chosen)
+        chain = [(view, self._motion_to(view)) for view in reversed(views[oldest:])]
+        tracks = _track(image, corners, [(view.image, motion) for view, motion in chain], camera)
+        kept = []
+        for view, motion in chosen:
+            pixels, good = tracks[next(number for number, (other, _) in enumerate(chain) if other is view)]
+            refined = _fit(corners, pixels, good, motion, camera, self.config)
+            self.view_refinements.append(refined)
+            if refined.motion is not None:
+                kept.append((view, refined.motion))
+        return kept
 
     def _choose(self, camera: StereoCamera) -> list[tuple[PastView, Motion]]:
         """The views to match: the one farthest behind (by forward travel), and the one nearest to
@@ -450,6 +526,7 @@ class MotionStereo:
             raise ValueError(f'left {image.shape}, depth {stereo_depth.shape} and sigma {stereo_sigma.shape} must be '
                              f'the camera\'s ({camera.height}, {camera.width})')
         self.last_refinement = None
+        self.view_refinements = []
         if motion is None or self._pose is None:
             self.reset()
             self._pose = np.eye(4)
@@ -479,6 +556,8 @@ class MotionStereo:
                depth_range: tuple[float, float] | None) -> MotionFused:
         with np.errstate(invalid='ignore'):
             wanted = np.isfinite(stereo_depth) & (stereo_depth >= self.config.min_depth)
+        if self.config.refine_views:
+            chosen = self._refine_views(image, chosen, camera, stereo_depth)
         matches = [match_past_view(image, view.image, camera, motion, config=self.config, wanted=wanted)
                    for view, motion in chosen]
         found = [match for match in matches if match is not None]

@@ -97,8 +97,10 @@ def _drive(positions: list[float], stereo_error: float, *, config: MotionStereoC
     return motion_stereo, results
 
 
-def test_far_depth_moves_towards_the_truth_where_motion_and_stereo_agree() -> None:
-    _, results = _drive([0.0, 2.0, 4.0, 6.0, 8.0], stereo_error=1.5)
+@pytest.mark.parametrize('refine_views', [False, True])
+def test_far_depth_moves_towards_the_truth_where_motion_and_stereo_agree(refine_views: bool) -> None:
+    _, results = _drive([0.0, 2.0, 4.0, 6.0, 8.0], stereo_error=1.5,
+                        config=MotionStereoConfig(refine_views=refine_views))
     last = results[-1]
     truth = WALL - 8.0
     assert last.views == (8.0, 4.0)
