@@ -105,13 +105,18 @@ class DepthOverTime:
         depth, sigma = result.depth, result.scale_uncertainty
         depth_range = (result.min_depth, result.max_depth)
         moved, refinement = None, None
+        step = motion
         if self.motion_stereo is not None:
             moved = self.motion_stereo.update(_rgb8(left, result.camera), result.camera, motion, depth=depth,
                                               sigma=sigma, depth_range=depth_range)
             depth, sigma = moved.depth, moved.sigma
             refinement = self.motion_stereo.last_refinement
+            if refinement is not None:
+                # The filter moves its history by the checked motion too (None where the images
+                # contradict it: the history restarts rather than smear).
+                step = refinement.motion
         fused = None
         if self.fusion is not None:
-            fused = self.fusion.update(depth, sigma, result.camera, motion, depth_range=depth_range)
+            fused = self.fusion.update(depth, sigma, result.camera, step, depth_range=depth_range)
             depth, sigma = fused.depth, fused.sigma
         return TimedDepth(result=result, depth=depth, sigma=sigma, motion=moved, fused=fused, refinement=refinement)

@@ -18,7 +18,8 @@ How a past view is matched (``match_past_view``):
    matcher as the stereo hints.
 3. ``Z = -t_z / (exp(s) - 1)``, mapped back to the image. Its sigma comes from the geometry:
    ``sigma_Z = |dZ/ds| sigma_s``, with ``sigma_s`` the matcher's ``match_sigma`` in polar columns,
-   or in radial pixels where the polar image undersamples (``sigma_Z`` is then about
+   or in radial pixels where a column is narrower than a pixel (near the epipole, where the polar
+   image oversamples: a match is no finer than the image; ``sigma_Z`` is then about
    ``Z^2 sigma_px / (f B_eq)``).
 
 ``MotionStereo`` keeps the last frames' left images and their poses. Per set it matches the oldest
@@ -65,7 +66,8 @@ Image = npt.NDArray[np.uint8]
 class MotionStereoConfig:
     """Depth from motion's settings (validated once).
 
-    ``max_frames``: past left images kept (the history's memory: one image each). ``min_depth``:
+    ``max_frames``: the frames of history including the current one (``max_frames`` - 1 past left
+    images kept, one image each). ``min_depth``:
     motion is matched and fused only where stereo says at least this (m). ``search_depths``: the
     depth window each polar match searches, as multiples of ``min_depth`` (near end) and metres (far
     end). ``min_travel``: how far (m) a past view must be behind along the optical axis to be
@@ -254,7 +256,7 @@ def match_past_view(current: Image, past: Image, camera: StereoCamera, motion: M
     with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
         growth = np.expm1(log_shift)
         depth = travel / growth
-        # sigma_s: match_sigma polar columns, or radial pixels where a column is wider than a pixel.
+        # sigma_s: match_sigma polar columns, or radial pixels where a column is narrower than one.
         sigma_shift = config.match_sigma * np.maximum(1.0 / k_columns, 1.0 / np.maximum(radius, 1.0))
         sigma = travel * (growth + 1.0) / growth ** 2 * sigma_shift
         valid = np.isfinite(depth) & (depth > 0) & (growth > 0)
@@ -367,11 +369,16 @@ def _fit(corners: _Corners, pixels: npt.NDArray[np.float32], good: npt.NDArray[n
         return float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - image_points[chosen]) ** 2, axis=1))))
 
     residual = rms(rvec, tvec)
+    if residual > config.max_residual:
+        # Not even the fit explains the corners (their stereo depths, or the tracking): no check.
+        return RefinedMotion(motion, residual, len(chosen), False, f'the fit\'s residual {residual:.2f} px > '
+                             f'{config.max_residual:g}: not checked')
     given_rvec = np.asarray(cv2.Rodrigues(past_from_current)[0], np.float64)
-    if rms(given_rvec, past_offset.reshape(3, 1)) <= residual + config.given_margin:
+    given_residual = rms(given_rvec, past_offset.reshape(3, 1))
+    if given_residual <= residual + config.given_margin:
         # The images confirm the motion given (within the fit's own noise): keep it rather than
         # the fit, whose error (the stereo depths' at the corners) would otherwise be added.
-        return RefinedMotion(motion, residual, len(chosen), False, '')
+        return RefinedMotion(motion, given_residual, len(chosen), False, '')
     rotation_past = np.asarray(cv2.Rodrigues(rvec)[0], np.float64)
     translation = (-rotation_past.T @ tvec).ravel()
     # The fit's direction and rotation, odometry's distance: the corners' stereo depths carry
@@ -382,8 +389,6 @@ def _fit(corners: _Corners, pixels: npt.NDArray[np.float32], good: npt.NDArray[n
     refined = Motion(rotation=rotation_past.T, translation=translation)
     turn = _rotation_degrees(refined.rotation @ motion.rotation.T)
     shift = float(np.linalg.norm(refined.translation - motion.translation))
-    if residual > config.max_residual:
-        return RefinedMotion(None, residual, len(chosen), False, f'residual {residual:.2f} px > {config.max_residual:g}')
     if turn > config.max_pose_change or shift > config.max_pose_change + 0.1 * motion.distance:
         return RefinedMotion(None, residual, len(chosen), False, f'the fit is {turn:.2f} deg and {shift:.2f} m from '
                              'the motion given')
@@ -401,10 +406,10 @@ def refine_motion(current: Image, past: Image, camera: StereoCamera, motion: Mot
     Levenberg-Marquardt on the inliers; its translation scaled to the length of the one given,
     whose distance odometry measures better than the far corners' stereo depths do). The motion
     given is kept where the images confirm it (its residual within ``given_margin`` of the fit's)
-    or cannot check it (too few corners or inliers: ``refined`` False, with the reason); the fit is
-    taken where it explains the images (residual at most ``max_residual``) within
-    ``max_pose_change`` of the motion given; otherwise the images contradict the motion (``motion``
-    None).
+    or cannot check it (too few corners or inliers, or a fit whose residual exceeds
+    ``max_residual``: ``refined`` False, with the reason); the fit is taken where it explains the
+    images better, within ``max_pose_change`` of the motion given; otherwise the images contradict
+    the motion (``motion`` None). ``residual``: that of the motion returned.
 
     ``through``: the frames between the two, nearest the current first, each with the current
     camera's motion relative to it: the corners are tracked frame by frame through them (each
@@ -433,9 +438,9 @@ def _as_matrix(motion: Motion) -> npt.NDArray[np.float64]:
 
 
 class MotionStereo:
-    """The past left images (at most ``config.max_frames``) and the matching of each new set against them.
+    """The past left images (at most ``config.max_frames`` - 1) and the matching of each new set against them.
 
-    Memory: one uint8 image per frame kept (881x400 RGB: 1.06 MB; 10 frames: 10.6 MB)."""
+    Memory: one uint8 image per frame kept (881x400 RGB: 1.06 MB; max_frames 10: 9.5 MB)."""
 
     def __init__(self, config: MotionStereoConfig = MotionStereoConfig()):
         self.config = config
@@ -458,7 +463,8 @@ class MotionStereo:
 
     @property
     def memory_bytes(self) -> int:
-        return sum(view.image.nbytes for view in self._views)
+        # A snapshot: the diagnostics read this from another thread while the worker appends.
+        return sum(view.image.nbytes for view in tuple(self._views))
 
     def _motion_to(self, view: PastView) -> Motion:
         assert self._pose is not None
@@ -564,6 +570,12 @@ class MotionStereo:
         if not found:
             nothing = np.zeros(stereo_depth.shape, bool)
             return MotionFused(stereo_depth.copy(), stereo_sigma.copy(), nothing, nothing.copy(), None, ())
+        if len(found) < 2:
+            # One view alone has nothing to check its matches against (wrong ones got through
+            # when it was tried): stereo's depth until a second view is there.
+            nothing = np.zeros(stereo_depth.shape, bool)
+            return MotionFused(stereo_depth.copy(), stereo_sigma.copy(), nothing, nothing.copy(),
+                               found[0].equivalent_baseline, ())
         first = found[0]
         motion_depth, motion_sigma = first.depth, first.sigma
         with np.errstate(invalid='ignore'):

@@ -98,6 +98,7 @@ _JUMP_NS = 1_000_000_000
 #: After a time jump, a message stamped more than this after the new timeline's newest (and no
 #: later than where the old one ended) is the old timeline's, arriving late.
 _LATE_NS = 250_000_000
+_LATE_SEC = 1.0        # ... for at most this long (wall time) after the jump
 
 
 class OdometryBuffer:
@@ -108,9 +109,10 @@ class OdometryBuffer:
         self._items: deque[tuple[int, Pose, float]] = deque()     # (stamp, pose, arrival: monotonic s)
         self._horizon = int(horizon_ns)
         self._lock = threading.Lock()
-        # After a time jump: (where the old timeline ended, the newest stamp of the new one) until
-        # the new timeline catches up (as the synchroniser's before_time_jump).
-        self._jumped: tuple[int, int] | None = None
+        # After a time jump: (where the old timeline ended, the newest stamp of the new one, when
+        # it was seen) until the new timeline catches up or a second passes (the synchroniser's
+        # before_time_jump): late messages of the old timeline come right after the jump.
+        self._jumped: tuple[int, int, float] | None = None
         self.dropped_late = 0         # old-timeline messages that arrived after a time jump
 
     def add(self, stamp_ns: int, pose: Pose, *, now: float | None = None) -> None:
@@ -122,14 +124,14 @@ class OdometryBuffer:
         item = (int(stamp_ns), np.asarray(pose, np.float64), arrival)
         with self._lock:
             if self._jumped is not None:
-                old_end, newest = self._jumped
-                if newest + _LATE_NS < stamp_ns <= old_end:
+                old_end, newest, since = self._jumped
+                if arrival - since <= _LATE_SEC and newest + _LATE_NS < stamp_ns <= old_end:
                     self.dropped_late += 1
                     return
                 newest = max(newest, int(stamp_ns))
-                self._jumped = None if newest >= old_end else (old_end, newest)
+                self._jumped = None if newest >= old_end or arrival - since > _LATE_SEC else (old_end, newest, since)
             if self._items and stamp_ns < self._items[-1][0] - _JUMP_NS:
-                self._jumped = (self._items[-1][0], int(stamp_ns))
+                self._jumped = (self._items[-1][0], int(stamp_ns), arrival)
                 self._items.clear()
             if self._items and stamp_ns < self._items[-1][0]:
                 stamps = [item[0] for item in self._items]
@@ -152,11 +154,13 @@ class OdometryBuffer:
         with self._lock:
             if not self._items:
                 return
+            if self._jumped is not None and arrival - self._jumped[2] <= _LATE_SEC:
+                return         # the odometry went back by itself just before: what it holds is the new pass's
             old_end = self._items[-1][0]
             kept = [item for item in self._items if arrival - item[2] <= recent_sec and item[0] <= stamp_ns + _LATE_NS]
             self._items = deque(kept)
             if old_end > stamp_ns:
-                self._jumped = (old_end, max([int(stamp_ns)] + [item[0] for item in kept]))
+                self._jumped = (old_end, max([int(stamp_ns)] + [item[0] for item in kept]), arrival)
 
     def pose_at(self, stamp_ns: int, *, max_age_ns: int) -> tuple[Pose | None, int | None]:
         """(pose at ``stamp_ns``, ns to the nearest message). Interpolated between the messages

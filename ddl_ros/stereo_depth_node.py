@@ -75,6 +75,7 @@ __all__ = ['StereoDepthNode', 'main']
 
 _THROTTLE_SEC = 5.0
 _STALL_SEC = 5.0      # s of arriving messages without a published set before the status says so
+_HINT_ALIVE_SEC = 1.0        # a hint topic silent for longer is not waited for
 #: s a failed adaptation step keeps the diagnostics at WARN (a later good step does not clear it sooner).
 _ADAPTATION_WARN_SEC = 60.0
 _MIN_SIDE = 16        # px: below this there is nothing to match
@@ -435,7 +436,7 @@ class _StereoDepth:
             stamp = stamp_ns(msg.header.stamp)
             jumps, stale = self.sync.time_jumps, self.sync.dropped['stale']
             stereo_set = self.sync.add(slot, stamp, msg)
-            if self.sync.dropped['stale'] != stale:
+            if self.sync.dropped['stale'] > stale:
                 self._warn_throttled(f'{slot} stamp {stamp * 1e-9:.3f} s is older than the last processed set: '
                                      'dropped as stale (a late message, or a second publisher)', key=f'stale:{slot}')
             if self.sync.time_jumps != jumps:
@@ -574,12 +575,18 @@ class _StereoDepth:
         fresh = {name: found[1] for name, found in nearest.items()
                  if found is not None and found[0] <= self._hints[name].tolerance_ns}
         waiting = [buffer for buffer in self._hints.values()
-                   if (newest := buffer.newest_stamp()) is not None and newest < stamp - buffer.tolerance_ns]
+                   if (newest := buffer.newest_stamp()) is not None and newest < stamp - buffer.tolerance_ns
+                   and (buffer.age() or 0.0) < _HINT_ALIVE_SEC]
         if not fresh and waiting and self._params['hint_wait_sec'] > 0:
-            # Hints come, all older than this set: its own may still be on its way (a LiDAR's sweep
-            # ends after the images). Wait for it a bounded time.
+            # Hints come (a topic that sent within the last second), all older than this set: its
+            # own may still be on its way (a LiDAR's sweep ends after the images). Wait for it a
+            # bounded time, looking at every such topic in turn.
             deadline = time.monotonic() + self._params['hint_wait_sec']
-            if any(buffer.wait_for(stamp, deadline - time.monotonic()) for buffer in waiting):
+            found = False
+            while not found and time.monotonic() < deadline:
+                found = any(buffer.wait_for(stamp, min(0.005, max(deadline - time.monotonic(), 0.0)))
+                            for buffer in waiting)
+            if found:
                 self.hints_late += 1
                 nearest = {name: buffer.nearest(stamp) for name, buffer in self._hints.items()}
                 fresh = {name: found[1] for name, found in nearest.items()
@@ -681,7 +688,7 @@ class _StereoDepth:
         # Input on some topics but none for 5 s on others (a CameraInfo that never arrives): no set
         # can complete, so say which topic is missing.
         stalled = self._stalled(now)
-        if stalled:
+        if stalled and level == DiagnosticStatus.OK:          # a more specific WARN stays
             level, message = DiagnosticStatus.WARN, stalled
             self._warn_throttled(message, key='stalled')
         silent = self.silent_topics(now)
@@ -707,14 +714,14 @@ class _StereoDepth:
     def _stalled(self, now: float, *, after_sec: float = _STALL_SEC) -> str:
         """Why messages keep arriving but no set was published for ``after_sec`` ('' when not so)."""
         published, stale = self.stats.published, self.sync.dropped['stale']
-        if self._progress is None or published != self._progress[0]:
-            self._progress = (published, stale, now)
+        arriving = bool(self._last_arrival) and now - max(self._last_arrival.values()) < 1.0
+        if self._progress is None or published != self._progress[0] or not arriving:
+            self._progress = (published, stale, now)      # a pause in the input is no stall
             return ''
         _, stale_then, since = self._progress
-        arriving = self._last_arrival and now - max(self._last_arrival.values()) < 1.0
-        if not arriving or now - since < after_sec:
+        if now - since < after_sec:
             return ''
-        if stale > stale_then:
+        if stale - stale_then >= len(self._topics):      # at least a whole set's messages
             return (f'every set for {now - since:.0f} s dropped as stale ({stale - stale_then} messages older than the '
                     f'last set published, the last {self.sync.last_stale_gap_ns * 1e-9:.2f} s behind): time went '
                     'back? (a replayed or looped bag, a restarted camera, a second publisher)')

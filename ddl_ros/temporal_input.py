@@ -89,12 +89,13 @@ class TemporalInput:
         self.tf_buffer: Any = None                # tf2_ros's, where it is importable
         self._tf_listener: Any = None
         self._parameter_mount = np.eye(4)
+        self._parameter_offset_ns = 0
 
     def rebuild(self, p: dict[str, Any]) -> None:
         """A new history for these parameters (activate, or a temporal.* change): one assignment, so
         the worker's next set sees the whole new state."""
         self.state = _state_from(p, self.odometry)
-        self.set_parameter_mount([float(v) for v in p['temporal.camera_pose']])
+        self.set_parameter_mount([float(v) for v in p['temporal.camera_pose']], p['temporal.time_offset_sec'])
 
     def update_tf_listener(self, p: dict[str, Any] | None) -> None:
         """Listen to TF only while a mode wants the camera's mount from it (``p`` None: stop)."""
@@ -110,16 +111,19 @@ class TemporalInput:
         self.child_frame = child_frame
         self.odometry.add(stamp_ns, pose)
 
-    def to_stamp(self, points: npt.NDArray[np.floating], from_ns: int, to_ns: int,
-                 *, max_age_ns: int = 100_000_000) -> npt.NDArray[np.float64] | None:
+    def to_stamp(self, points: npt.NDArray[np.floating], from_ns: int,
+                 to_ns: int) -> npt.NDArray[np.float64] | None:
         """(N, 3) points in the left optical frame at ``from_ns`` (a LiDAR's sweep) moved to where
         the camera is at ``to_ns`` (its images), by odometry; None where odometry has no pose at
         both stamps, or they are the same. The camera's mount: the last one used (TF or
         temporal.camera_pose)."""
         if from_ns == to_ns:
             return None
-        then, _ = self.odometry.pose_at(from_ns, max_age_ns=max_age_ns)
-        now, _ = self.odometry.pose_at(to_ns, max_age_ns=max_age_ns)
+        state = self.state
+        offset, max_age_ns = (state.source.time_offset_ns, state.source.max_age_ns) if state is not None \
+            else (self._parameter_offset_ns, 100_000_000)
+        then, _ = self.odometry.pose_at(from_ns + offset, max_age_ns=max_age_ns)
+        now, _ = self.odometry.pose_at(to_ns + offset, max_age_ns=max_age_ns)
         if then is None or now is None:
             return None
         mount = self._mount
@@ -134,14 +138,16 @@ class TemporalInput:
             return np.asarray(state.source.camera_in_base, np.float64)
         return self._parameter_mount
 
-    def set_parameter_mount(self, pose: list[float]) -> None:
-        """temporal.camera_pose, for moving hints while depth over time is off."""
+    def set_parameter_mount(self, pose: list[float], time_offset_sec: float = 0.0) -> None:
+        """temporal.camera_pose and time_offset_sec, for moving hints while depth over time is off."""
         self._parameter_mount = pose_matrix(pose[:3], pose[3:])
+        self._parameter_offset_ns = int(round(time_offset_sec * 1e9))
 
     def time_jumped(self, stamp_ns: int) -> None:
         """The images' time went back to ``stamp_ns``: the old timeline's odometry and the history go."""
-        self.odometry.time_jumped(stamp_ns)
         state = self.state
+        self.odometry.time_jumped(stamp_ns + (state.source.time_offset_ns if state is not None
+                                              else self._parameter_offset_ns))
         if state is not None:
             state.source.forget()
 

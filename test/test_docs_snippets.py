@@ -47,3 +47,14 @@ def test_the_model_card_gives_the_shipped_networks_parameter_counts() -> None:
         model, _ = load_checkpoint(weights / name)
         count = sum(parameter.numel() for parameter in model.parameters())
         assert f'{count:,} parameters' in card, (name, count)
+
+
+def test_the_readme_is_short_and_the_docs_speak_to_users() -> None:
+    """Issue 40: a README of 173 lines, and docs that read like project notes ("Short of the
+    issue's goals", "this session's CPU", "Disclosed: ...")."""
+    readme = (DOCS.parent / 'README.md').read_text()
+    assert len(readme.splitlines()) <= 120
+    for page in [DOCS.parent / 'README.md', *sorted(DOCS.glob('*.md'))]:
+        text = page.read_text()
+        for word in re.findall(r'\b(?:issues?|sessions?|disclosed)\b', text, flags=re.IGNORECASE):
+            raise AssertionError(f'{page.name} speaks of "{word}": write for the user')
