@@ -49,11 +49,28 @@ def test_steps_in_the_background_swap_weights_and_save(tmp_path: Path) -> None:
                           save_path=tmp_path / 'live.pt', save_period_sec=3600, metadata={'source': 'test'},
                           validate_every=3)
     try:
+        # Offering never waits on a step: with a step held inside (an event, not a stopwatch), an
+        # offer still returns (issue 42: each offer within 0.05 s failed on a loaded machine).
+        import threading
+        entered, release = threading.Event(), threading.Event()
+        real_step = live._step
+
+        def held_step(*pair) -> None:  # type: ignore[no-untyped-def]
+            entered.set()
+            release.wait(60)
+            real_step(*pair)
+        live._step = held_step  # type: ignore[method-assign]
+        live.offer(sample.left, sample.right, CAMERA)
+        assert entered.wait(60)
+        offered = threading.Thread(target=live.offer, args=(sample.left, sample.right, CAMERA))
+        offered.start()
+        offered.join(timeout=30)            # would hang while the step holds its lock, were it to wait
+        assert not offered.is_alive() and not release.is_set()
+        live._step = real_step  # type: ignore[method-assign]
+        release.set()
         deadline = time.monotonic() + 90
         while not swapped and time.monotonic() < deadline:
-            started = time.perf_counter()
             live.offer(sample.left, sample.right, CAMERA)
-            assert time.perf_counter() - started < 0.05        # offering never waits on a step
             time.sleep(0.05)
         assert live.steps >= 3 and swapped and live.kept == len(swapped) and live.errors == 0
         assert np.isfinite(live.held_out_error)

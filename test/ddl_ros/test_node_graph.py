@@ -127,10 +127,15 @@ def bad_sets():
 def test_bad_input_is_skipped_with_a_clear_log_and_the_next_good_pair_works(driver: Driver, node_process) -> None:
     process, log = node_process
     stamp = 2_000_000_000_000
-    for _description, make, _ in bad_sets():
-        for _ in range(2):                     # best effort: send twice
+    for _description, make, words in bad_sets():
+        # Best effort into a one-set mailbox: sent until the node has said why it skipped it (an
+        # event, not a pause: issue 42, twice 0.3 s apart was lost on a loaded machine).
+        before = log.read_text().count(words)
+        for _ in range(40):
             driver.publish(*make(stamp))
-            driver.wait_for(lambda: False, timeout=0.3)
+            if driver.wait_for(lambda words=words, before=before: log.read_text().count(words) > before, timeout=1.0):
+                break
+            stamp += 10_000
         stamp += 10_000
     # Missing CameraInfo, and images with wildly different stamps: never synchronised.
     left, right, _, _ = good_set(stamp)
