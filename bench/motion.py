@@ -182,8 +182,9 @@ def _render(first_seed: int, frames: int, estimator: DepthEstimator) -> list[Dri
 
 
 def _run(drive: Drive, name: str, config: MotionStereoConfig, *, noisy: bool,
-         seed: int) -> tuple[TimedDepth, tuple[int, int]]:
-    """The last frame's depth over time, and (refused, tried) pose refinements over the drive."""
+         seed: int) -> tuple[TimedDepth, tuple[int, int], int]:
+    """The last frame's depth over time, (refused, tried) pose refinements over the drive, and the
+    bytes of past images depth from motion holds at the end."""
     over_time = _over_time(name, config)
     timed = None
     refused = tried = 0
@@ -193,7 +194,8 @@ def _run(drive: Drive, name: str, config: MotionStereoConfig, *, noisy: bool,
             tried += 1
             refused += timed.refinement.motion is None
     assert timed is not None
-    return timed, (refused, tried)
+    held = 0 if over_time.motion_stereo is None else over_time.motion_stereo.memory_bytes
+    return timed, (refused, tried), held
 
 
 def _print_tables(tally: Tally, drives: list[Drive], odometry: str) -> None:
@@ -237,14 +239,14 @@ def main() -> int:
         single = drive.results[-1].depth
         for odometry in ('exact', 'noisy'):
             outcomes = {name: _run(drive, name, config, noisy=odometry == 'noisy', seed=number) for name in METHODS}
-            runs = {name: timed for name, (timed, _) in outcomes.items()}
-            best, refusals = outcomes['motion+fusion']
+            runs = {name: timed for name, (timed, _, _) in outcomes.items()}
+            best, refusals, held = outcomes['motion+fusion']
             # Every method's far pixels split by the same map: depth from motion's longest view's B_eq.
             baseline = None if best.motion is None else best.motion.equivalent_baseline
             for name, timed in runs.items():
                 for prefix in ((drive.label, odometry, name), ('all', odometry, name)):
                     _score(tally, prefix, timed.depth, drive, single, baseline)
-            memory = max(memory, sum(view.nbytes for view in drive.images[:-1][-9:]))
+            memory = max(memory, held)
             print(f'{drive.label}, {odometry} odometry: depth from motion improved {best.motion_share:.1%} of the '
                   f'pixels; views (m behind) {tuple(round(view, 2) for view in best.motion.views) if best.motion else ()}'
                   f'; median B_eq beyond 40 m {best.median_equivalent_baseline():.2f} m; refused pose refinements '
@@ -282,7 +284,7 @@ def main() -> int:
             sgbm_times.append(time.perf_counter() - started)
     step, reference = statistics.median(step_times), statistics.median(sgbm_times)
     print(f'\nstep (depth from motion + the filter): {1000 * step:.0f} ms median, SGBM-128 {1000 * reference:.0f} ms: '
-          f'{step / reference:.2f}x ({args.threads} threads); the history of {args.frames - 1} past images: '
+          f'{step / reference:.2f}x ({args.threads} threads); the past images depth from motion holds: '
           f'{memory / 2 ** 20:.1f} MiB')
     return 0
 

@@ -51,8 +51,10 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from ddl_core.baselines import sgbm_disparity
 from ddl_core.errors import ConfigError
 from ddl_core.geometry import StereoCamera
+from ddl_core.search_window import SearchWindow
 from ddl_core.temporal import Motion, fuse_inverse_depth
 
 __all__ = ['MotionDepth', 'MotionFused', 'MotionStereo', 'MotionStereoConfig', 'PastView', 'RefinedMotion',
@@ -150,10 +152,6 @@ class MotionFused:
     views: tuple[float, ...]     # the travels (m) of the views matched; () when none was
 
 
-def _intrinsics(camera: StereoCamera) -> npt.NDArray[np.float64]:
-    return np.array([[camera.fx, 0.0, camera.cx_left], [0.0, camera.fy, camera.cy], [0.0, 0.0, 1.0]])
-
-
 @dataclass(frozen=True)
 class _PolarGrid:
     """Log-polar sampling about an epipole: forward maps (angles, columns) and the image's back maps."""
@@ -188,17 +186,6 @@ def _polar_grid(width: int, height: int, epipole_x: float, epipole_y: float, col
                       pixel_radius.astype(np.float32))
 
 
-def _sgbm(left: Image, right: Image, min_disparity: int, num_disparities: int, block_size: int) -> FloatMap:
-    channels = left.shape[2] if left.ndim == 3 else 1
-    matcher = cv2.StereoSGBM.create(
-        minDisparity=min_disparity, numDisparities=num_disparities, blockSize=block_size,
-        P1=8 * channels * block_size ** 2, P2=32 * channels * block_size ** 2, disp12MaxDiff=1,
-        uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    fixed_point = matcher.compute(np.ascontiguousarray(left), np.ascontiguousarray(right))
-    return np.where(fixed_point > (min_disparity - 1) * 16, fixed_point.astype(np.float32) / 16.0,
-                    np.float32(np.nan)).astype(np.float32)
-
-
 def match_past_view(current: Image, past: Image, camera: StereoCamera, motion: Motion, *,
                     config: MotionStereoConfig = MotionStereoConfig(),
                     wanted: npt.NDArray[np.bool_] | None = None) -> MotionDepth | None:
@@ -230,7 +217,7 @@ def match_past_view(current: Image, past: Image, camera: StereoCamera, motion: M
         rows = np.arange(max(int(seen[0]) - margin, 0), min(int(seen[-1]) + margin + 1, config.angles))
     x, y, inside = grid.x[rows], grid.y[rows], grid.inside[rows]
     polar_current = cv2.remap(current, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    k = _intrinsics(camera)
+    k = camera.projection_left()[:, :3]
     if np.allclose(rotation, np.eye(3), atol=1e-9):
         past_x, past_y = x, y
     else:     # derotated: the past pixel of each current-orientation ray, K R^T K^-1
@@ -243,9 +230,12 @@ def match_past_view(current: Image, past: Image, camera: StereoCamera, motion: M
     near, far = config.search_near * config.min_depth, config.search_far
     low, high = np.log1p(travel / far) * k_columns, np.log1p(travel / near) * k_columns
     min_disparity = int(np.floor(low))
-    num_disparities = max(16, int(np.ceil((high - min_disparity) / 16.0)) * 16)
-    shift = _sgbm(np.asarray(polar_current, np.uint8), np.asarray(polar_past, np.uint8), min_disparity,
-                  num_disparities, config.block_size)
+    window = SearchWindow(min_disparity, max(16, int(np.ceil((high - min_disparity) / 16.0)) * 16), x.shape[1])
+    if not window.fits(pad=False):
+        return None         # a polar image too narrow for these shifts (a tiny image, a long travel)
+    # The stereo hints' matcher (3-way, colour), unpadded: the first columns are the epipole's, no parallax.
+    shift = sgbm_disparity(np.asarray(polar_current, np.uint8), np.asarray(polar_past, np.uint8), window,
+                           block_size=config.block_size, pad=False)
     shift[~inside] = np.nan
     full = np.full((config.angles, shift.shape[1]), np.nan, np.float32)
     full[rows] = shift
@@ -344,14 +334,15 @@ def _fit(corners: _Corners, pixels: npt.NDArray[np.float32], good: npt.NDArray[n
     if good.sum() < config.min_inliers:
         return RefinedMotion(motion, np.inf, int(good.sum()), False, f'{int(good.sum())} corners tracked, fewer '
                              f'than {config.min_inliers}: not checked')
-    k = _intrinsics(camera)
+    k = camera.projection_left()[:, :3]
     object_points = np.ascontiguousarray(corners.points[good], np.float64)
     image_points = np.ascontiguousarray(pixels[good], np.float64)
     past_from_current = motion.rotation.T
     past_offset = -motion.rotation.T @ motion.translation
-    rvec = np.asarray(cv2.Rodrigues(past_from_current)[0], np.float64)
-    tvec = past_offset.reshape(3, 1).copy()
-    ok, rvec_found, tvec_found, inliers = cv2.solvePnPRansac(object_points, image_points, k, None, rvec, tvec,
+    given_rvec = np.asarray(cv2.Rodrigues(past_from_current)[0], np.float64)
+    given_tvec = past_offset.reshape(3, 1)
+    ok, rvec_found, tvec_found, inliers = cv2.solvePnPRansac(object_points, image_points, k, None, given_rvec.copy(),
+                                                             given_tvec.copy(),
                                                              useExtrinsicGuess=True, iterationsCount=100,
                                                              reprojectionError=1.0, confidence=0.999,
                                                              flags=cv2.SOLVEPNP_ITERATIVE)
@@ -373,8 +364,7 @@ def _fit(corners: _Corners, pixels: npt.NDArray[np.float32], good: npt.NDArray[n
         # Not even the fit explains the corners (their stereo depths, or the tracking): no check.
         return RefinedMotion(motion, residual, len(chosen), False, f'the fit\'s residual {residual:.2f} px > '
                              f'{config.max_residual:g}: not checked')
-    given_rvec = np.asarray(cv2.Rodrigues(past_from_current)[0], np.float64)
-    given_residual = rms(given_rvec, past_offset.reshape(3, 1))
+    given_residual = rms(given_rvec, given_tvec)
     if given_residual <= residual + config.given_margin:
         # The images confirm the motion given (within the fit's own noise): keep it rather than
         # the fit, whose error (the stereo depths' at the corners) would otherwise be added.
@@ -431,6 +421,12 @@ class PastView:
     pose: npt.NDArray[np.float64]
 
 
+def _unchanged(depth: FloatMap, sigma: FloatMap, baseline: FloatMap | None = None) -> MotionFused:
+    """Stereo's own depth: no view matched (or one alone), nothing improved."""
+    nothing = np.zeros(depth.shape, bool)
+    return MotionFused(depth.copy(), sigma.copy(), nothing, nothing.copy(), baseline, ())
+
+
 def _as_matrix(motion: Motion) -> npt.NDArray[np.float64]:
     matrix = np.eye(4)
     matrix[:3, :3], matrix[:3, 3] = motion.rotation, motion.translation
@@ -481,12 +477,11 @@ class MotionStereo:
         if corners is None:
             return chosen
         views = [view for view in self._views if view.camera == camera]
-        oldest = min(views.index(view) for view, _ in chosen)
-        chain = [(view, self._motion_to(view)) for view in reversed(views[oldest:])]
-        tracks = _track(image, corners, [(view.image, motion) for view, motion in chain], camera)
+        chain = list(reversed(views[min(views.index(view) for view, _ in chosen):]))     # nearest first
+        tracks = _track(image, corners, [(view.image, self._motion_to(view)) for view in chain], camera)
         kept = []
         for view, motion in chosen:
-            pixels, good = tracks[next(number for number, (other, _) in enumerate(chain) if other is view)]
+            pixels, good = tracks[chain.index(view)]
             refined = _fit(corners, pixels, good, motion, camera, self.config)
             self.view_refinements.append(refined)
             if refined.motion is not None:
@@ -496,14 +491,11 @@ class MotionStereo:
     def _choose(self, camera: StereoCamera) -> list[tuple[PastView, Motion]]:
         """The views to match: the one farthest behind (by forward travel), and the one nearest to
         ``second_view`` of its travel; each at least ``min_travel`` behind."""
-        assert self._pose is not None
-        current_from_world = np.linalg.inv(self._pose)
         candidates = []
         for view in self._views:
             if view.camera != camera:
                 continue
-            relative = current_from_world @ view.pose
-            motion = Motion(rotation=relative[:3, :3], translation=relative[:3, 3])
+            motion = self._motion_to(view)
             travel = -float(motion.translation[2])
             if travel >= self.config.min_travel:
                 candidates.append((travel, view, motion))
@@ -549,12 +541,11 @@ class MotionStereo:
                 else:
                     motion = self.last_refinement.motion
             self._pose = self._pose @ np.linalg.inv(_as_matrix(motion))
-        nothing = np.zeros(stereo_depth.shape, bool)
-        result = MotionFused(stereo_depth.copy(), stereo_sigma.copy(), nothing, nothing.copy(), None, ())
         chosen = self._choose(camera)
-        if chosen:
-            result = self._fused(image, camera, chosen, stereo_depth, stereo_sigma, depth_range)
-        self._views.append(PastView(image, camera, self._pose.copy()))
+        result = self._fused(image, camera, chosen, stereo_depth, stereo_sigma, depth_range) if chosen \
+            else _unchanged(stereo_depth, stereo_sigma)
+        # A copy: a caller may reuse its image buffer for the next set.
+        self._views.append(PastView(image.copy(), camera, self._pose.copy()))
         return result
 
     def _fused(self, image: Image, camera: StereoCamera, chosen: list[tuple[PastView, Motion]],
@@ -567,30 +558,16 @@ class MotionStereo:
         matches = [match_past_view(image, view.image, camera, motion, config=self.config, wanted=wanted)
                    for view, motion in chosen]
         found = [match for match in matches if match is not None]
-        if not found:
-            nothing = np.zeros(stereo_depth.shape, bool)
-            return MotionFused(stereo_depth.copy(), stereo_sigma.copy(), nothing, nothing.copy(), None, ())
         if len(found) < 2:
             # One view alone has nothing to check its matches against (wrong ones got through
             # when it was tried): stereo's depth until a second view is there.
-            nothing = np.zeros(stereo_depth.shape, bool)
-            return MotionFused(stereo_depth.copy(), stereo_sigma.copy(), nothing, nothing.copy(),
-                               found[0].equivalent_baseline, ())
-        first = found[0]
-        motion_depth, motion_sigma = first.depth, first.sigma
+            return _unchanged(stereo_depth, stereo_sigma, found[0].equivalent_baseline if found else None)
+        first, second = found[0], found[1]
+        # The two views by inverse variance in inverse depth, where they agree within ``agreement``.
+        motion_depth, motion_sigma, both = fuse_inverse_depth(first.depth, first.sigma, second.depth, second.sigma,
+                                                              gate=np.inf)
         with np.errstate(invalid='ignore'):
-            keep = wanted & np.isfinite(motion_depth)
-            if len(found) > 1:
-                second = found[1]
-                keep &= np.abs(second.depth - motion_depth) < self.config.agreement * motion_depth
-                # The two views by inverse variance in inverse depth (sigma / Z^2 there).
-                w1 = (motion_depth ** 2 / motion_sigma) ** 2
-                w2 = (second.depth ** 2 / second.sigma) ** 2
-                inverse = (w1 / motion_depth + w2 / second.depth) / (w1 + w2)
-                combined = 1.0 / inverse
-                combined_sigma = combined ** 2 / np.sqrt(w1 + w2)
-                motion_depth = np.where(keep, combined, np.nan).astype(np.float32)
-                motion_sigma = np.where(keep, combined_sigma, np.nan).astype(np.float32)
+            keep = wanted & both & (np.abs(second.depth - first.depth) < self.config.agreement * first.depth)
             if depth_range is not None:
                 keep &= (motion_depth >= depth_range[0]) & (motion_depth <= depth_range[1])
         offered = np.where(keep, motion_depth, np.float32(np.nan)).astype(np.float32)

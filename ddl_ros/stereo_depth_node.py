@@ -571,9 +571,13 @@ class _StereoDepth:
         A hint that does not fit (size, frame, encoding) is a throttled error and the set runs
         without hints: never a guess at a transform.
         """
-        nearest = {name: buffer.nearest(stamp) for name, buffer in self._hints.items()}
-        fresh = {name: found[1] for name, found in nearest.items()
-                 if found is not None and found[0] <= self._hints[name].tolerance_ns}
+        def look() -> tuple[dict[str, tuple[int, Any] | None], dict[str, Any]]:
+            """Each topic's nearest hint, and those within their tolerance."""
+            nearest = {name: buffer.nearest(stamp) for name, buffer in self._hints.items()}
+            return nearest, {name: hit[1] for name, hit in nearest.items()
+                             if hit is not None and hit[0] <= self._hints[name].tolerance_ns}
+
+        nearest, fresh = look()
         waiting = [buffer for buffer in self._hints.values()
                    if (newest := buffer.newest_stamp()) is not None and newest < stamp - buffer.tolerance_ns
                    and (buffer.age() or 0.0) < _HINT_ALIVE_SEC]
@@ -582,15 +586,13 @@ class _StereoDepth:
             # own may still be on its way (a LiDAR's sweep ends after the images). Wait for it a
             # bounded time, looking at every such topic in turn.
             deadline = time.monotonic() + self._params['hint_wait_sec']
-            found = False
-            while not found and time.monotonic() < deadline:
-                found = any(buffer.wait_for(stamp, min(0.005, max(deadline - time.monotonic(), 0.0)))
-                            for buffer in waiting)
-            if found:
+            arrived = False
+            while not arrived and time.monotonic() < deadline:
+                arrived = any(buffer.wait_for(stamp, min(0.005, max(deadline - time.monotonic(), 0.0)))
+                              for buffer in waiting)
+            if arrived:
                 self.hints_late += 1
-                nearest = {name: buffer.nearest(stamp) for name, buffer in self._hints.items()}
-                fresh = {name: found[1] for name, found in nearest.items()
-                         if found is not None and found[0] <= self._hints[name].tolerance_ns}
+                nearest, fresh = look()
         depth_msg = fresh.get('depth')
         points_msg = None if depth_msg is not None else fresh.get('points')
         gaps = [found[0] for found in nearest.values() if found is not None]
