@@ -6,7 +6,7 @@
     checkpoint: ""              # DDL-Net checkpoint path; "" = the shipped ddl_core/weights/ddlnet_fast.pt
     onnx_model: ""              # exported model (ddl-export) to run with onnxruntime instead; "" = PyTorch
     device: cpu                 # torch device: cpu, cuda, cuda:1 ...
-    num_threads: 0              # torch CPU threads; 0 = torch default (all cores)
+    num_threads: 0              # CPU threads (torch, OpenCV); 0 = measured, again when frame times jump
     memory_format: auto         # channels_last, contiguous (NCHW) or auto: measured on the first 6 sets
     # Speed for accuracy (changeable at run time): fast, balanced or accurate. The mode sets
     # input_scale, guidance_phases and guidance_full_size_disparities; one of them given here

@@ -16,6 +16,7 @@ from ddl_core.baselines import sgbm_depth
 from ddl_core.cli import run_command
 from ddl_core.data.datasets import StereoFrames
 from ddl_core.data.sources import SOURCE_FIELDS, missing_fields, open_frames
+from ddl_core.depth_modes import DEFAULT_DEPTH_MODE, DEPTH_MODES
 from ddl_core.geometry import StereoCamera
 from ddl_core.inference import DepthEstimator
 from ddl_core.metrics import format_pmae_table
@@ -55,6 +56,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--sheets', type=int, default=3, help='figure sheets for the first N frames (0: none)')
     parser.add_argument('--no-sgbm', action='store_true', help='skip the OpenCV SGBM reference row')
     parser.add_argument('--threads', type=int, default=None)
+    parser.add_argument('--depth-mode', choices=tuple(DEPTH_MODES), default=DEFAULT_DEPTH_MODE,
+                        help="the estimator's depth mode (default: the node's); accurate: the network at full size")
     parser.add_argument('--out', type=Path, default=Path('out/eval'))
     return parser
 
@@ -69,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f'--kind {args.kind} needs {flags}')     # one line, exit 2
 
     def body() -> None:
-        estimators = [DepthEstimator.from_checkpoint(path, num_threads=args.threads) for path in args.checkpoint]
+        estimators = [DepthEstimator.from_checkpoint(path, num_threads=args.threads, depth_mode=args.depth_mode)
+                      for path in args.checkpoint]
         estimator = estimators[0]
         frames = _frames(args)
         methods: dict[str, Predictor] = {}

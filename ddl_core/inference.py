@@ -22,6 +22,7 @@ from ddl_core.model import DDLNet, DepthNetwork
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.model.planes import make_depth_planes
 from ddl_core.postprocess import PostProcessing, no_estimate_mask
+from ddl_core.threads import ThreadChooser
 
 __all__ = ['NODE_DEFAULTS', 'PRECISE_SUBPIXEL_RADIUS', 'DepthEstimator', 'DepthResult', 'DepthSettings',
            'PostProcessing', 'as_rgb_float', 'no_estimate_mask']
@@ -123,6 +124,10 @@ class DepthEstimator:
     checkpoint's cost-volume defaults. ``compile=True`` wraps the network in ``torch.compile``.
     ``memory_format``: ``channels_last`` (default), ``contiguous`` (NCHW) or ``auto`` (the first
     frames alternate, then the faster stays: ``ddl_core.memory_format``; ``memory_format_in_use``).
+    ``num_threads``: the CPU threads of torch and OpenCV for each ``predict``; None (the default):
+    measured on the frames, the fastest of all the cores available down to one, and measured again
+    when frame times jump (another process took a core: ``ddl_core.threads``; ``threads_in_use``).
+    Both pools are process-wide: the count is set at the start of each ``predict``.
     ``guidance`` says where depth hints come from: ``none``; ``sgbm`` (``ddl_core.guidance.sgbm_hints``
     on the same pair, matched at ``hint_scale`` of the size); ``topic`` (only those passed to
     ``predict``); ``sgbm+topic`` (those passed, SGBM's where they have none). A guided checkpoint
@@ -180,10 +185,11 @@ class DepthEstimator:
             num_planes=int(config.num_planes if num_planes is None else num_planes),
             output_resolution=output_resolution, post=(post or PostProcessing()).replace(**changes),
             input_scale=1.0 if input_scale is _KEEP else float(input_scale))  # type: ignore[arg-type]
-        if num_threads is not None:
-            if num_threads < 1:
-                raise ValueError(f'num_threads must be >= 1, got {num_threads}')
-            torch.set_num_threads(num_threads)
+        if num_threads is not None and num_threads < 1:
+            raise ValueError(f'num_threads must be >= 1 (or None: measured), got {num_threads}')
+        #: The CPU threads each predict runs with (``ddl_core.threads``: fixed, or measured).
+        self.threads = ThreadChooser(num_threads)
+        self._threads_settings: DepthSettings | None = None
         self.device = torch.device(device)
         self.model: DepthNetwork
         #: The memory format the network runs in (``ddl_core.memory_format``; ``auto``: measured on
@@ -245,7 +251,9 @@ class DepthEstimator:
         network sees, e.g. ``--width 441 --height 200`` for ``balanced`` at 881x400)."""
         from ddl_core.onnx_backend import OnnxDDLNet  # onnxruntime is optional
         network = OnnxDDLNet(path, num_threads=num_threads)
-        return cls(network, depth_mode=depth_mode, **options)  # type: ignore[arg-type]
+        # onnxruntime's own threads are fixed when its session starts; torch's and OpenCV's (the
+        # hints, the post-processing) follow num_threads, measured where it is None.
+        return cls(network, depth_mode=depth_mode, num_threads=num_threads, **options)  # type: ignore[arg-type]
 
     def load_weights(self, model: DDLNet) -> None:
         """Run ``model``'s current weights from the next ``predict`` on (e.g. after adapting it);
@@ -268,6 +276,27 @@ class DepthEstimator:
     @property
     def memory_format_in_use(self) -> str:
         return self.formats.in_use
+
+    @property
+    def threads_in_use(self) -> str:
+        """The CPU threads: '2' (fixed), 'auto: 1' (measured), or 'auto (measuring)'."""
+        return self.threads.in_use
+
+    def _set_threads(self, settings: DepthSettings) -> int:
+        """The thread count for this predict, set in torch and OpenCV."""
+        if settings is not self._threads_settings:
+            if self._threads_settings is not None:
+                self.threads.reset('settings changed')      # another mode: another amount of work per frame
+            self._threads_settings = settings
+        # While the memory format is measured, the threads stay put (one thing measured at a time).
+        count = self.threads.next() if self.formats.chosen is not None else self.threads.candidates[0]
+        if self.threads.fixed is not None:
+            count = self.threads.fixed
+        if torch.get_num_threads() != count:
+            torch.set_num_threads(count)
+        if cv2.getNumThreads() != count:
+            cv2.setNumThreads(count)
+        return count
 
     def network_camera(self, camera: StereoCamera, settings: DepthSettings | None = None) -> StereoCamera:
         """The camera of the images the network sees (after ``input_scale``)."""
@@ -322,6 +351,16 @@ class DepthEstimator:
         makes its own; ``sgbm+topic`` makes its own and takes the given ones where they have a hint.
         """
         settings = self.settings          # read once: a swap mid-frame takes effect from the next frame
+        threads = self._set_threads(settings)
+        measured = self.formats.chosen is not None
+        started = time.perf_counter()
+        result = self._predict(left, right, camera, hints, settings)
+        if measured:
+            self.threads.record(threads, time.perf_counter() - started)
+        return result
+
+    def _predict(self, left: npt.NDArray[np.generic], right: npt.NDArray[np.generic], camera: StereoCamera,
+                 hints: Hints | npt.ArrayLike | None, settings: DepthSettings) -> DepthResult:
         post = settings.post
         left_arr, right_arr = _checked_pair(left, right, camera)
         if hints is not None and not isinstance(hints, Hints):

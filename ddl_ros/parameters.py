@@ -67,7 +67,8 @@ _TABLE: dict[str, tuple[Any, str, bool, ValueRange | None]] = {
     'onnx_model': ('', "exported ONNX model (ddl-export) run with onnxruntime instead of checkpoint; '' = off",
                    True, None),
     'device': ('cpu', "torch device, e.g. 'cpu' or 'cuda'", True, None),
-    'num_threads': (0, 'torch CPU threads (0 = torch default)', True, _int_range(0, 256)),
+    'num_threads': (0, 'CPU threads of torch and OpenCV (0 = measured: the fastest from the cores available down '
+                       'to 1, measured again when frame times jump; ddl_core.threads)', True, _int_range(0, 256)),
     'memory_format': ('auto', "the network's memory format: 'channels_last', 'contiguous' (NCHW) or 'auto' "
                       '(the first 6 sets alternate, then the faster on this CPU stays; ddl_core.memory_format)',
                       True, None),

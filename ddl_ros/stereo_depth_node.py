@@ -73,6 +73,7 @@ from ddl_ros.temporal_input import TemporalInput
 
 __all__ = ['StereoDepthNode', 'main']
 
+_FRAME_TIME_WARN_SEC = 30.0     # the status says a jump in frame time this long
 _THROTTLE_SEC = 5.0
 _STALL_SEC = 5.0      # s of arriving messages without a published set before the status says so
 _HINT_ALIVE_SEC = 1.0        # a hint topic silent for longer is not waited for
@@ -266,6 +267,9 @@ class _StereoDepth:
         self.hints_stale = 0
         self.hints_late = 0                # sets whose hint came after them, within hint_wait_sec
         self.hints_moved = 0               # clouds moved to their images' stamp by odometry
+        self.frame_time_jumps = 0          # re-measurements of the thread count started by slower frames
+        self._frame_time_jump: tuple[float, str] | None = None
+        self._threads_logged: int | None = None
         self.last_hint_density = 0.0
         self.last_hint_completed = 0.0        # the share of pixels whose depth came from, or was fused with, the topic's hints
         self.last_hint_outliers = 0
@@ -518,12 +522,15 @@ class _StereoDepth:
         hints = self._topic_hints(stereo_set.stamp, left_msg.header.frame_id, camera) \
             if self.estimator.guidance_mode() in ('topic', 'sgbm+topic') else None
         settled = self.estimator.formats.chosen
+        threads = self.estimator.threads
+        threads_before, measurements_before = threads.chosen, threads.measurements
         result = self.estimator.predict(left, right, camera, hints=hints)
         depth, uncertainty = self.temporal.step(result, left, stereo_set.stamp, left_msg.header.frame_id)
         if settled is None and self.estimator.formats.chosen is not None:      # once, when auto decides
             self.get_logger().info(f'memory format: {self.estimator.formats.chosen} (network ms on this CPU: '
                                    + ', '.join(f'{name} {seconds * 1000:.0f}' for name, seconds
                                                in self.estimator.formats.medians().items()) + ')')
+        self._say_threads(threads_before, measurements_before)
         self.last_hint_density = result.hint_density
         self.last_hint_completed = 0.0 if result.completed is None else float(result.completed.mean())
         self.last_hint_outliers = result.hint_outliers
@@ -639,6 +646,23 @@ class _StereoDepth:
         if self._due(key):
             self.get_logger().warning(text)
 
+    def _say_threads(self, chosen_before: int | None, measurements_before: int) -> None:
+        """Log the measured thread count when it is chosen, and a jump in frame time that starts a
+        new measurement (another process on the cores)."""
+        threads = self.estimator.threads
+        if threads.measurements != measurements_before and threads.reason.startswith('frame time'):
+            self.frame_time_jumps += 1
+            self._frame_time_jump = (time.monotonic(), threads.reason.replace('frame time x', 'frame time rose ') + 'x')
+            self._warn_throttled(f'{threads.reason.replace("frame time x", "frame time rose ")}x (another process '
+                                 f'on the cores?): measuring the thread count again', key='frame_time_jump')
+        if threads.chosen is not None and (threads.chosen != chosen_before or threads.measurements != measurements_before):
+            if threads.chosen != self._threads_logged:
+                self._threads_logged = threads.chosen
+                self.get_logger().info(f'threads: {threads.chosen} of {threads.candidates[0]} cores (ms a set: '
+                                       + ', '.join(f'{count} threads {seconds * 1000:.0f}' for count, seconds
+                                                   in threads.medians().items() if seconds == seconds)
+                                       + f'; measured because: {threads.reason})')
+
     def _due(self, key: str) -> bool:
         now = time.monotonic()
         if now - self._last_logged.get(key, -math.inf) < _THROTTLE_SEC:
@@ -661,6 +685,8 @@ class _StereoDepth:
                        f'{name}={self._params[name]}' for name in sorted(self._explicit)) or 'none'),
                    KeyValue(key='guidance', value=self.estimator.guidance_mode()),
                    KeyValue(key='memory_format', value=self.estimator.memory_format_in_use),
+                   KeyValue(key='threads', value=self.estimator.threads_in_use),
+                   KeyValue(key='frame_time_jumps', value=str(self.frame_time_jumps)),
                    KeyValue(key='hint_density', value=f'{self.last_hint_density:.3f}'),
                    KeyValue(key='hint_age_sec', value=f'{min(ages):.2f}' if ages else 'none'),
                    KeyValue(key='hints_missing', value=str(self.hints_missing)),
@@ -689,6 +715,11 @@ class _StereoDepth:
                        + (f'; {message}' if message != 'ok' else ''))
         # Input on some topics but none for 5 s on others (a CameraInfo that never arrives): no set
         # can complete, so say which topic is missing.
+        if self._frame_time_jump is not None and now - self._frame_time_jump[0] < _FRAME_TIME_WARN_SEC \
+                and level == DiagnosticStatus.OK:
+            level = DiagnosticStatus.WARN
+            message = (f'{self._frame_time_jump[1]} {now - self._frame_time_jump[0]:.0f} s ago (another process on '
+                       f'the cores?); threads now {self.estimator.threads_in_use}')
         stalled = self._stalled(now)
         if stalled and level == DiagnosticStatus.OK:          # a more specific WARN stays
             level, message = DiagnosticStatus.WARN, stalled
