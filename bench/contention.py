@@ -7,10 +7,11 @@ Conditions: idle; another process busy on one core at the same priority; the sam
 higher priority than ours (ours at nice 10: a driver, a planner or a build beside the node). Each
 condition runs in a fresh process (``nice`` only goes up), which times, per mode, the library's
 ``DepthEstimator.from_checkpoint(depth_mode=...)`` on a rendered 881x400 pair (1-80 m), each frame
-followed by SGBM-128 (3-way, grey, 128 disparities, unpadded) on the same pair:
+followed by SGBM-128 (3-way, grey, 128 disparities, unpadded, OpenCV's default threads: one per
+core) on the same pair:
 
 - ``auto``: the default (``num_threads`` None: measured, ``ddl_core.threads``); its median over
-  the last 5 frames, after it has chosen, and the frames it took to choose;
+  the last 8 frames, after it has chosen, and the frames it took to choose;
 - ``all cores``: ``num_threads`` = the cores available (what torch does by default, and the node's
   ``num_threads: 0`` did before), median of its frames after the first.
 
@@ -58,24 +59,25 @@ def _child(modes: list[str], frames: int, nice: int) -> None:
                 times.append(time.perf_counter() - started)
                 if chosen_at is None and estimator.threads.chosen is not None:
                     chosen_at = index + 1
+                cv2.setNumThreads(cores)        # SGBM at OpenCV's default, whatever the estimator chose
                 started = time.perf_counter()
                 sgbm_disparity(grey[0], grey[1], window, pad=False)
                 sgbm_times.append(time.perf_counter() - started)
-            kept = times[-5:] if label == 'auto' else times[1:]
+            kept = times[-8:] if label == 'auto' else times[1:]
             results[f'{mode}, {label}'] = {'ms': 1000 * statistics.median(kept), 'threads': estimator.threads_in_use,
                                            'chosen_after': chosen_at or 0, 'first_ms': 1000 * sum(times[:6])}
-    results['SGBM-128'] = {'ms': 1000 * statistics.median(sgbm_times), 'threads': str(cv2.getNumThreads())}
+    results['SGBM-128'] = {'ms': 1000 * statistics.median(sgbm_times), 'threads': str(cores)}
     print(json.dumps(results))
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--modes', nargs='+', default=['fast', 'balanced', 'accurate'])
-    parser.add_argument('--frames', type=int, default=12, help='frames per mode with auto (at least 8)')
+    parser.add_argument('--frames', type=int, default=16, help='frames per mode with auto (at least 12)')
     parser.add_argument('--child', type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child is not None:
-        _child(args.modes, max(8, args.frames), args.child)
+        _child(args.modes, max(12, args.frames), args.child)
         return 0
     tables: dict[str, dict[str, dict[str, float | str]]] = {}
     for name, busy_nice, our_nice in CONDITIONS:
