@@ -19,9 +19,13 @@ def test_demo_scores_the_shipped_network_beside_sgbm(tmp_path: Path, capsys) -> 
             for line in table.splitlines() if line.startswith(('| DDL-Net', '| OpenCV SGBM'))}
     assert len(rows) == 2
     network = rows[next(name for name in rows if name.startswith('DDL-Net'))]
-    # The shipped weights on a held-out rendered pair: dense and metre-accurate (untrained: ~20 m).
-    # The node's defaults: the texture test leaves the plain parts of the rendered street empty.
-    assert float(network[columns.index('MAE')]) < 2.0 and float(network[columns.index('density')]) > 0.8
+    sgbm = rows[next(name for name in rows if name.startswith('OpenCV SGBM'))]
+    # The shipped weights on the demo's held-out rendered pair (measured: MAE 0.48 m, density 0.938;
+    # SGBM 0.57 m; untrained: ~20 m), with the node's defaults (the texture test leaves the plain
+    # parts of the rendered street empty): a margin of 25 %, and no worse than SGBM densely.
+    mae, density = float(network[columns.index('MAE')]), float(network[columns.index('density')])
+    assert mae < 0.6 and density > 0.9
+    assert mae <= float(sgbm[columns.index('MAE')])
     for name in ('sheet.png', 'pmae.png', 'depth.png', 'error.png'):
         assert cv2.imread(str(tmp_path / name)) is not None, name
     assert 'wrote' in capsys.readouterr().out

@@ -393,3 +393,22 @@ def test_the_networks_depth_that_sgbm_confirms_is_kept_left_of_the_right_image()
                                                       np.zeros((2, 40, 3), np.float32), camera, min_depth=1.0,
                                                       max_depth=80.0, hints=hints, trust=np.zeros((2, 40), np.float32))
     assert np.isnan(alone.depth[:, :10]).all() and (alone.depth[:, 10:] == 10.0).all()
+
+
+def test_the_depth_modes_trade_accuracy_in_order_on_the_shipped_weights() -> None:
+    """README's depth modes: accurate <= balanced <= fast in error, on three consecutive 881x400
+    rendered pairs (measured mean MAE: fast 1.08, balanced 0.82, accurate 0.76 m; density 0.93-0.95
+    in each)."""
+    from ddl_core.checkpoint import DEFAULT_CHECKPOINT
+    from ddl_core.metrics import depth_metrics
+    samples = [render_random_pair(seed, DRIVINGSTEREO_HALF) for seed in (7, 8, 9)]
+    errors = {}
+    for mode in ('fast', 'balanced', 'accurate'):
+        estimator = DepthEstimator.from_checkpoint(DEFAULT_CHECKPOINT, depth_mode=mode, num_threads=1,
+                                                   min_depth=1.0, max_depth=80.0)
+        scores = [depth_metrics(estimator.predict(s.left, s.right, s.camera).depth, s.depth,
+                                focal_baseline=s.camera.focal_baseline) for s in samples]
+        assert min(score.density for score in scores) > 0.9, mode
+        errors[mode] = float(np.mean([score.mae for score in scores]))
+    assert errors['accurate'] < errors['balanced'] < errors['fast']
+    assert errors['fast'] < 1.3 and errors['balanced'] < 1.0 and errors['accurate'] < 0.9

@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import torch
 import yaml
 
 from ddl_core.checkpoint import load_checkpoint
@@ -84,8 +85,18 @@ def test_each_documented_command_runs(command: str, workspace: Path, monkeypatch
     assert adapt_cli.main(tiny_budget(command)) == 0, capsys.readouterr().err
     printed = capsys.readouterr().out
     assert 'held-out proxy error' in printed and 'wrote out/adapted.pt' in printed
-    _, metadata = load_checkpoint(workspace / 'out' / 'adapted.pt')
-    assert metadata['steps'] == 2 and isinstance(metadata['adapted_weights_kept'], bool)
+    adapted, metadata = load_checkpoint(workspace / 'out' / 'adapted.pt')
+    assert metadata['steps'] == 2
+    # "Kept only when they help", whichever happened: kept, the held-out error fell; not kept, the
+    # weights written are the input's, bit for bit.
+    before, after = metadata['held_out_proxy_error']
+    if metadata['adapted_weights_kept'] is True:
+        assert after < before
+    else:
+        assert metadata['adapted_weights_kept'] is False
+        original, _ = load_checkpoint(metadata['adapted_from'])
+        for (name, value), kept in zip(original.state_dict().items(), adapted.state_dict().values(), strict=True):
+            assert torch.equal(value, kept), name
 
 
 def test_a_near_min_depth_on_a_wide_camera_adapts(workspace: Path, monkeypatch, capsys) -> None:

@@ -186,6 +186,15 @@ def test_a_bag_with_odometry_replays_through_the_node_fused_and_is_scored_beside
     errors = [np.abs(np.nan_to_num(background_fill(single[stamp])[0]) - truth[stamp])[moving[stamp] & np.isfinite(truth[stamp])]
               for stamp in sorted(set(single) & set(fused))]
     assert float(rows['single frame + fill'][-1]) == pytest.approx(np.concatenate(errors).mean(), abs=1e-3)
+    # Fused over time is no worse than the single frame: overall and on the crossing vehicle.
+    def mae(recording: dict[int, np.ndarray], where: str) -> float:
+        parts = []
+        for stamp in sorted(set(single) & set(fused)):
+            known = np.isfinite(truth[stamp]) & (moving[stamp] if where == 'moving' else True)
+            parts.append(np.abs(np.nan_to_num(background_fill(recording[stamp])[0]) - truth[stamp])[known])
+        return float(np.concatenate(parts).mean())
+    assert mae(fused, 'all') <= 1.01 * mae(single, 'all')
+    assert mae(fused, 'moving') <= 1.01 * mae(single, 'moving')
     assert bag_main(['eval', '--recorded', str(tmp_path / 'odometry'), '--gt', str(bag), '--out', str(tmp_path / 'cli'),
                      '--also', f'single frame={tmp_path / "none"}', '--bins', '10']) == 0
     assert 'per ground-truth bin' in capsys.readouterr().out
@@ -225,7 +234,7 @@ def test_replay_publishes_a_steady_bag_clock(synthetic_bag: Path) -> None:
     try:
         recorder = Recorder(['/clock'], context=context, types={'/clock': 'rosgraph_msgs/msg/Clock'})
         done = threading.Event()
-        thread = threading.Thread(target=lambda: (replay(synthetic_bag, rate=0.5, topics=['/left/camera_info'],
+        thread = threading.Thread(target=lambda: (replay(synthetic_bag, rate=0.2, topics=['/left/camera_info'],
                                                          context=context, clock=100.0, wait_for_subscribers=2.0),
                                                   done.set()))
         thread.start()
@@ -237,8 +246,9 @@ def test_replay_publishes_a_steady_bag_clock(synthetic_bag: Path) -> None:
     finally:
         rclpy.try_shutdown(context=context)
     times = [t.clock.sec * 1_000_000_000 + t.clock.nanosec for t in ticks]
-    # 0.3 s of bag at half speed: ~60 ticks at 100 Hz, bag time never going back, and most of them
-    # between message times (a steady clock, not one tick per message).
+    # 0.3 s of bag at a fifth of its speed: ~150 ticks at 100 Hz (20 leave room for a loaded
+    # machine), bag time never going back, and most of them between message times (a steady clock,
+    # not one tick per message).
     assert len(times) >= 20
     assert times == sorted(times)
     assert stamps[0] <= times[0] and times[-1] <= stamps[-1] + 100_000_000
@@ -321,6 +331,7 @@ def test_record_survives_sigterm_with_every_message_before_it(tmp_path: Path, st
             publisher.publish(String(data=str(index)))
             sent.append((time.monotonic(), index))
             time.sleep(0.05)
+        time.sleep(2.0)          # every message on its way before the stop (a loaded machine delivers later)
         signalled = time.monotonic()
         process.send_signal(signal.SIGTERM)
         stdout, stderr = process.communicate(timeout=30)
@@ -331,6 +342,6 @@ def test_record_survives_sigterm_with_every_message_before_it(tmp_path: Path, st
         rclpy.try_shutdown(context=context)
     assert process.returncode == 0, stderr
     recorded = sorted(int(decode(m).data) for m in read_messages(out))
-    before = [index for at, index in sent if at <= signalled - 1.0]
-    assert len(before) >= 30 and set(before) <= set(recorded)
+    before = [index for at, index in sent if at <= signalled - 2.0]
+    assert len(before) == 60 and set(before) <= set(recorded)
     assert f'recorded {len(recorded)} messages' in stdout

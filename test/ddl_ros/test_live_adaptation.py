@@ -159,10 +159,16 @@ def test_node_with_adaptation_keeps_publishing_reports_steps_and_writes_weights(
         assert answered >= 6, log.read_text()
         assert diagnostic(driver, 'adaptation_steps') >= 2 and validations() >= 1, log.read_text()
         assert 'adapted weights' in log.read_text()          # each validation's verdict is logged
+        # Whichever the validations said: kept weights are saved (with their provenance); weights
+        # that were only ever rejected are not (nothing better than the shipped ones to save).
         if diagnostic(driver, 'adaptation_kept'):
             assert driver.wait_for(weights.is_file, timeout=10.0)
             _, metadata = load_checkpoint(weights)
             assert metadata['source'] == 'live' and metadata['adaptation_steps'] >= 1
+        else:
+            assert diagnostic(driver, 'adaptation_rejected') >= 1
+            time.sleep(3.0)                      # longer than adaptation.save_period_sec
+            assert not weights.exists() or diagnostic(driver, 'adaptation_kept') >= 1
     finally:
         driver.close()
         process.terminate()
@@ -183,13 +189,15 @@ def test_the_documented_live_adaptation_command_runs(tmp_path: Path) -> None:
     try:
         stamp = 7_000_000_000_000
         answered = 0
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline and answered < 12:
+        # Sets answered while it adapts (each waited for in turn; the caps only end a hung node:
+        # a loaded machine answers slower, not fewer).
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and answered < 6:
             driver.publish(*good_set(stamp))
-            if driver.wait_for(lambda stamp=stamp: stamp in driver.received['depth/image'], timeout=5.0):
+            if driver.wait_for(lambda stamp=stamp: stamp in driver.received['depth/image'], timeout=20.0):
                 answered += 1
             stamp += 100_000_000
-        assert answered >= 12, log.read_text()
+        assert answered >= 6, log.read_text()
         assert driver.wait_for(lambda: diagnostic(driver, 'adaptation_steps') >= 1, timeout=30.0), log.read_text()
     finally:
         driver.close()

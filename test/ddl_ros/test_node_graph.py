@@ -63,7 +63,9 @@ def test_outputs_have_the_right_encoding_size_header_and_geometry(driver: Driver
     assert depth_msg.header.frame_id == 'left_camera_optical_frame'
     depth = np.frombuffer(bytes(depth_msg.data), np.float32).reshape(200, 440)
     finite = np.isfinite(depth)
-    assert finite.mean() > 0.3
+    # The shipped weights with the node's defaults on this pair (seed 7): 0.886 of the pixels
+    # published (the library's DepthEstimator.from_checkpoint gives the same).
+    assert finite.mean() > 0.8
     # Within the range; SGBM's matches just beyond an end are published at that end.
     assert depth[finite].min() >= 1.0 and depth[finite].max() <= 80.0
     info = driver.received['depth/camera_info'][stamp]
@@ -81,10 +83,12 @@ def test_outputs_have_the_right_encoding_size_header_and_geometry(driver: Driver
     cols = np.broadcast_to(np.arange(440), (200, 440))
     np.testing.assert_allclose(points[..., 0][finite], ((cols - CAMERA.cx_left) * depth / CAMERA.fx)[finite],
                                rtol=1e-5, atol=1e-5)
-    # The shipped weights: the published depth is close to the truth.
+    # The shipped weights: the published depth is close to the truth (measured: median relative
+    # error 1.2 %, mean 1.75 m; an untrained network's is tens of per cent).
     truth = SAMPLE.depth
     valid = finite & np.isfinite(truth) & (truth < 80)
-    assert np.median(np.abs(depth[valid] - truth[valid]) / truth[valid]) < 0.15
+    assert np.median(np.abs(depth[valid] - truth[valid]) / truth[valid]) < 0.03
+    assert np.mean(np.abs(depth[valid] - truth[valid])) < 2.5
 
 
 def bad_sets():

@@ -35,11 +35,14 @@ class Frames:
 UNGUIDED = DEFAULT_CHECKPOINT.with_name('ddlnet_fast_unguided.pt')
 
 
-@pytest.mark.parametrize('seed', [23, 28])
-def test_proxy_adaptation_lowers_the_error_within_a_few_steps(seed: int) -> None:
-    # Scenes whose confident SGBM pixels are better than the shipped network. Where they are worse
-    # (object seeds 21, 22, 25-27 with this checkpoint), adapting on them raises the error: proxy
-    # labels teach SGBM's mistakes too (see the adaptation issue's notes).
+#: Four consecutive object scenes, each with what 12 steps do to the ground-truth error
+#: (measured with the shipped unguided checkpoint: 0.83x, 0.85x, 0.84x, and 1.01x on 27, where the
+#: proxy labels teach SGBM's mistakes too: its agreement with them still improves by 43 %).
+ADAPTED = [(24, 'falls'), (25, 'falls'), (26, 'falls'), (27, 'does not fall')]
+
+
+@pytest.mark.parametrize(('seed', 'ground_truth'), ADAPTED)
+def test_proxy_adaptation_lowers_the_error_within_a_few_steps(seed: int, ground_truth: str) -> None:
     torch.manual_seed(0)
     frames = Frames([seed])
     low, high = frames.items[0][4]
@@ -47,13 +50,16 @@ def test_proxy_adaptation_lowers_the_error_within_a_few_steps(seed: int) -> None
     config = AdaptConfig(lr=5e-4, crop=(192, 320), min_depth=low, max_depth=high)
     report = adapt_on_frames(model, frames, config, steps=12, held_out=0)
     assert report.steps == 12
-    assert report.after.proxy_agreement < 0.6 * report.before.proxy_agreement
-    assert report.after.gt_valid < 0.7 * report.before.gt_valid            # measured: -57 % / -40 %
+    assert report.after.proxy_agreement < 0.85 * report.before.proxy_agreement     # measured 0.49-0.79x
+    if ground_truth == 'falls':
+        assert report.after.gt_valid < 0.92 * report.before.gt_valid
+    else:
+        assert report.after.gt_valid > 0.98 * report.before.gt_valid
     assert 'ground truth, dense MAE' in report.table()
 
 
-@pytest.mark.parametrize('seed', [23, 28])
-def test_a_guided_network_adapts_with_its_hints(seed: int) -> None:
+@pytest.mark.parametrize(('seed', 'ground_truth'), [(23, 'falls'), (28, 'stays')])
+def test_a_guided_network_adapts_with_its_hints(seed: int, ground_truth: str) -> None:
     # The shipped guided network adapts as it runs (with its SGBM hints, half of them withheld
     # each step) and is scored so too (its own depth, no hint kept); it starts closer to the
     # proxies, and still gains. The steps alone: whether a validation keeps them is tested below.
@@ -70,8 +76,11 @@ def test_a_guided_network_adapts_with_its_hints(seed: int) -> None:
         adapter.step(left, right, camera, proxy)
     after = score_frames(model, frames, [0], config)
     assert after.proxy_agreement < 0.9 * before.proxy_agreement      # measured: -60 % / -17 %
-    if seed == 23:     # measured 0.133 -> 0.086 m; on 28, in 12 steps, it stays (0.201 -> 0.203 m)
-        assert after.gt_valid < before.gt_valid
+    # Measured: 23 0.133 -> 0.086 m; 28, in 12 steps, stays (0.201 -> 0.203 m).
+    if ground_truth == 'falls':
+        assert after.gt_valid < 0.8 * before.gt_valid
+    else:
+        assert abs(after.gt_valid / before.gt_valid - 1.0) < 0.03
 
 
 def test_a_diverging_step_rolls_back_to_the_last_good_weights() -> None:

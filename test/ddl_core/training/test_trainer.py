@@ -1,6 +1,7 @@
 """Resume continues exactly; two-process DDP (gloo, loopback) keeps ranks identical."""
 from __future__ import annotations
 
+import csv
 import os
 import socket
 from pathlib import Path
@@ -10,7 +11,7 @@ import torch
 import torch.multiprocessing as mp
 
 from ddl_core.training.config import TrainConfig
-from ddl_core.training.trainer import Trainer
+from ddl_core.training.trainer import Trainer, evaluate
 
 
 def tiny_config(cache: Path, *, phases=(1, 1, 1), val_count: int = 0) -> TrainConfig:
@@ -45,11 +46,26 @@ def test_resume_equals_straight_training(cache: Path, tmp_path: Path) -> None:
 
 
 def test_training_improves_and_writes_checkpoints(cache: Path, tmp_path: Path) -> None:
-    trainer = Trainer(tiny_config(cache, phases=(2, 1, 1), val_count=1), tmp_path / 'run')
+    """16 Adam steps on two pairs: the training loss falls to under 0.4x its start, and the held-out
+    pair's MAE under 0.85x the untrained network's (measured: 26 -> 5.4 and 24.5 -> 17.4 m)."""
+    config = TrainConfig.from_dict({
+        'model': {'preset': 'fast', 'num_planes': 8},
+        'data': {'cache_dir': str(cache), 'train_count': 2, 'val_count': 1, 'crop': [48, 96], 'render_workers': 1,
+                 'augmentation': 'none'},
+        'schedule': {'phases': [4, 0, 0], 'steps_per_epoch': 4, 'batch_size': 1},
+        'optimizer': {'name': 'adam', 'lr': 0.001},
+        'run': {'log_every_steps': 1, 'val_every_epochs': 4},
+    })
+    trainer = Trainer(config, tmp_path / 'run')
+    untrained = evaluate(trainer.model, trainer.val_frames).mae
     metrics = trainer.run()
     assert metrics is not None and metrics.count > 0
+    assert metrics.mae < 0.85 * untrained
+    with (tmp_path / 'run' / 'log.csv').open(newline='') as stream:
+        losses = [float(row['loss_final']) for row in csv.DictReader(stream) if row['loss_final']]
+    assert len(losses) == 16
+    assert sum(losses[-4:]) / 4 < 0.4 * sum(losses[:2]) / 2
     assert (tmp_path / 'run' / 'best.pt').is_file()
-    assert (tmp_path / 'run' / 'log.csv').read_text().count('\n') >= 2
 
 
 def _free_port() -> int:
