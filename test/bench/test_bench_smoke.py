@@ -40,6 +40,20 @@ def photos(tmp_path_factory) -> Path:
     return folder
 
 
+def _table_rows(out: str, first_header: str) -> dict[str, list[str]]:
+    """The first Markdown table whose header starts with ``first_header``: its rows by first cell (the
+    header row under ``first_header``), each as its stripped cells after the first."""
+    lines = out.splitlines()
+    start = next(index for index, line in enumerate(lines) if line.startswith(f'| {first_header} |'))
+    rows = {}
+    for line in [lines[start], *lines[start + 2:]]:
+        if not line.startswith('|'):
+            break
+        cells = [cell.strip() for cell in line.strip().strip('|').split('|')]
+        rows[cells[0]] = cells[1:]
+    return rows
+
+
 def run(module, monkeypatch: pytest.MonkeyPatch, *args: str) -> None:
     monkeypatch.setattr(sys, 'argv', [module.__name__, *args])
     assert module.main() in (0, None)
@@ -69,6 +83,13 @@ def test_lidar(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
         '--threads', '1')
     out = capsys.readouterr().out
     assert '| LiDAR 5.0% + SGBM, completed |' in out and 'x SGBM-128' in out and '[40, 80)' in out
+    # README's LiDAR headline on this frame: completed along surfaces, beyond 40 m well under the
+    # default's error (measured 0.474 against 0.879 m) and under the points merely added (1.024).
+    rows = _table_rows(out, 'method')
+    far = rows['method'].index('[40, 80)')
+    completed = float(rows['LiDAR 5.0% + SGBM, completed'][far].split()[0])
+    assert completed < 0.8 * float(rows['SGBM hints alone (the default)'][far])
+    assert completed < float(rows['LiDAR 5.0% + SGBM'][far].split()[0])
 
 
 def test_bench_interleaved(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
@@ -163,3 +184,8 @@ def test_temporal(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     out = capsys.readouterr().out
     assert '| 10 m/s (seed 9300000) |' in out and '| all (fused / single) |' in out and 'fusion step:' in out
     assert 'moving vehicle' in out and 'on the single frame' in out
+    # Depth over time's headline: fused no worse than the single frame in any bin or on the moving
+    # vehicle, and better beyond 40 m (measured: 0.97x there, 0.98-1.00x elsewhere).
+    ratios = [float(cell.strip().rstrip('x')) for cell in
+              next(line for line in out.splitlines() if line.startswith('| all (fused / single) |')).split('|')[2:7]]
+    assert max(ratios) <= 1.01 and ratios[3] < 1.0
