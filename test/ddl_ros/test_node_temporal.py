@@ -66,8 +66,11 @@ def test_odometry_moves_the_history_and_a_missing_or_late_one_falls_back_to_sing
         fused = both & (sigmas[2] < single.scale_uncertainty * 0.99)       # history lowered the uncertainty there
         assert fused.mean() > 0.3
         truth = samples[2].depth
-        # History makes the depth better where it was fused in.
+        # History makes the depth better where it was fused in, and no worse over every pixel both
+        # publish (the pixels above are chosen by their sigma, which alone proves little).
         assert np.nanmean(np.abs(depths[2] - truth)[fused]) < np.nanmean(np.abs(single.depth - truth)[fused])
+        known = both & np.isfinite(truth)
+        assert np.mean(np.abs(depths[2] - truth)[known]) <= np.mean(np.abs(single.depth - truth)[known])
         # Moved by the odometry's motion: 1 m forward a set (the library's fusion with that motion
         # gives the same depth; the opposite motion does not).
         def fused_with(step: float) -> np.ndarray:
@@ -194,10 +197,22 @@ def test_with_tf2_ros_the_camera_mount_comes_from_tf_and_the_parameter_stands_in
         source = node.temporal.state.source
         from ddl_ros.odometry import pose_matrix
         np.testing.assert_allclose(source.camera_in_base, pose_matrix(*rear), atol=1e-12)
-        # Base 1 m forward: the rear camera moves 1 m along its own -z (the scene recedes).
-        motion = Motion.between(pose_matrix((0, 0, 0), (0, 0, 0, 1)) @ source.camera_in_base,
-                                pose_matrix((1, 0, 0), (0, 0, 0, 1)) @ source.camera_in_base)
-        np.testing.assert_allclose(motion.translation, [0, 0, 1.0], atol=1e-12)
+        # Base 1 m forward: the rear camera moves 1 m along its own -z, so the scene recedes by 1 m
+        # (x_new = x_old + (0, 0, 1)). The node's depth is the library's fusion under that motion,
+        # worked out here from the mount, not from the node's own maths; not under the opposite one.
+        def fused_with(step: float) -> np.ndarray:
+            fusion = TemporalFusion(max_frames=10)
+            out = None
+            for index in range(2):
+                result = node.estimator.predict(samples[index].left, samples[index].right, CAMERA)
+                motion = Motion(translation=np.array([0.0, 0.0, step])) if index else None
+                out = fusion.update(result.depth, result.scale_uncertainty, CAMERA, motion)
+            assert out is not None
+            return out.depth
+
+        def differ(a: np.ndarray, b: np.ndarray) -> float:
+            return float((~np.isclose(a, b, rtol=1e-4, equal_nan=True)).mean())
+        assert differ(depths[1], fused_with(1.0)) < 0.002 and differ(depths[1], fused_with(-1.0)) > 0.05
         assert node.temporal.camera_pose_source == 'tf' and not warnings
         node._publish_diagnostics()
         assert {kv.key: kv.value for kv in diagnostics[-1].status[0].values}['temporal_camera_pose'] == 'tf'
