@@ -125,7 +125,8 @@ def report(runs: list[Run]) -> str:
         cells = [spread([each[name] for each in results[row]]) for name in columns]
         lines.append(f'| {LABELS[row]} | {len(results[row])} | ' + ' | '.join(cells) + ' |')
     lines.append('')
-    lines.append(f'Training time per run: {min(minutes):.0f}-{max(minutes):.0f} min ({len(minutes)} runs).')
+    lines.append(f'Training time per run: {min(minutes):.0f}-{max(minutes):.0f} min ({len(minutes)} runs; wall time '
+                 'of its stretches, pauses included).')
     for claim, before, after, from_depth in CLAIMS:
         if before not in results or after not in results:
             continue
@@ -137,7 +138,9 @@ def report(runs: list[Run]) -> str:
             old = [each[name] for each in results[before]]
             new = [each[name] for each in results[after]]
             gain = 1.0 - statistics.mean(new) / statistics.mean(old)
-            if max(new) < min(old):
+            if min(len(old), len(new)) < 2:
+                verdict = 'one seed: no spread yet'
+            elif max(new) < min(old):
                 verdict = 'better beyond the spread'
             elif min(new) > max(old):
                 verdict = 'worse beyond the spread'

@@ -55,7 +55,9 @@ def test_claims_hold_only_beyond_the_spread(tmp_path: Path) -> None:
     assert '| Baseline | 3 | 1.00 (1.00-1.00) | 1.00 (1.00-1.00) | 10.50 (10.00-11.00) | 4.00 (4.00-4.00) |' in table
     assert '| BL+Dep | 3 | 1.00 (1.00-1.00) | 1.00 (1.00-1.00) | 6.50 (6.00-7.00) | 3.50 (2.50-4.50) |' in table
     assert '[20,30) +38% (better beyond the spread); [30,40) +12% (within the spread)' in table
-    assert 'Training time per run: 20-20 min (6 runs).' in table
+    assert 'Training time per run: 20-20 min (6 runs;' in table
+    # One seed has no spread to judge by.
+    assert 'one seed: no spread yet' in report([run for run in runs if run.seed == 0])
 
 
 def test_a_resumed_run_adds_its_stretches(tmp_path: Path) -> None:
