@@ -13,7 +13,7 @@ candidate count in turn, keeps the fastest median, and measures again when the c
 frames take ``jump`` times what they took when chosen (load arrived), or now and then (load that
 went away leaves a slow choice no slower than it was). OpenCV's pool (the hints' SGBM,
 the post-processing) is set to the same count: two pools of one thread per core fight for cores
-the same way.
+the same way. The compiled loops (``ddl_core.compiled``, numba) are single-threaded: no pool.
 """
 from __future__ import annotations
 
