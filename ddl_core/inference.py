@@ -289,9 +289,9 @@ class DepthEstimator:
                 self.threads.reset('settings changed')      # another mode: another amount of work per frame
             self._threads_settings = settings
         # While the memory format is measured, the threads stay put (one thing measured at a time).
-        count = self.threads.next() if self.formats.chosen is not None else self.threads.candidates[0]
-        if self.threads.fixed is not None:
-            count = self.threads.fixed
+        count = (self.threads.fixed if self.threads.fixed is not None
+                 else self.threads.next() if self.formats.chosen is not None
+                 else self.threads.candidates[0])
         if torch.get_num_threads() != count:
             torch.set_num_threads(count)
         if cv2.getNumThreads() != count:

@@ -103,11 +103,15 @@ def test_the_estimator_sets_the_count_it_measures() -> None:
             expected = auto.threads.next()
             depth = auto.predict(sample.left, sample.right, camera).depth
             seen.add(expected)
+            # Each frame runs at the count the chooser asked for, in torch and OpenCV alike.
+            assert torch.get_num_threads() == expected and cv2.getNumThreads() == expected
             # The same depth whatever the count.
             np.testing.assert_allclose(depth, one, atol=1e-3, equal_nan=True)
         assert seen == {2, 1} and auto.threads.chosen in (2, 1)
         assert auto.threads_in_use == f'auto: {auto.threads.chosen}'
-        assert torch.get_num_threads() == auto.threads.chosen
+        # The last trial may have been the other count; the frame after the choice runs the chosen one.
+        auto.predict(sample.left, sample.right, camera)
+        assert torch.get_num_threads() == auto.threads.chosen == cv2.getNumThreads()
         # Another mode, another amount of work a frame: measured again.
         auto.settings = auto.with_changes(input_scale=0.25)
         auto.predict(sample.left, sample.right, camera)
