@@ -183,7 +183,7 @@ def main() -> int:
     parser.add_argument('--first-seed', type=int, default=9_500_000)
     parser.add_argument('--sigma-px', type=float, default=0.25)
     args = parser.parse_args()
-    from bench.motion import _render
+    from bench.motion import Tally, _render
     from ddl_core.checkpoint import DEFAULT_CHECKPOINT
     from ddl_core.inference import DepthEstimator
     camera = DRIVINGSTEREO_HALF
@@ -193,15 +193,7 @@ def main() -> int:
     k_right = k.copy()
     k_right[0, 2] = camera.cx_right
     rows, columns = np.mgrid[0:camera.height, 0:camera.width]
-    sums: dict[str, list[float]] = {}
-
-    def add(key: str, error: np.ndarray, pixels: np.ndarray) -> None:
-        entry = sums.setdefault(key, [0.0, 0.0])
-        entry[0] += float(error[pixels].sum())
-        entry[1] += float(pixels.sum())
-
-    def mae(key: str) -> float:
-        return sums[key][0] / sums[key][1] if sums.get(key, [0, 0])[1] else float('nan')
+    tally = Tally()
 
     print(f'drives from seed {args.first_seed}, last frame; dense MAE (m), single -> ...')
     for drive in drives:
@@ -226,21 +218,25 @@ def main() -> int:
         chosen_error = np.abs(np.nan_to_num(background_fill(chosen)[0]) - truth)
         ideal = 0.8 * truth ** 2 * args.sigma_px / (camera.fx * np.maximum(equivalent, 1e-6))
         for prefix in (drive.label, 'all'):
-            add(f'{prefix} single far', single_error, far)
-            add(f'{prefix} sweep far', chosen_error, far)
-            add(f'{prefix} single middle', single_error, middle)
-            add(f'{prefix} sweep middle', chosen_error, middle)
-            add(f'{prefix} ideal far', np.minimum(single_error, ideal), far)
-            add(f'{prefix} ideal alone far', ideal, far)
-        print(f'- {drive.label}: beyond 40 m {mae(f"{drive.label} single far"):.3f} -> sweep '
-              f'{mae(f"{drive.label} sweep far"):.3f}, ideal alone {mae(f"{drive.label} ideal alone far"):.3f}, '
-              f'ideal or single {mae(f"{drive.label} ideal far"):.3f}; [20, 40) m {mae(f"{drive.label} single middle"):.3f} '
-              f'-> {mae(f"{drive.label} sweep middle"):.3f}; sweep taken at {take.mean():.1%} of the pixels, '
-              f'median B_eq beyond 40 m {np.median(equivalent[far]) if far.any() else float("nan"):.2f} m '
+            tally.add((prefix, 'single', 'far'), single_error, far)
+            tally.add((prefix, 'sweep', 'far'), chosen_error, far)
+            tally.add((prefix, 'single', 'middle'), single_error, middle)
+            tally.add((prefix, 'sweep', 'middle'), chosen_error, middle)
+            tally.add((prefix, 'ideal or single', 'far'), np.minimum(single_error, ideal), far)
+            tally.add((prefix, 'ideal alone', 'far'), ideal, far)
+
+        def mae(method: str, scope: str, label: str = drive.label) -> float:
+            return tally.mae((label, method, scope))
+        print(f'- {drive.label}: beyond 40 m {mae("single", "far"):.3f} -> sweep {mae("sweep", "far"):.3f}, '
+              f'ideal alone {mae("ideal alone", "far"):.3f}, ideal or single {mae("ideal or single", "far"):.3f}; '
+              f'[20, 40) m {mae("single", "middle"):.3f} -> {mae("sweep", "middle"):.3f}; sweep taken at '
+              f'{take.mean():.1%} of the pixels, median B_eq beyond 40 m '
+              f'{np.median(equivalent[far]) if far.any() else float("nan"):.2f} m '
               f'({time.perf_counter() - started:.0f} s)', flush=True)
-    print(f'\nall moving drives: beyond 40 m sweep / single {mae("all sweep far") / mae("all single far"):.2f}x, '
-          f'ideal or single {mae("all ideal far") / mae("all single far"):.2f}x; [20, 40) m sweep / single '
-          f'{mae("all sweep middle") / mae("all single middle"):.2f}x')
+    print(f'\nall moving drives: beyond 40 m sweep / single '
+          f'{tally.ratio(("all", "sweep", "far"), ("all", "single", "far")):.2f}x, ideal or single '
+          f'{tally.ratio(("all", "ideal or single", "far"), ("all", "single", "far")):.2f}x; [20, 40) m sweep / single '
+          f'{tally.ratio(("all", "sweep", "middle"), ("all", "single", "middle")):.2f}x')
     return 0
 
 
