@@ -122,13 +122,18 @@ class CoarseDepthEstimation(nn.Module):
         self.hint_gain = nn.Parameter(torch.ones(())) if guided else None
 
     def forward(self, left: Tensor, right: Tensor, plane_disparity: Tensor, plane_values: Tensor,
-                output_size: tuple[int, int], hint_gaussian: Tensor | None = None) -> CoarseOutput:
+                output_size: tuple[int, int], hint_gaussian: Tensor | None = None,
+                view_scores: Tensor | None = None) -> CoarseOutput:
         """plane_disparity at the resolution of f_c (B, D); plane_values (B, D) in the regression space;
-        hint_gaussian (B, D, h, w) ``v G`` at the resolution of f_c (guided networks), or None."""
+        hint_gaussian (B, D, h, w) ``v G`` at the resolution of f_c (guided networks), or None;
+        view_scores (B, D, h, w): other views' plane scores added to the stereo pair's (a probe of
+        depth from motion in the cost volume, ``bench.motion_network``), or None."""
         if self.hint_gain is None:
             hint_gaussian = None
         volume = None if hint_gaussian is None else hint_gaussian.unsqueeze(1)
         scores = self.aggregation(left, warp_right_features(right, plane_disparity), volume)
+        if view_scores is not None:
+            scores = scores + view_scores
         if self.hint_gain is not None and hint_gaussian is not None:
             scores = scores + self.hint_gain * hint_bump(hint_gaussian)
         # Upsample the score volume spatially (planes stay exact), then normalise over planes.
