@@ -288,10 +288,9 @@ class DepthEstimator:
             if self._threads_settings is not None:
                 self.threads.reset('settings changed')      # another mode: another amount of work per frame
             self._threads_settings = settings
-        # While the memory format is measured, the threads stay put (one thing measured at a time).
-        count = (self.threads.fixed if self.threads.fixed is not None
-                 else self.threads.next() if self.formats.chosen is not None
-                 else self.threads.candidates[0])
+        # The threads are measured first (the memory format held meanwhile): a starved thread costs
+        # a frame many times over, a format at most a few tens of percent.
+        count = self.threads.fixed if self.threads.fixed is not None else self.threads.next()
         if torch.get_num_threads() != count:
             torch.set_num_threads(count)
         if cv2.getNumThreads() != count:
@@ -352,7 +351,8 @@ class DepthEstimator:
         """
         settings = self.settings          # read once: a swap mid-frame takes effect from the next frame
         threads = self._set_threads(settings)
-        measured = self.formats.chosen is not None
+        # Not while the format alternates once the threads are chosen: one thing measured at a time.
+        measured = self.threads.chosen is None or self.formats.chosen is not None
         started = time.perf_counter()
         result = self._predict(left, right, camera, hints, settings)
         if measured:
@@ -428,7 +428,9 @@ class DepthEstimator:
                                  f'{self.fixed_input_size[1]}x{self.fixed_input_size[0]}')
         # Pad right/bottom only, so pixel coordinates (and cx, cy) are unchanged.
         batch = F.pad(batch, (0, pad_w, 0, pad_h), mode='replicate')
-        memory_format = self.formats.next()
+        # While the threads are measured the format is held at the first candidate, untimed.
+        threads_settled = self.threads.fixed is not None or self.threads.chosen is not None
+        memory_format = self.formats.next() if threads_settled else self.formats.held()
         network = self.model if memory_format == 'channels_last' or self._contiguous_model is None \
             else self._contiguous_model
         batch = batch.contiguous(memory_format=torch.channels_last if memory_format == 'channels_last'
@@ -445,7 +447,8 @@ class DepthEstimator:
             started = time.perf_counter()
             out = network(batch[0:1], batch[1:2], focal_baseline, cx_offset,
                           self.depth_planes(camera, settings), *hint_inputs)
-            self.formats.record(memory_format, time.perf_counter() - started)
+            if threads_settled:
+                self.formats.record(memory_format, time.perf_counter() - started)
             if self.formats.chosen == 'channels_last':
                 self._contiguous_model = None          # auto settled: the NCHW copy is not needed
             if hint_inputs and (not isinstance(self.model, DDLNet) or self.model.trust is not None):

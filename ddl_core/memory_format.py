@@ -41,6 +41,10 @@ class FormatChooser:
         first, second = FORMATS
         return first if len(self.durations[first]) <= len(self.durations[second]) else second
 
+    def held(self) -> Format:
+        """The format to run untimed while something else is measured: the chosen one, else the first."""
+        return self.chosen if self.chosen is not None else FORMATS[0]
+
     def record(self, memory_format: Format, seconds: float) -> None:
         if self.chosen is not None:
             return

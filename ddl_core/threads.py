@@ -131,9 +131,11 @@ class ThreadChooser:
     def next(self) -> int:
         if self.chosen is not None:
             return self.chosen
-        # The count with the fewest runs first, in the candidates' order: all see the same load.
+        # The count with the fewest runs first (all see the same load), the fewest threads first on
+        # a tie: under load a thread starved of its core costs a frame many times over, one thread
+        # costs an idle machine little; so the first frames, the first depth among them, are cheap.
         left = [count for count in self.candidates if count not in self._dropped]
-        return min(left, key=lambda count: len(self.durations[count]))
+        return min(left, key=lambda count: (len(self.durations[count]), count))
 
     def record(self, threads: int, seconds: float) -> None:
         if self.fixed is not None:
@@ -155,6 +157,13 @@ class ThreadChooser:
             return
         if threads not in self._warm:
             self._warm.add(threads)       # its first frame ever: thread start-up, caches
+            # Not timed, but a warm-up ``jump`` times another count's median is out already: thread
+            # start-up costs milliseconds, a starved thread the frame over again.
+            timed = [statistics.median(runs) for count, runs in self.durations.items()
+                     if runs and count not in self._dropped and count != threads]
+            if timed and seconds > self.jump * min(timed):
+                self._dropped.add(threads)
+                self._choose_if_done()
             return
         self.durations[threads].append(seconds)
         # A count whose frames take ``jump`` times another's is out at once: under a load that
@@ -165,6 +174,9 @@ class ThreadChooser:
             others = [value for other, value in medians.items() if other != count and other not in self._dropped]
             if others and medians[count] > self.jump * min(others):
                 self._dropped.add(count)
+        self._choose_if_done()
+
+    def _choose_if_done(self) -> None:
         left = [count for count in self.candidates if count not in self._dropped]
         if all(len(self.durations[count]) >= self.trials for count in left):
             medians = self.medians()

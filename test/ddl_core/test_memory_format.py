@@ -45,7 +45,8 @@ def test_the_estimator_gives_the_same_depth_in_either_format() -> None:
     assert both.mean() > 0.5
     assert np.abs(depths['channels_last'] - depths['contiguous'])[both].max() < 1e-2
     assert np.median(np.abs(depths['channels_last'] - depths['contiguous'])[both]) < 1e-4
-    auto = DepthEstimator.from_checkpoint(DEFAULT_CHECKPOINT, memory_format='auto')
+    # The threads fixed: the format is measured from the first frame (auto threads come first).
+    auto = DepthEstimator.from_checkpoint(DEFAULT_CHECKPOINT, memory_format='auto', num_threads=1)
     for _ in range(6):
         auto.predict(sample.left, sample.right, camera)
     assert auto.memory_format_in_use in ('channels_last', 'contiguous')

@@ -28,8 +28,8 @@ def _run(chooser: ThreadChooser, seconds: Callable[[int], float], frames: int) -
 def test_idle_keeps_all_the_cores_and_load_drops_to_one() -> None:
     chooser = ThreadChooser(None, candidates=(2, 1), trials=2, recheck=100)
     idle = {2: 0.30, 1: 0.38}.__getitem__
-    # Each count's first frame is a warm-up; then two trials each, alternating.
-    assert _run(chooser, idle, 6) == [2, 2, 1, 1, 2, 1]
+    # Each count's first frame is a warm-up; then two trials each, alternating, one thread first.
+    assert _run(chooser, idle, 6) == [1, 1, 2, 2, 1, 2]
     assert chooser.chosen == 2 and chooser.in_use == 'auto: 2'
     assert chooser.medians() == {2: 0.30, 1: 0.38}
     # A process at a higher priority takes a core: two threads collapse (measured: 2.8 s against
@@ -49,7 +49,9 @@ def test_idle_keeps_all_the_cores_and_load_drops_to_one() -> None:
 def test_a_check_under_a_lasting_load_costs_one_slow_frame_and_backs_off() -> None:
     chooser = ThreadChooser(None, candidates=(2, 1), recheck=10, max_recheck=40)
     loaded = {2: 2.8, 1: 0.35}.__getitem__
-    _run(chooser, loaded, 6)
+    # From the start: one thread's warm-up and trial, then two threads' warm-up, slow enough that
+    # it is out without a trial: one slow frame.
+    assert _run(chooser, loaded, 4) == [1, 1, 2, 1]
     assert chooser.chosen == 1
     slow_frames = []
     for _ in range(4):
@@ -116,6 +118,33 @@ def test_the_estimator_sets_the_count_it_measures() -> None:
         auto.settings = auto.with_changes(input_scale=0.25)
         auto.predict(sample.left, sample.right, camera)
         assert auto.threads.reason == 'settings changed' and auto.threads.chosen is None
+    finally:
+        torch.set_num_threads(torch_before)
+        cv2.setNumThreads(cv_before)
+
+
+def test_the_threads_are_measured_before_the_memory_format() -> None:
+    # A thread starved by another process costs a frame many times over, a memory format at most a
+    # few tens of percent: the format is held, untimed, until the count is chosen, then measured
+    # with the threads staying put.
+    camera = DRIVINGSTEREO_HALF.resized(320, 160)
+    sample = render_random_pair(3, camera)
+    torch_before, cv_before = torch.get_num_threads(), cv2.getNumThreads()
+    try:
+        auto = DepthEstimator.from_checkpoint(DEFAULT_CHECKPOINT, memory_format='auto')
+        auto.threads = ThreadChooser(None, candidates=(2, 1))
+        for _ in range(12):
+            if auto.threads.chosen is not None:
+                break
+            auto.predict(sample.left, sample.right, camera)
+            assert auto.formats.chosen is None and not any(auto.formats.durations.values())
+        chosen = auto.threads.chosen
+        assert chosen in (2, 1)
+        for _ in range(6):
+            auto.predict(sample.left, sample.right, camera)
+            assert torch.get_num_threads() == chosen
+        assert auto.formats.chosen in ('channels_last', 'contiguous')
+        assert auto.threads.measurements == 1 and auto.threads.chosen == chosen
     finally:
         torch.set_num_threads(torch_before)
         cv2.setNumThreads(cv_before)

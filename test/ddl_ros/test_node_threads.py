@@ -40,9 +40,12 @@ def test_a_core_taken_drops_the_threads_and_the_status_says_so(context: Context,
     condition = ['idle']
     real_predict = node.estimator._predict
 
+    ran_with: list[int] = []          # torch's count in the worker's predict (it is per thread)
+
     def predict(*args, **kwargs):  # type: ignore[no-untyped-def]
         result = real_predict(*args, **kwargs)
-        time.sleep(extra[condition[0]][torch.get_num_threads()])
+        ran_with.append(torch.get_num_threads())
+        time.sleep(extra[condition[0]][ran_with[-1]])
         return result
     node.estimator._predict = predict  # type: ignore[method-assign]
     diagnostics: list = []
@@ -87,7 +90,7 @@ def test_a_core_taken_drops_the_threads_and_the_status_says_so(context: Context,
         assert 'another process on the cores?' in message and message.endswith('threads now auto: 1')
         assert len(warnings) == 1 and 'measuring the thread count again' in warnings[0]
         assert any(line.startswith('threads: 1 of 2 cores') for line in infos)
-        assert torch.get_num_threads() == 1
+        assert ran_with[-1] == 1
     finally:
         node.shutdown()
         node.destroy_node()
