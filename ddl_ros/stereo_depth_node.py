@@ -524,7 +524,9 @@ class _StereoDepth:
         settled = self.estimator.formats.chosen
         threads = self.estimator.threads
         threads_before, measurements_before = threads.chosen, threads.measurements
+        predict_started = time.perf_counter()
         result = self.estimator.predict(left, right, camera, hints=hints)
+        predict_seconds = time.perf_counter() - predict_started
         depth, uncertainty = self.temporal.step(result, left, stereo_set.stamp, left_msg.header.frame_id)
         if settled is None and self.estimator.formats.chosen is not None:      # once, when auto decides
             self.get_logger().info(f'memory format: {self.estimator.formats.chosen} (network ms on this CPU: '
@@ -550,7 +552,7 @@ class _StereoDepth:
         if self.disparity_pub.get_subscription_count():
             self.disparity_pub.publish(depth_to_disparity_image(
                 depth, result.camera, header, min_depth=result.min_depth, max_depth=result.max_depth))
-        self.stats.count_published(time.perf_counter() - started)
+        self.stats.count_published(time.perf_counter() - started, predict_seconds=predict_seconds)
 
     def _adaptation_verdict(self, kept: bool, current: float, candidate: float) -> None:
         """Log each validation of live adaptation: new weights taken, or kept out and why."""

@@ -112,6 +112,11 @@ def test_runtimes(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     out = capsys.readouterr().out
     assert '| fast (352x160) | torch, NCHW |' in out and '| fast (352x160) | onnxruntime |' in out
     assert '| OpenVINO |' in out        # timed where installed, else why not
+    # Each runtime's ms also as a multiple of SGBM-128, timed in the same rounds.
+    rows = {line.split('|')[2].strip(): line.split('|')[3:5] for line in out.splitlines() if line.startswith('| fast (')}
+    sgbm_ms = float(rows['SGBM-128 (the same rounds)'][0])
+    ms, ratio = (float(value) for value in rows['torch, NCHW'])
+    assert sgbm_ms > 0 and ratio == pytest.approx(ms / sgbm_ms, rel=0.05, abs=0.02)
 
 
 def test_error_sources(photos: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
@@ -189,3 +194,18 @@ def test_temporal(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     ratios = [float(cell.strip().rstrip('x')) for cell in
               next(line for line in out.splitlines() if line.startswith('| all (fused / single) |')).split('|')[2:7]]
     assert max(ratios) <= 1.01 and ratios[3] < 1.0
+
+
+@pytest.mark.integration
+def test_node_rate_times_the_node_beside_the_library() -> None:
+    command = [sys.executable, '-m', 'bench.node_rate', '--modes', 'fast', '--conditions', 'idle', '--seconds', '16',
+               '--size', '224x128']
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False,
+                          cwd=Path(__file__).resolve().parents[2])
+    assert done.returncode == 0, done.stderr[-2000:]
+    row = next(line for line in done.stdout.splitlines() if line.startswith('| idle | fast |'))
+    cells = [cell.strip() for cell in row.strip('|').split('|')]
+    predict_ms, out_hz, ratio, first = float(cells[2].split()[0]), float(cells[3]), float(cells[4]), float(cells[5])
+    # The node published, its first depth came, and the ratio is the product it says it is.
+    assert out_hz > 0.5 and 0.0 < first < 20.0, done.stdout
+    assert ratio == pytest.approx(out_hz * predict_ms / 1000, abs=0.02)
