@@ -7,7 +7,9 @@ the shipped checkpoint is exported with its hint inputs (``ddl_core.onnx_backend
 run on one rendered pair with its real SGBM hints (the mode's), interleaved round after round;
 medians, their ratio to the faster torch format, and each output's largest and 99th-percentile
 depth difference from torch NCHW. OpenVINO is optional (``pip install openvino==2026.4.0``); without
-it its rows say so. The network alone: no hints' SGBM, no post-processing.
+it its rows say so. The network alone: no hints' SGBM, no post-processing. OpenCV SGBM-128 (3-way,
+grey, 128 disparities, unpadded, ``--threads`` threads) on the same 881x400 pair runs in every round
+beside them, and each runtime's median is also given as a multiple of its.
 """
 from __future__ import annotations
 
@@ -20,16 +22,19 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ddl_core.baselines import sgbm_disparity
 from ddl_core.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from ddl_core.data.synthetic import DRIVINGSTEREO_HALF, render_random_pair
 from ddl_core.depth_modes import DEPTH_MODES
 from ddl_core.inference import DepthEstimator, _network_image, as_rgb_float
 from ddl_core.model.fusion import optimise_for_inference
 from ddl_core.onnx_backend import HINT_INPUT_NAMES, INPUT_NAMES, OUTPUT_NAMES, export_onnx
+from ddl_core.search_window import SearchWindow
 
 
 def network_inputs(estimator: DepthEstimator) -> tuple[torch.Tensor, ...]:
@@ -96,9 +101,14 @@ def main() -> int:
     parser.add_argument('--modes', nargs='+', default=list(DEPTH_MODES), choices=list(DEPTH_MODES))
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    sample = render_random_pair(0, DRIVINGSTEREO_HALF)
+    grey = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (sample.left, sample.right)]
+    window = SearchWindow(0, 128, DRIVINGSTEREO_HALF.width)
     print(f'{args.threads} threads, median of {args.rounds} interleaved rounds; the network alone, with its hints')
-    print('| mode (network input) | runtime | ms | x the faster torch | depth max / p99 diff from torch NCHW (m) |')
-    print('|---|---|---|---|---|')
+    print('| mode (network input) | runtime | ms | x SGBM-128 | x the faster torch '
+          '| depth max / p99 diff from torch NCHW (m) |')
+    print('|---|---|---|---|---|---|')
     with tempfile.TemporaryDirectory() as folder:
         for mode in args.modes:
             estimator = DepthEstimator.from_checkpoint(args.checkpoint, depth_mode=mode, min_depth=1.0, max_depth=80.0)
@@ -109,21 +119,28 @@ def main() -> int:
             for call in runnable.values():       # warm-up
                 call()
             seconds: dict[str, list[float]] = {name: [] for name in runnable}
+            sgbm_seconds = []
             for _ in range(args.rounds):
                 for name, call in runnable.items():
                     started = time.perf_counter()
                     call()
                     seconds[name].append(time.perf_counter() - started)
+                started = time.perf_counter()
+                sgbm_disparity(grey[0], grey[1], window, pad=False)
+                sgbm_seconds.append(time.perf_counter() - started)
             medians = {name: statistics.median(values) for name, values in seconds.items()}
+            sgbm = statistics.median(sgbm_seconds)
             fastest_torch = min(medians['torch, NCHW'], medians['torch, channels-last'])
             size = f'{inputs[0].shape[-1]}x{inputs[0].shape[-2]}'
             for name, call in calls.items():
                 if isinstance(call, str):
-                    print(f'| {mode} ({size}) | {name} | | | {call} |')
+                    print(f'| {mode} ({size}) | {name} | | | | {call} |')
                     continue
                 difference = np.abs(call() - reference)
-                print(f'| {mode} ({size}) | {name} | {1000 * medians[name]:.0f} | {fastest_torch / medians[name]:.2f} | '
-                      f'{difference.max():.1e} / {np.quantile(difference, 0.99):.1e} |', flush=True)
+                print(f'| {mode} ({size}) | {name} | {1000 * medians[name]:.0f} | {medians[name] / sgbm:.2f} '
+                      f'| {fastest_torch / medians[name]:.2f} | {difference.max():.1e} / '
+                      f'{np.quantile(difference, 0.99):.1e} |', flush=True)
+            print(f'| {mode} ({size}) | SGBM-128 (the same rounds) | {1000 * sgbm:.0f} | 1.00 | | |', flush=True)
     return 0
 
 
