@@ -187,9 +187,9 @@ def test_a_bag_with_odometry_replays_through_the_node_fused_and_is_scored_beside
               for stamp in sorted(set(single) & set(fused))]
     assert float(rows['single frame + fill'][-1]) == pytest.approx(np.concatenate(errors).mean(), abs=1e-3)
     # Fused over time is no worse than the single frame: overall and on the crossing vehicle. (On a
-    # bag this small, 1.2 % better overall, the bound cannot tell a reversed motion or a missing gate,
-    # 0.992x and 0.980x measured: the node's motion direction is guarded by test_node_temporal and
-    # test_odometry, the gate by test_temporal, each failing under those two mutants.)
+    # bag this small, 1.2 % better overall, the bound cannot tell a reversed or doubled motion or a
+    # missing gate, 0.992x, 0.993x and 0.980x measured: the node's motion is guarded by
+    # test_node_temporal and test_odometry, the gate by test_temporal, each failing under those mutants.)
     def mae(recording: dict[int, np.ndarray], where: str) -> float:
         parts = []
         for stamp in sorted(set(single) & set(fused)):
