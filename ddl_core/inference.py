@@ -428,8 +428,9 @@ class DepthEstimator:
                                  f'{self.fixed_input_size[1]}x{self.fixed_input_size[0]}')
         # Pad right/bottom only, so pixel coordinates (and cx, cy) are unchanged.
         batch = F.pad(batch, (0, pad_w, 0, pad_h), mode='replicate')
-        # While the threads are measured the format is held at the first candidate, untimed.
-        threads_settled = self.threads.fixed is not None or self.threads.chosen is not None
+        # While the threads are measured the format is held at the first candidate, untimed (a
+        # fixed count is chosen from the start).
+        threads_settled = self.threads.chosen is not None
         memory_format = self.formats.next() if threads_settled else self.formats.held()
         network = self.model if memory_format == 'channels_last' or self._contiguous_model is None \
             else self._contiguous_model
